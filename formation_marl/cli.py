@@ -1,0 +1,55 @@
+"""``formation-marl`` command line.
+
+Each subcommand lives in ``formation_marl.commands.<name>`` and exposes
+``add_arguments(parser)`` and ``run(args) -> int``. They are imported lazily so a
+command's heavy dependencies (torch, matplotlib, pygame) load only when used.
+Errors from bad input (:class:`~formation_marl.configio.ConfigError`, ``ValueError``,
+``FileNotFoundError``) are printed as one clear line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from formation_marl import __version__
+from formation_marl.configio import ConfigError
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "track": ("formation_marl.commands.track",
+              "closed-loop tracking of the eq. (42) reference with the adaptive controllers"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="formation-marl",
+        description="Formation control with GOACM, PettingZoo env and learning baselines.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        mod = importlib.import_module(module)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        return int(args._run(args) or 0)
+    except (ConfigError, ValueError, FileNotFoundError) as exc:
+        print(f"formation-marl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
