@@ -1,0 +1,34 @@
+"""Angle helpers (pure numpy)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+TWO_PI = 2.0 * np.pi
+
+
+def wrap_angle(angle_rad):
+    """Wrap an angle (scalar or array, rad) into ``[-pi, pi)``."""
+    wrapped = (np.asarray(angle_rad, dtype=float) + np.pi) % TWO_PI - np.pi
+    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+
+
+def rotation(theta_rad: float) -> np.ndarray:
+    """2x2 rotation matrix R(theta) taking body-frame vectors to the world frame."""
+    c, s = np.cos(theta_rad), np.sin(theta_rad)
+    return np.array([[c, -s], [s, c]])
+
+
+def world_to_body(point_xy, pose) -> np.ndarray:
+    """Express world point(s) ``(..., 2)`` in the body frame of ``pose = (x, y, theta)``."""
+    p = np.asarray(point_xy, dtype=float) - np.asarray(pose[:2], dtype=float)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return np.stack([c * p[..., 0] + s * p[..., 1], -s * p[..., 0] + c * p[..., 1]], axis=-1)
+
+
+def body_to_world(point_xy, pose) -> np.ndarray:
+    """Express body-frame point(s) ``(..., 2)`` of ``pose = (x, y, theta)`` in the world frame."""
+    p = np.asarray(point_xy, dtype=float)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return np.stack([c * p[..., 0] - s * p[..., 1] + pose[0],
+                     s * p[..., 0] + c * p[..., 1] + pose[1]], axis=-1)
