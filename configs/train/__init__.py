@@ -1,0 +1,1 @@
+"""Packaged training configs (YAML)."""
