@@ -1,0 +1,165 @@
+"""The policy protocol every team member follows, a registry, and the trivial floors.
+
+A policy maps a dict of observations (agent -> flat float32 vector, read only through the
+env's ``AgentSpec.obs_slices``) to a dict of actions (agent -> ``[-1, 1]^2`` normalised wheel
+torques, right then left). Policies may keep memory between calls; ``reset(seed)`` starts a
+new episode. A policy may plan for several agents at once (the paper's server PC does, for the
+multi-robot rule of section 3.1.4): it is built for a list of agents and answers for all.
+
+Policies are built from public, per-agent knowledge (``env.agent_spec(agent)``), never from
+simulator state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What the evaluation runner and mixed teams need from a policy."""
+
+    agents: tuple[str, ...]
+
+    def reset(self, seed: int | None = None) -> None: ...
+
+    def act(self, observations: Mapping[str, np.ndarray],
+            infos: Mapping[str, Any] | None = None) -> dict[str, np.ndarray]: ...
+
+
+class BasePolicy:
+    """Convenience base: stores the agents and offers SB3-style :meth:`predict`."""
+
+    name = "base"
+
+    def __init__(self, agents: Sequence[str]):
+        if not agents:
+            raise ValueError("a policy needs at least one agent")
+        self.agents = tuple(agents)
+
+    def reset(self, seed: int | None = None) -> None:  # noqa: B027 - optional hook
+        """Start a new episode (stateless policies need nothing)."""
+
+    def act(self, observations, infos=None) -> dict[str, np.ndarray]:  # pragma: no cover
+        raise NotImplementedError
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """SB3-style: a dict of observations -> (dict of actions, None)."""
+        return self.act(observation), None
+
+    def diagnostics(self) -> dict[str, dict]:
+        """Per-agent diagnostics of the last call (empty unless a policy has any)."""
+        return {}
+
+
+class ZeroPolicy(BasePolicy):
+    """Zero torque on every wheel: the robots coast and stop (a floor)."""
+
+    name = "zero"
+
+    def act(self, observations, infos=None):
+        return {a: np.zeros(2, dtype=np.float32) for a in self.agents if a in observations}
+
+
+class RandomPolicy(BasePolicy):
+    """Uniform random normalised torques, seeded through :meth:`reset` (a floor)."""
+
+    name = "random"
+
+    def __init__(self, agents: Sequence[str], seed: int | None = None):
+        super().__init__(agents)
+        self._rng = np.random.default_rng(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def act(self, observations, infos=None):
+        return {a: self._rng.uniform(-1.0, 1.0, size=2).astype(np.float32)
+                for a in self.agents if a in observations}
+
+
+# name -> factory(env, agents) -> Policy. Modules register their policies on import.
+PolicyFactory = Callable[[Any, Sequence[str]], Policy]
+_REGISTRY: dict[str, PolicyFactory] = {
+    "zero": lambda env, agents: ZeroPolicy(agents),
+    "random": lambda env, agents: RandomPolicy(agents),
+}
+
+
+def register_policy(name: str, factory: PolicyFactory) -> None:
+    """Make ``make_policy(name, ...)`` build a policy with ``factory(env, agents)``."""
+    _REGISTRY[name] = factory
+
+
+def available_policies() -> list[str]:
+    """Names accepted by :func:`make_policy`."""
+    _load_builtin()
+    return sorted(_REGISTRY)
+
+
+def make_policy(name: str, env: Any, agents: Sequence[str]) -> Policy:
+    """Build the policy called ``name`` for ``agents`` of ``env`` (a formation_v0 env).
+
+    ``name`` may also be ``ppo:PATH`` to load a trained SB3 model.
+    """
+    _load_builtin()
+    if name.startswith("ppo:"):
+        from formation_marl.baselines.ppo_policy import PPOPolicy
+
+        return PPOPolicy.load(name[4:], agents=agents)
+    try:
+        factory = _REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"policy: unknown name {name!r}; allowed: "
+                         f"{sorted(_REGISTRY) + ['ppo:PATH']}") from None
+    return factory(env, list(agents))
+
+
+def _load_builtin() -> None:
+    """Import the modules that register the classical policies (kept lazy)."""
+    import importlib
+
+    for module in ("formation_marl.baselines.expert", "formation_marl.baselines.apfm"):
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as exc:  # not written yet in this checkout
+            if exc.name != module:
+                raise
+
+
+class Team:
+    """Several policies, each answering for its own agents (a mixed team)."""
+
+    def __init__(self, members: Sequence[Policy]):
+        seen: dict[str, str] = {}
+        for p in members:
+            for a in p.agents:
+                if a in seen:
+                    raise ValueError(f"team: agent {a!r} is assigned to two policies")
+                seen[a] = type(p).__name__
+        self.members = tuple(members)
+        self.agents = tuple(seen)
+
+    def reset(self, seed: int | None = None) -> None:
+        for i, p in enumerate(self.members):
+            p.reset(None if seed is None else seed + 7919 * i)
+
+    def act(self, observations, infos=None) -> dict[str, np.ndarray]:
+        actions: dict[str, np.ndarray] = {}
+        for p in self.members:
+            obs = {a: observations[a] for a in p.agents if a in observations}
+            if obs:
+                sub = None if infos is None else {a: infos.get(a, {}) for a in obs}
+                actions.update(p.act(obs, sub))
+        return actions
+
+    def diagnostics(self) -> dict[str, dict]:
+        out: dict[str, dict] = {}
+        for p in self.members:
+            diag = getattr(p, "diagnostics", None)
+            if diag is not None:
+                out.update(diag())
+        return out
