@@ -1,0 +1,27 @@
+# PPO with one MLP policy shared by every follower (formation_marl.train.ppo).
+# Step counts are agent steps (one VecEnv step = n_envs * n_followers agent steps).
+scenario: paper_static
+max_cycles: null          # env default episode length
+n_envs: 4
+total_timesteps: 200000
+seed: 0
+n_steps: 256              # per slot per rollout
+batch_size: 256
+n_epochs: 10
+learning_rate: 0.0003
+gamma: 0.99
+gae_lambda: 0.95
+clip_range: 0.2
+ent_coef: 0.0
+vf_coef: 0.5
+max_grad_norm: 0.5
+target_kl: null
+net_arch: [64, 64]
+activation: tanh
+log_std_init: 0.0
+device: cpu
+torch_threads: 1          # single thread: bit-reproducible on CPU
+checkpoint_every: 50000   # agent steps; 0 disables
+tensorboard: true
+eval_episodes: 5
+verbose: 0
