@@ -1,0 +1,615 @@
+"""Physics world: differential-drive robots of eq. (7) as pymunk rigid bodies.
+
+One :class:`World` is built per episode from a :class:`~formation_marl.sim.config.ScenarioConfig`
+and the env's ``numpy.random.Generator`` (a fresh ``pymunk.Space`` each time: cached contact
+impulses would otherwise break bit-exact replay).
+
+Physics model (``docs/scenarios.md`` has the derivation):
+
+* **Bodies.** Each follower is a dynamic body of mass ``m = m_c + 2 m_w``. The body origin (its
+  ``position``) is the axle midpoint M; the centre of gravity lies ``m_c d / m`` ahead of M on the
+  body x axis and the moment about it is ``I - m (m_c d / m)^2``, so the inertia about M is the
+  paper's ``I`` of eq. (7). The collision hull is a circle of ``robot.body_radius`` centred on M.
+* **Wheel forces.** Each wheel torque ``tau_i`` becomes a forward force at its wheel (local
+  ``(0, -b)`` right, ``(0, +b)`` left). A rigid body cannot hold the wheels' spin inertia, so each
+  substep the wheel accelerations ``dv/dt`` of eq. (7) are computed with
+  :func:`formation_marl.core.robot.wheel_acceleration` and the force is
+  ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r``, where ``Mbar_rigid`` is eq. (7)'s matrix
+  without the wheel-spin term; with ``core.robot``'s ``Mbar`` this is exactly
+  ``F_i = (tau_i - tau_d,i - I_w dv_i/dt) / r``. The rigid body (COG offset + no-slip constraint)
+  then reproduces ``Mbar_rigid dv/dt + Vbar v = r F``, i.e. eq. (7).
+* **No lateral slip (constraint (3)).** After every pymunk substep an impulse at M along the body
+  y axis removes M's lateral velocity exactly
+  (``j = -v_lat / (1/m + (r x n)^2 / I_cog)``). The axis used is the heading at the middle of the
+  next position update (``theta + w h / 2``), so the chord M travels in the next substep lies
+  along the mean heading, as for an exact unicycle arc; the resulting lateral drift of M is
+  ``O(d (w h)^3)`` per substep (tested below 1e-3 m/s).
+* **Velocity limits.** With ``enforce_velocity_limits`` each follower's ``(v, w)`` is clipped to
+  ``(v_max, w_max)`` after the projection (a motor speed limit).
+* **Leader and moving obstacles** are kinematic bodies placed on their trajectories at every
+  substep (chord velocity in between, so pymunk's contact solver sees their motion). The leader's
+  initial heading is its reference's tangent (the paper lists ``(0, 0, 0)`` for eq. (42), whose
+  tangent at t = 0 is 35 degrees). Kinematic bodies do not collide with static or other kinematic
+  bodies in pymunk, so the scripted leader's contacts are only with followers.
+* **Contacts** robot-obstacle, robot-robot and robot-wall are detected by ``space.on_collision``
+  ``begin`` callbacks (``process_collision`` stays true); counts are per kind.
+* **Range finder** (Section 2.3): one ``segment_query_first`` per ray from M, with a
+  ``ShapeFilter`` group per robot so a robot's rays skip its own hull; optional noise/dropout are
+  drawn from the env's generator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from formation_marl.core.angles import wrap_angle
+from formation_marl.core.robot import mass_matrix, wheel_acceleration, wheel_speeds
+from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
+
+#: pymunk collision slop (m): allowed overlap before contact correction, metre-scale worlds.
+COLLISION_SLOP = 0.005
+#: Clearance (m) reported when there is no obstacle or wall at all.
+NO_OBSTACLE_CLEARANCE = 1000.0
+
+ROBOT_CT, OBSTACLE_CT, WALL_CT = 1, 2, 3
+CAT_ROBOT, CAT_OBSTACLE, CAT_WALL = 0b001, 0b010, 0b100
+COLLISION_KINDS = ("obstacle", "robot", "wall")
+
+_ROBOT_FRICTION = 0.3
+_OBSTACLE_FRICTION = 0.5
+
+
+@dataclass(eq=False)
+class ObstacleState:
+    """Current state of one obstacle (updated in place every control step).
+
+    ``position`` (m) and ``velocity`` (m/s) of the centre; ``radius`` for circles, ``size``
+    (w, h) for boxes; ``local_vertices`` (m, obstacle frame) for boxes/polygons; ``angle`` (rad).
+    """
+
+    index: int
+    shape: str
+    label: str
+    moving: bool
+    position: np.ndarray
+    velocity: np.ndarray
+    angle: float
+    radius: float | None
+    size: tuple[float, float] | None
+    local_vertices: np.ndarray | None
+    bounding_radius: float
+
+    def vertices(self) -> np.ndarray | None:
+        """World-frame vertices (m) of a box/polygon, ``None`` for a circle."""
+        if self.local_vertices is None:
+            return None
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        v = self.local_vertices
+        return np.stack([c * v[:, 0] - s * v[:, 1] + self.position[0],
+                         s * v[:, 0] + c * v[:, 1] + self.position[1]], axis=1)
+
+
+class _Robot:
+    """Internal per-robot bookkeeping."""
+
+    def __init__(self, name: str, group: int, body: pymunk.Body, shape: pymunk.Shape,
+                 cfg: FollowerConfig | None):
+        self.name = name
+        self.group = group
+        self.body = body
+        self.shape = shape
+        self.cfg = cfg
+        self.is_leader = cfg is None
+        self.tau = np.zeros(2)
+        self.tau_d = np.zeros(2)
+        self.ray_filter = pymunk.ShapeFilter(group=group)
+        self.counts = dict.fromkeys(COLLISION_KINDS, 0)
+        self.touching = 0
+        self.touched_this_step = False
+        self.theta = 0.0  # continuous (unwrapped) heading for kinematic bodies
+
+
+class World:
+    """The simulated world of one episode (see module docstring for the model).
+
+    Attributes:
+        scenario: the config this world was built from.
+        names: ``("leader", "follower_0", ...)``.
+        followers: ``("follower_0", ...)``.
+        ray_angles: body-frame ray angles (rad, ascending), shape ``(n_rays,)``.
+        obstacles: tuple of :class:`ObstacleState` in config order (index = obstacle id).
+        state_size: length of :meth:`state_vector`.
+    """
+
+    def __init__(self, scenario: ScenarioConfig, rng: np.random.Generator):
+        self.scenario = scenario
+        self.rng = rng
+        self.params = scenario.robot.robot_params()
+        p = self.params
+        self._dt = float(scenario.control_dt)
+        self._h = float(scenario.substep_dt)
+        self._substeps = int(scenario.substeps)
+        self._step_index = 0
+        self._tau_max = float(scenario.robot.tau_max)
+        self._radius = float(scenario.robot.body_radius)
+        # Rigid-body parameters: COG offset ahead of M and moment about the COG (eq. (7)).
+        self._d_cog = p.mass_centre_offset
+        self._mass = p.m
+        self._moment_cog = p.I - p.m * self._d_cog ** 2
+        if not self._moment_cog > 0.0:
+            raise ValueError(f"robot: inertia about M ({p.I}) is too small for its COG offset")
+        self._inv_m = 1.0 / self._mass
+        self._inv_i = 1.0 / self._moment_cog
+        # Mbar minus the rigid-body part: the wheels' spin inertia the rigid body cannot hold.
+        k = (p.r / (2.0 * p.b)) ** 2
+        mb2 = p.m * p.b ** 2
+        m_rigid = k * np.array([[mb2 + p.I, mb2 - p.I], [mb2 - p.I, mb2 + p.I]])
+        self._dM = mass_matrix(p) - m_rigid
+
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.space.collision_slop = COLLISION_SLOP
+
+        self.names: tuple[str, ...] = ("leader",) + scenario.follower_names
+        self.followers: tuple[str, ...] = scenario.follower_names
+        self._robots: dict[str, _Robot] = {}
+        self._shape_robot: dict[pymunk.Shape, _Robot] = {}
+        self._leader_traj = scenario.leader.trajectory.build()
+
+        self._build_walls()
+        self._build_obstacles()
+        self._build_leader()
+        for i, f in enumerate(scenario.followers):
+            self._build_follower(i, f)
+        self._follower_list = [self._robots[n] for n in self.followers]
+        self._leader = self._robots["leader"]
+
+        for kind, ct in (("obstacle", OBSTACLE_CT), ("wall", WALL_CT), ("robot", ROBOT_CT)):
+            self.space.on_collision(ROBOT_CT, ct, begin=self._on_begin,
+                                    separate=self._on_separate, data=kind)
+
+        self.ray_angles = scenario.sensor.ray_angles()
+        self._ray_cos = np.cos(self.ray_angles)
+        self._ray_sin = np.sin(self.ray_angles)
+        self._max_range = float(scenario.sensor.max_range)
+        self._scan_cache: dict[str, tuple[int, np.ndarray]] = {}
+        self._clear_cache: dict[str, tuple[int, float, int]] = {}
+        self.state_size = 1 + 6 * len(self.names) + 5 * len(self.obstacles)
+
+    # ------------------------------------------------------------------ construction
+    def _build_walls(self) -> None:
+        arena = self.scenario.arena
+        self._bounds = arena.bounds if arena.walls else None
+        if self._bounds is None:
+            return
+        xmin, xmax, ymin, ymax = self._bounds
+        corners = [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)]
+        for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+            seg = pymunk.Segment(self.space.static_body, a, b, 0.0)
+            seg.collision_type = WALL_CT
+            seg.filter = pymunk.ShapeFilter(categories=CAT_WALL)
+            seg.friction = _OBSTACLE_FRICTION
+            self.space.add(seg)
+
+    def _build_obstacles(self) -> None:
+        states = []
+        self._obstacle_shapes: list[pymunk.Shape] = []
+        self._moving: list[tuple[ObstacleState, pymunk.Body, object]] = []
+        for i, oc in enumerate(self.scenario.obstacles):
+            centre = oc.centre(0.0)
+            local = oc.local_vertices()
+            if oc.is_moving:
+                traj = oc.motion.build()
+                body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+                body.position = (float(centre[0]), float(centre[1]))
+                body.angle = oc.angle
+                vel = np.asarray(traj.velocity(0.0), dtype=float)
+                body.velocity = (float(vel[0]), float(vel[1]))
+                shape = self._make_shape(body, oc, local, world_frame=False)
+                self.space.add(body, shape)
+            else:
+                vel = np.zeros(2)
+                shape = self._make_shape(self.space.static_body, oc, local, world_frame=True)
+                self.space.add(shape)
+            shape.collision_type = OBSTACLE_CT
+            shape.filter = pymunk.ShapeFilter(categories=CAT_OBSTACLE)
+            shape.friction = _OBSTACLE_FRICTION
+            st = ObstacleState(index=i, shape=oc.shape, label=oc.label, moving=oc.is_moving,
+                               position=np.array(centre, dtype=float), velocity=vel,
+                               angle=float(oc.angle), radius=oc.radius, size=oc.size,
+                               local_vertices=local, bounding_radius=oc.bounding_radius())
+            states.append(st)
+            self._obstacle_shapes.append(shape)
+            if oc.is_moving:
+                self._moving.append((st, body, traj))
+        self.obstacles: tuple[ObstacleState, ...] = tuple(states)
+
+    @staticmethod
+    def _make_shape(body: pymunk.Body, oc: ObstacleConfig, local, world_frame: bool):
+        if oc.shape == "circle":
+            offset = tuple(map(float, oc.position)) if world_frame else (0.0, 0.0)
+            return pymunk.Circle(body, float(oc.radius), offset)
+        verts = np.asarray(local, dtype=float)
+        if world_frame:
+            c, s = math.cos(oc.angle), math.sin(oc.angle)
+            x, y = oc.position
+            verts = np.stack([c * verts[:, 0] - s * verts[:, 1] + x,
+                              s * verts[:, 0] + c * verts[:, 1] + y], axis=1)
+        return pymunk.Poly(body, [tuple(map(float, v)) for v in verts])
+
+    def _robot_shape(self, body: pymunk.Body, group: int) -> pymunk.Circle:
+        shape = pymunk.Circle(body, self._radius, (0.0, 0.0))
+        shape.collision_type = ROBOT_CT
+        shape.filter = pymunk.ShapeFilter(group=group, categories=CAT_ROBOT)
+        shape.friction = _ROBOT_FRICTION
+        return shape
+
+    def _build_leader(self) -> None:
+        body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        pose = self._leader_traj.pose(0.0)
+        body.position = (float(pose[0]), float(pose[1]))
+        body.angle = float(pose[2])
+        vel = self._leader_traj.velocity(0.0)
+        body.velocity = (float(vel[0]), float(vel[1]))
+        body.angular_velocity = self._leader_traj.unicycle(0.0)[1]
+        shape = self._robot_shape(body, group=1)
+        self.space.add(body, shape)
+        rb = _Robot("leader", 1, body, shape, None)
+        rb.theta = float(pose[2])
+        self._robots["leader"] = rb
+        self._shape_robot[shape] = rb
+
+    def _build_follower(self, i: int, f: FollowerConfig) -> None:
+        name = self.scenario.follower_names[i]
+        x, y, th = map(float, f.initial_pose)
+        jit, jit_th = self.scenario.seed_jitter, self.scenario.seed_jitter_theta
+        if jit > 0.0 or jit_th > 0.0:
+            x0, y0 = x, y
+            for _ in range(20):  # resample a jitter that overlaps an obstacle
+                dx, dy, dth = self.rng.uniform(-1.0, 1.0, size=3)
+                x, y = x0 + jit * dx, y0 + jit * dy
+                if self._free_at(x, y):
+                    break
+            else:
+                x, y = x0, y0
+            th = th + jit_th * dth
+        body = pymunk.Body(self._mass, self._moment_cog)
+        body.center_of_gravity = (self._d_cog, 0.0)
+        body.position = (x, y)
+        body.angle = th
+        group = 2 + i
+        shape = self._robot_shape(body, group)
+        self.space.add(body, shape)
+        rb = _Robot(name, group, body, shape, f)
+        self._robots[name] = rb
+        self._shape_robot[shape] = rb
+
+    def _free_at(self, x: float, y: float) -> bool:
+        hits = self.space.point_query((x, y), self._radius,
+                                      pymunk.ShapeFilter(mask=CAT_OBSTACLE | CAT_WALL
+                                                         | CAT_ROBOT))
+        return not hits
+
+    # ------------------------------------------------------------------ collisions
+    def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, kind: str) -> None:
+        for shape in arbiter.shapes:
+            rb = self._shape_robot.get(shape)
+            if rb is not None:
+                rb.counts[kind] += 1
+                rb.touching += 1
+                rb.touched_this_step = True
+
+    def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, kind: str) -> None:
+        for shape in arbiter.shapes:
+            rb = self._shape_robot.get(shape)
+            if rb is not None and rb.touching > 0:
+                rb.touching -= 1
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def t(self) -> float:
+        """Time since reset (s)."""
+        return self._step_index * self._dt
+
+    @property
+    def step_count(self) -> int:
+        """Control periods taken since reset."""
+        return self._step_index
+
+    def step(self, torques: dict[str, np.ndarray]) -> None:
+        """Advance one control period ``control_dt`` with zero-order-hold wheel torques.
+
+        ``torques`` maps follower names to ``(tau_right, tau_left)`` (N m), clipped to
+        ``[-tau_max, tau_max]``; a missing follower gets zero torque. Runs ``substeps`` pymunk
+        steps: kinematic leader/obstacles placed on their trajectories, wheel forces of eq. (7),
+        no-slip projection, velocity limits. Disturbances ``tau_d`` are drawn once per call.
+        """
+        for name in torques:
+            if name not in self._robots or name == "leader":
+                raise KeyError(f"torques: unknown follower {name!r}; followers: "
+                               f"{list(self.followers)}")
+        for rb in self._follower_list:
+            tau = torques.get(rb.name)
+            if tau is None:
+                rb.tau[:] = 0.0
+            else:
+                tau = np.asarray(tau, dtype=float).reshape(-1)
+                if tau.shape != (2,) or not np.all(np.isfinite(tau)):
+                    raise ValueError(f"torques[{rb.name!r}]: expected 2 finite values "
+                                     f"(right, left) N m, got {tau!r}")
+                np.clip(tau, -self._tau_max, self._tau_max, out=rb.tau)
+            rb.touched_this_step = rb.touching > 0
+        self._leader.touched_this_step = self._leader.touching > 0
+        self._draw_disturbances()
+
+        h = self._h
+        t0 = self.t
+        for k in range(self._substeps):
+            tk = t0 + k * h
+            self._place_kinematic(tk, h)
+            for rb in self._follower_list:
+                self._apply_wheel_forces(rb)
+            self.space.step(h)
+            for rb in self._follower_list:
+                self._project_no_slip(rb, h)
+        self._step_index += 1
+        t1 = self.t
+        for st, _body, traj in self._moving:
+            st.position[:] = traj.position(t1)
+            st.velocity[:] = traj.velocity(t1)
+        for rb in self._follower_list:
+            b = rb.body
+            if not (math.isfinite(b.position.x) and math.isfinite(b.position.y)
+                    and math.isfinite(b.angle) and math.isfinite(b.velocity.x)
+                    and math.isfinite(b.velocity.y) and math.isfinite(b.angular_velocity)):
+                raise FloatingPointError(f"{rb.name}: non-finite state at t = {t1:.3f} s")
+
+    def _draw_disturbances(self) -> None:
+        dist = self.scenario.disturbance
+        if dist.max_torque <= 0.0:
+            return
+        n = len(self._follower_list)
+        if dist.kind == "uniform":
+            draws = self.rng.uniform(-dist.max_torque, dist.max_torque, size=(n, 2))
+        else:
+            draws = np.clip(self.rng.normal(0.0, dist.max_torque / 3.0, size=(n, 2)),
+                            -dist.max_torque, dist.max_torque)
+        for rb, d in zip(self._follower_list, draws, strict=True):
+            rb.tau_d[:] = d
+
+    def _place_kinematic(self, tk: float, h: float) -> None:
+        """Put the leader and moving obstacles on their trajectories at ``tk`` with the chord
+        velocity that brings them to their ``tk + h`` position during the next pymunk step."""
+        lead = self._leader
+        traj = self._leader_traj
+        p0 = traj.position(tk)
+        p1 = traj.position(tk + h)
+        th1 = float(traj.pose(tk + h)[2])
+        body = lead.body
+        body.position = (float(p0[0]), float(p0[1]))
+        body.angle = lead.theta
+        body.velocity = (float(p1[0] - p0[0]) / h, float(p1[1] - p0[1]) / h)
+        dth = wrap_angle(th1 - lead.theta)
+        body.angular_velocity = dth / h
+        lead.theta += dth
+        for st, body, otraj in self._moving:
+            q0 = otraj.position(tk)
+            q1 = otraj.position(tk + h)
+            body.position = (float(q0[0]), float(q0[1]))
+            body.angle = st.angle
+            body.velocity = (float(q1[0] - q0[0]) / h, float(q1[1] - q0[1]) / h)
+
+    def _m_velocity(self, rb: _Robot) -> tuple[float, float, float, float, float]:
+        """(vMx, vMy, w, cos a, sin a): world velocity of M, yaw rate and heading trig."""
+        body = rb.body
+        a = body.angle
+        c, s = math.cos(a), math.sin(a)
+        w = body.angular_velocity
+        vx, vy = body.velocity
+        # v_M = v_cog + w x (M - COG), M - COG = -d (c, s).
+        d = self._d_cog
+        return vx + d * w * s, vy - d * w * c, w, c, s
+
+    def _apply_wheel_forces(self, rb: _Robot) -> None:
+        vmx, vmy, w, _, _ = self._m_velocity(rb)
+        am = rb.body.angle + 0.5 * w * self._h
+        v = vmx * math.cos(am) + vmy * math.sin(am)
+        p = self.params
+        phi_dot = ((v + p.b * w) / p.r, (v - p.b * w) / p.r)
+        acc = wheel_acceleration(p, phi_dot, rb.tau, rb.tau_d)
+        force = (rb.tau - rb.tau_d - self._dM @ acc) / p.r
+        rb.body.apply_force_at_local_point((float(force[0]), 0.0), (0.0, -p.b))
+        rb.body.apply_force_at_local_point((float(force[1]), 0.0), (0.0, p.b))
+
+    def _project_no_slip(self, rb: _Robot, h: float) -> None:
+        """Constraint (3): remove M's lateral velocity by an impulse at M (see module doc)."""
+        body = rb.body
+        vmx, vmy, w, c, s = self._m_velocity(rb)
+        am = body.angle + 0.5 * w * h
+        ex, ey = math.cos(am), math.sin(am)
+        nx, ny = -ey, ex
+        d = self._d_cog
+        rx, ry = -d * c, -d * s  # M - COG
+        rxn = rx * ny - ry * nx
+        v_lat = vmx * nx + vmy * ny
+        j = -v_lat / (self._inv_m + rxn * rxn * self._inv_i)
+        vx, vy = body.velocity
+        vx += j * nx * self._inv_m
+        vy += j * ny * self._inv_m
+        w += rxn * j * self._inv_i
+        if self.scenario.enforce_velocity_limits:
+            vmx, vmy = vx - w * ry, vy + w * rx
+            v = vmx * ex + vmy * ey
+            f = rb.cfg
+            if abs(v) > f.v_max or abs(w) > f.w_max:
+                v = min(max(v, -f.v_max), f.v_max)
+                w = min(max(w, -f.w_max), f.w_max)
+                vx, vy = v * ex + w * ry, v * ey - w * rx
+        body.velocity = (vx, vy)
+        body.angular_velocity = w
+
+    # ------------------------------------------------------------------ queries
+    def _robot(self, name: str) -> _Robot:
+        try:
+            return self._robots[name]
+        except KeyError:
+            raise KeyError(f"unknown robot {name!r}; robots: {list(self.names)}") from None
+
+    def pose(self, name: str) -> np.ndarray:
+        """``(x, y, theta)`` of robot ``name``'s axle midpoint M (m, m, rad in [-pi, pi))."""
+        body = self._robot(name).body
+        x, y = body.position
+        return np.array([x, y, wrap_angle(body.angle)])
+
+    def body_velocity(self, name: str) -> np.ndarray:
+        """``(v, w)``: forward speed of M (m/s) and yaw rate (rad/s)."""
+        rb = self._robot(name)
+        if rb.is_leader:
+            return np.array(self._leader_traj.unicycle(self.t))
+        vmx, vmy, w, _, _ = self._m_velocity(rb)
+        am = rb.body.angle + 0.5 * w * self._h
+        return np.array([vmx * math.cos(am) + vmy * math.sin(am), w])
+
+    def wheel_velocity(self, name: str) -> np.ndarray:
+        """``(right, left)`` wheel angular speeds (rad/s), eq. (2)."""
+        v, w = self.body_velocity(name)
+        return wheel_speeds(v, w, self.params)
+
+    def applied_torque(self, name: str) -> np.ndarray:
+        """Wheel torques (right, left) applied during the last step, after clipping (N m)."""
+        return self._robot(name).tau.copy()
+
+    def disturbance_torque(self, name: str) -> np.ndarray:
+        """Disturbance ``tau_d`` (right, left) of eq. (7) held during the last step (N m)."""
+        return self._robot(name).tau_d.copy()
+
+    def leader_reference(self):
+        """The leader's reference trajectory object (:mod:`formation_marl.core.trajectories`)."""
+        return self._leader_traj
+
+    def leader_velocity(self) -> tuple[float, float]:
+        """Leader's reference ``(v, w)`` (m/s, rad/s) at the current time."""
+        return self._leader_traj.unicycle(self.t)
+
+    def scan(self, name: str) -> np.ndarray:
+        """Range-finder reading of robot ``name``: ``(n_rays,)`` float64 in ``[0, max_range]``
+        (``max_range`` = no hit), rays from M at body angles :attr:`ray_angles`.
+
+        Cached per step, so repeated calls in one step return the same (noisy) scan."""
+        cached = self._scan_cache.get(name)
+        if cached is not None and cached[0] == self._step_index:
+            return cached[1].copy()
+        rb = self._robot(name)
+        body = rb.body
+        x, y = body.position
+        R = self._max_range
+        ranges = np.full(len(self.ray_angles), R)
+        near = self.space.point_query((x, y), R, rb.ray_filter)
+        if near:
+            a = body.angle
+            c, s = math.cos(a), math.sin(a)
+            ex = x + R * (c * self._ray_cos - s * self._ray_sin)
+            ey = y + R * (s * self._ray_cos + c * self._ray_sin)
+            query = self.space.segment_query_first
+            filt = rb.ray_filter
+            start = (x, y)
+            for i in range(len(ranges)):
+                hit = query(start, (float(ex[i]), float(ey[i])), 0.0, filt)
+                if hit is not None:
+                    ranges[i] = hit.alpha * R
+        sensor = self.scenario.sensor
+        if sensor.noise_std > 0.0:
+            noise = self.rng.normal(0.0, sensor.noise_std, size=ranges.shape)
+            hit_mask = ranges < R
+            ranges[hit_mask] += noise[hit_mask]
+            np.clip(ranges, 0.0, R, out=ranges)
+        if sensor.dropout_prob > 0.0:
+            drop = self.rng.random(ranges.shape) < sensor.dropout_prob
+            ranges[drop] = R
+        self._scan_cache[name] = (self._step_index, ranges)
+        return ranges.copy()
+
+    def collisions_this_step(self, name: str) -> bool:
+        """Whether robot ``name`` touched anything (obstacle, robot, wall) during the last step."""
+        return self._robot(name).touched_this_step
+
+    def collision_count(self, name: str) -> int:
+        """Contacts begun since reset (all kinds)."""
+        return sum(self._robot(name).counts.values())
+
+    def collision_counts(self, name: str) -> dict[str, int]:
+        """Contacts begun since reset per kind: ``{"obstacle", "robot", "wall"}``."""
+        return dict(self._robot(name).counts)
+
+    def _clearance(self, name: str) -> tuple[float, int]:
+        cached = self._clear_cache.get(name)
+        if cached is not None and cached[0] == self._step_index:
+            return cached[1], cached[2]
+        body = self._robot(name).body
+        x, y = body.position
+        best, best_i = math.inf, -1
+        for i, shape in enumerate(self._obstacle_shapes):
+            dist = shape.point_query((x, y)).distance
+            if dist < best:
+                best, best_i = dist, i
+        if self._bounds is not None:
+            xmin, xmax, ymin, ymax = self._bounds
+            best = min(best, x - xmin, xmax - x, y - ymin, ymax - y)
+        clear = NO_OBSTACLE_CLEARANCE if best == math.inf else best - self._radius
+        self._clear_cache[name] = (self._step_index, clear, best_i)
+        return clear, best_i
+
+    def min_clearance(self, name: str) -> float:
+        """Distance (m) from the robot's hull to the nearest obstacle or wall surface (negative
+        when overlapping); :data:`NO_OBSTACLE_CLEARANCE` if the world has neither."""
+        return self._clearance(name)[0]
+
+    def nearest_obstacle(self, name: str) -> int:
+        """Index into :attr:`obstacles` of the obstacle closest to the robot (walls excluded),
+        or -1 when the scenario has no obstacles."""
+        return self._clearance(name)[1]
+
+    def robot_clearance(self, name: str) -> float:
+        """Distance (m) between the hull of ``name`` and the nearest other robot's hull."""
+        p = self._robot(name).body.position
+        best = math.inf
+        for other, rb in self._robots.items():
+            if other != name:
+                best = min(best, (rb.body.position - p).length - 2.0 * self._radius)
+        return NO_OBSTACLE_CLEARANCE if best == math.inf else best
+
+    def comms_up(self, name: str) -> bool:
+        """Whether follower ``name``'s link to its formation leader is up (range and scheduled
+        loss of :class:`~formation_marl.sim.config.CommsConfig`); always true for the leader."""
+        rb = self._robot(name)
+        if rb.is_leader:
+            return True
+        comms = self.scenario.comms
+        if (comms.loss_start_s is not None and name in comms.loss_followers
+                and comms.loss_start_s <= self.t < comms.loss_end_s):
+            return False
+        other = self._robots[rb.cfg.leader].body.position
+        return (other - rb.body.position).length <= comms.range_m
+
+    def state_vector(self) -> np.ndarray:
+        """Global state (fixed length :attr:`state_size`) for centralised critics:
+        ``[t]``, then per robot in :attr:`names` order ``(x, y, cos theta, sin theta, v, w)``,
+        then per obstacle ``(x, y, vx, vy, bounding_radius)``."""
+        out = np.empty(self.state_size)
+        out[0] = self.t
+        k = 1
+        for name in self.names:
+            body = self._robots[name].body
+            v, w = self.body_velocity(name)
+            out[k:k + 6] = (body.position.x, body.position.y, math.cos(body.angle),
+                            math.sin(body.angle), v, w)
+            k += 6
+        for st in self.obstacles:
+            out[k:k + 5] = (st.position[0], st.position[1], st.velocity[0], st.velocity[1],
+                            st.bounding_radius)
+            k += 5
+        return out
