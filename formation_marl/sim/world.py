@@ -279,8 +279,8 @@ class World:
             th = th + jit_th * dth
         body = pymunk.Body(self._mass, self._moment_cog)
         body.center_of_gravity = (self._d_cog, 0.0)
+        body.angle = th  # before position: pymunk rotates about the COG, not the origin M
         body.position = (x, y)
-        body.angle = th
         group = 2 + i
         shape = self._robot_shape(body, group)
         self.space.add(body, shape)
