@@ -41,6 +41,14 @@ from formation_marl.core.angles import TWO_PI, body_to_world, wrap_angle
 NO_HIT_RTOL = 1e-9
 
 
+def _wrap_array(angles_rad) -> np.ndarray:
+    """``wrap_angle`` on an array, guarded against its float edge case (just below -pi -> +pi)."""
+    a = np.atleast_1d(np.asarray(wrap_angle(np.asarray(angles_rad, dtype=float)), dtype=float))
+    a = a.copy()
+    a[a >= math.pi] = -math.pi
+    return a
+
+
 def clockwise_order(angles_rad, start_angle: float | None = None) -> np.ndarray:
     """Index order of ``angles_rad`` (rad) for a clockwise sweep (decreasing angle).
 
@@ -51,7 +59,7 @@ def clockwise_order(angles_rad, start_angle: float | None = None) -> np.ndarray:
     empty angular gap between hits. Ties between equally large gaps pick the first in
     ascending-angle order (deterministic).
     """
-    a = np.atleast_1d(np.asarray(wrap_angle(np.asarray(angles_rad, dtype=float)), dtype=float))
+    a = _wrap_array(angles_rad)
     n = a.size
     if n <= 1:
         return np.arange(n)
@@ -94,8 +102,7 @@ class Intersections:
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=float).reshape(-1, 2)
         rng = np.asarray(self.ranges, dtype=float).reshape(-1)
-        ang = np.atleast_1d(np.asarray(wrap_angle(np.asarray(self.angles, dtype=float)),
-                                       dtype=float)).reshape(-1)
+        ang = _wrap_array(self.angles).reshape(-1)
         n = pts.shape[0]
         if n == 0:
             raise ValueError("Intersections: needs at least one point (n >= 1)")
