@@ -35,6 +35,7 @@ __all__ = [
     "EpisodeRecord",
     "Segment",
     "Thresholds",
+    "DEFAULT_THRESHOLDS",
     "CI",
     "avoidance_segments",
     "bootstrap_ci",
@@ -71,7 +72,7 @@ class AgentTrace:
     Attributes (units):
         time: (T,) s, simulation time of each sample.
         pose: (T, 3) follower axle-midpoint pose (m, m, rad).
-        leader_pose: (T, 3) pose of this follower's formation leader (m, m, rad).
+        leader_pose: (T, 3) pose of the team's root leader as reported by the env (m, m, rad).
         waypoint: (T, 3) eq. (8) formation waypoint (m, m, rad).
         distance_error: (T,) m, ``|P_L - P_F| - l``.
         bearing_error: (T,) rad.
@@ -234,6 +235,9 @@ class Thresholds:
                 raise ValueError(f"{name}: {v!r} is outside the allowed range {rng}")
 
 
+DEFAULT_THRESHOLDS = Thresholds()
+
+
 @dataclass(frozen=True)
 class Segment:
     """One avoidance segment of a follower (sample indices into its trace).
@@ -309,7 +313,7 @@ def _step_starts(trace: AgentTrace, dt: float) -> np.ndarray:
     return np.concatenate([[t[0] - dt], t[:-1]])
 
 
-def in_formation(trace: AgentTrace, thresholds: Thresholds = Thresholds()) -> np.ndarray:
+def in_formation(trace: AgentTrace, thresholds: Thresholds = DEFAULT_THRESHOLDS) -> np.ndarray:
     """(T,) bool: ``|distance_error| < frac * l`` and ``|wrap(bearing_error)| < tol``."""
     d_ok = np.abs(trace.distance_error) < thresholds.distance_frac * trace.desired_distance
     b = np.abs(np.asarray(wrap_angle(trace.bearing_error), dtype=float).reshape(-1))
@@ -317,7 +321,7 @@ def in_formation(trace: AgentTrace, thresholds: Thresholds = Thresholds()) -> np
 
 
 def regained_mask(trace: AgentTrace, dt: float,
-                  thresholds: Thresholds = Thresholds()) -> np.ndarray:
+                  thresholds: Thresholds = DEFAULT_THRESHOLDS) -> np.ndarray:
     """(T,) bool: True at sample ``e`` if the formation is regained there.
 
     Regained at ``e`` means: for every sample ``j`` with ``time[e] <= time[j] <= time[e] +
@@ -369,7 +373,7 @@ def _cum_before(trace: AgentTrace, k: int) -> float:
 # ----------------------------------------------------------------------------------------------
 
 def avoidance_segments(trace: AgentTrace, dt: float,
-                       thresholds: Thresholds = Thresholds()) -> list[Segment]:
+                       thresholds: Thresholds = DEFAULT_THRESHOLDS) -> list[Segment]:
     """Avoidance segments of one follower (docs/metrics.md, "Avoidance segment").
 
     A segment starts at a step where ``avoiding`` rises (or at step 0 if it is already on). It
@@ -457,7 +461,7 @@ SUMMARY_METRICS: dict[str, str] = {
 
 
 def agent_metrics(trace: AgentTrace, dt: float,
-                  thresholds: Thresholds = Thresholds()) -> dict[str, Any]:
+                  thresholds: Thresholds = DEFAULT_THRESHOLDS) -> dict[str, Any]:
     """All metrics of one follower as a JSON-ready dict (docs/metrics.md; no NaN/inf).
 
     Keys: those of :data:`SUMMARY_METRICS` plus ``regained`` (bool or None when never
@@ -555,7 +559,7 @@ def agent_metrics(trace: AgentTrace, dt: float,
 
 
 def episode_metrics(record: EpisodeRecord,
-                    thresholds: Thresholds = Thresholds()) -> dict[str, Any]:
+                    thresholds: Thresholds = DEFAULT_THRESHOLDS) -> dict[str, Any]:
     """Metrics of every follower plus team aggregates (JSON-ready, no NaN/inf).
 
     Returns ``{"agents": {name: agent_metrics}, "team": {...}, "n_steps", "duration_s"}``.
