@@ -161,6 +161,15 @@ def _vec(x, n: int, name: str, agent: str) -> np.ndarray:
     return a
 
 
+def _no_obstacle_clearance() -> float:
+    """formation_v0's "nothing in the world" clearance sentinel (m); recorded as ``inf``."""
+    try:
+        from formation_marl.sim.world import NO_OBSTACLE_CLEARANCE
+    except ImportError:  # pragma: no cover - the sim is part of the package
+        return math.inf
+    return float(NO_OBSTACLE_CLEARANCE)
+
+
 def _obstacle_snapshot(env) -> list[dict[str, Any]] | None:
     """Obstacle geometry and current poses, for plots only (never given to policies).
 
@@ -237,6 +246,7 @@ def run_episode(env, team, seed: int | None, max_cycles: int | None = None,
         init_path[a] = float(info.get("path_length", 0.0))
     obstacles0 = _obstacle_snapshot(env)
     obstacle_poses: list[list] = [] if obstacles0 is not None else None  # type: ignore[assignment]
+    no_obstacle = _no_obstacle_clearance()
     step = 0
     terminated_early = False
     while env.agents and (max_cycles is None or step < max_cycles):
@@ -258,8 +268,10 @@ def run_episode(env, team, seed: int | None, max_cycles: int | None = None,
             for k in ("pose", "leader_pose", "waypoint"):
                 s.add(k, _vec(info[k], 3, k, a))
             s.add("torque", _vec(info["torque"], 2, "torque", a))
-            for k in ("distance_error", "bearing_error", "min_clearance", "time"):
+            for k in ("distance_error", "bearing_error", "time"):
                 s.add(k, float(info[k]))
+            clear = float(info["min_clearance"])
+            s.add("min_clearance", math.inf if clear >= no_obstacle else clear)
             s.add("collision", bool(info["collision"]))
             s.add("nearest_obstacle", int(info["nearest_obstacle"]))
             for k, cast in (("collisions", int), ("comms", bool), ("path_length", float)):
