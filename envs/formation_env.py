@@ -1,0 +1,594 @@
+"""``formation_v0``: leader-follower formation control among obstacles as a PettingZoo env.
+
+A thin adapter over the physics :class:`formation_marl.sim.world.World`: it validates actions,
+maps them to wheel torques, builds observations / rewards / infos from the World's public
+accessors and the paper's formation math (:mod:`formation_marl.core.formation`, eq. (8);
+:func:`formation_marl.core.controllers.kinematic_error`, eq. (24)). The docstring of
+:class:`FormationEnv` is the specification; ``tests/test_env_docs.py`` checks its observation
+table against the real observation spaces.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
+
+import gymnasium
+import numpy as np
+from formation_marl.envs.spec import AgentSpec
+from pettingzoo import ParallelEnv
+
+from formation_marl.core.angles import wrap_angle
+from formation_marl.core.controllers import kinematic_error
+from formation_marl.core.formation import (
+    formation_errors,
+    formation_waypoint,
+    waypoint_velocity,
+)
+
+#: Observation clip of body-frame positions (waypoint error, neighbour offsets), m.
+POS_CLIP_M = 10.0
+#: Observation clip of the waypoint velocity, as a multiple of the follower's (v_max, w_max).
+WAYPOINT_VEL_CLIP = 2.0
+#: Reward term names, in the order they are summed.
+REWARD_TERMS = ("formation", "collision", "intrusion", "effort")
+#: Observation block names, in layout order.
+OBS_BLOCKS = ("ranges", "error", "waypoint_velocity", "wheel_velocity", "comms", "neighbours")
+
+_PI32 = float(np.float32(np.pi))
+
+
+class FormationEnv(ParallelEnv):
+    r"""Followers keep an eq. (8) formation with a scripted leader among obstacles.
+
+    The paper's setting (Dai & Lee, GOACM): a leader robot drives a scripted trajectory
+    (e.g. eq. (42)); each follower ``R_i`` must hold distance ``l_i0`` and bearing ``beta_i0``
+    to its leader ``R_{i-1}`` (eq. (8)) while avoiding static and moving obstacles that only its
+    onboard range finder sees. Robots are torque-driven differential-drive bodies (eqs. (6)-(7))
+    simulated with pymunk.
+
+    **Agents.** The followers only, ``possible_agents = ["follower_0", "follower_1", ...]``
+    (scenario order). The leader runs inside the World. All agents start and end together:
+    on termination or truncation *every* agent gets the flag in the same step and ``agents``
+    becomes ``[]`` (so fixed-size vectorisation, e.g. SuperSuit / SB3, needs no padding).
+
+    **Action space** (per agent): ``Box(-1, 1, (2,), float32)``, normalised wheel torques
+    ``(right, left)``; the World applies ``tau = a * tau_max`` N m (zero-order hold for one
+    control period ``dt``). Finite values outside ``[-1, 1]`` are clipped silently. NaN / inf,
+    a wrong shape, a missing agent or an unknown agent name raise ``ValueError`` naming the
+    agent, the expected shape ``(2,)`` and the range ``[-1, 1]``.
+
+    **Observation space** (per agent): ``Box(low, high, (D,), float32)`` with FINITE bounds;
+    values are clipped into the bounds and are exactly ``float32``. The same space object is
+    returned on every call. Read entries through ``env.obs_slices[name]`` (or
+    ``env.agent_spec(agent).obs_slices``); never hard-code indices. Symbols:
+
+    | symbol | value                                   |
+    |--------|-----------------------------------------|
+    | N      | n_rays                                  |
+    | K      | n_followers - 1                         |
+    | P      | 10                                      |
+    | Wc     | 2*(v_max + b*w_max)/r                   |
+
+    (``n_rays``, ``v_max``, ``w_max``, ``r_d`` from the agent's ``AgentSpec``; ``b``, ``r``
+    from its ``RobotParams``; ``P`` is ``POS_CLIP_M``.)
+
+    | name              | slice         | unit         | low                | high             |
+    |-------------------|---------------|--------------|--------------------|------------------|
+    | ranges            | 0 : N         | 1            | 0                  | 1                |
+    | error             | N : N+3       | m, m, rad    | -P, -P, -pi        | P, P, pi         |
+    | waypoint_velocity | N+3 : N+5     | m/s, rad/s   | -2*v_max, -2*w_max | 2*v_max, 2*w_max |
+    | wheel_velocity    | N+5 : N+7     | rad/s, rad/s | -Wc, -Wc           | Wc, Wc           |
+    | comms             | N+7 : N+8     | 1            | 0                  | 1                |
+    | neighbours        | N+8 : N+8+4*K | m, m, rad, 1 | (-P, -P, -pi, 0)*K | (P, P, pi, 1)*K  |
+
+    * ``ranges``: range-finder reading of ray ``k`` divided by ``r_d``, rays in
+      ``agent_spec.ray_angles`` order (body frame, ascending); ``1`` means no hit within
+      ``r_d``.
+    * ``error``: ``E_q = (x_E, y_E, theta_E)`` of eq. (24): the follower's eq. (8) formation
+      waypoint expressed in its own body frame (x forward, y left), ``theta_E`` wrapped.
+    * ``waypoint_velocity``: the waypoint inputs ``(v_w, w_w)`` of the waypoint model
+      (21)-(23), from the leader's velocity (``formation.waypoint_velocity``).
+    * ``wheel_velocity``: the follower's own wheel speeds ``(right, left)`` (encoders).
+    * ``comms``: ``1`` while the radio link to the formation leader is up (within
+      ``comms_range``), else ``0``. While the link is down, ``error`` and ``waypoint_velocity``
+      are computed from the LAST RECEIVED leader message: the held waypoint pose (world frame)
+      is re-expressed in the follower's current body frame (own odometry is always known) and
+      the held ``(v_w, w_w)`` is repeated. At reset the first message is always received.
+    * ``neighbours``: for each other follower in the fixed order ``agent_spec.neighbours``
+      (``possible_agents`` without self): ``(dx, dy, dtheta, present)``: its position in this
+      follower's body frame (m), its heading minus this follower's heading (rad, wrapped) and
+      ``present = 1``, when the two are within ``comms_range``; all four are ``0`` otherwise.
+      Empty when there is a single follower.
+
+    **Rewards** (per agent, every step): ``r = sum_k w_k * term_k`` over the named terms below,
+    weights ``w_k`` from the scenario's reward config (``env.reward_weights``). The unweighted
+    terms are reported in ``infos[agent]["reward_terms"]``.
+
+    * ``formation = -(|e_d| + l |e_b|)`` (m): ``e_d`` distance error, ``e_b`` bearing error
+      (``formation.formation_errors``, true leader pose); ``l |e_b|`` is the arc length of the
+      bearing error at the desired distance, so both parts are metres.
+    * ``collision = -1`` in a step in which the follower touched an obstacle or another robot,
+      else ``0``.
+    * ``intrusion = -max(0, r_p - (c + body_radius)) / r_p`` (1): ``c`` = the World's
+      ``min_clearance`` (m, hull to the nearest obstacle / wall surface), so ``c + body_radius``
+      is the distance from M, the sensor origin; the protected shell of radius ``r_p`` is centred
+      on M as in the paper (an obstacle is "inside the shell" when a measured range is below
+      ``r_p``). The penalty grows linearly from 0 at the shell boundary.
+    * ``effort = -(tau_R^2 + tau_L^2) / (2 tau_max^2)`` (1), applied torques: the control
+      energy ``sum tau^2 dt`` of the step normalised by its maximum ``2 tau_max^2 dt``.
+
+    **Episode end.** *Termination* (all agents): if ``scenario.terminate_on_collision`` and any
+    follower collided in this step. *Truncation* (all agents): after ``max_cycles`` steps
+    (unless terminated in that same step). Both are Python ``bool``.
+
+    **Infos** (per agent, after ``reset`` and every ``step``): ``distance_error`` (m, float),
+    ``bearing_error`` (rad, float), ``min_clearance`` (m, float), ``collision`` (bool, this
+    step), ``collisions`` (int, cumulative), ``path_length`` (m travelled so far, float),
+    ``comms`` (bool), ``reward_terms`` (dict name -> float), ``pose`` (x, y, theta; ndarray
+    (3,)), ``waypoint`` (true eq. (8) waypoint x, y, theta; ndarray (3,)), ``wheel_velocity``
+    (rad/s, ndarray (2,)), ``torque`` (applied N m, ndarray (2,)), ``time`` (s, float),
+    ``nearest_obstacle`` (World obstacle id or -1, int), ``leader_pose`` (the root leader's
+    pose, ndarray (3,)). These are for logging and evaluation, never for policies.
+
+    **State** (centralised critics): ``state()`` is the concatenation of all followers'
+    observations in ``possible_agents`` order followed by ``t / (max_cycles dt)`` in
+    ``[0, 1]``; ``state_space`` is the matching finite float32 ``Box``.
+
+    **Arguments** (``parallel_env(**kwargs)``, ``env(**kwargs)``):
+
+    * ``scenario``: scenario name (``list_scenarios()``), YAML path or ``ScenarioConfig``;
+      default ``"paper_static"``.
+    * ``max_cycles``: steps before truncation; default the scenario's ``max_cycles``.
+    * ``render_mode``: ``None``, ``"human"`` (pygame window) or ``"rgb_array"``.
+    * any other keyword: a scenario override passed to ``load_scenario`` (e.g.
+      ``terminate_on_collision=True``).
+
+    **Randomness.** ``reset(seed=s)`` builds a fresh World with ``numpy.random.default_rng(s)``
+    (one Generator per env, no global RNG); the same seed gives a bit-identical episode for
+    the same actions. ``reset(seed=None)`` reseeds from the previous Generator, or from OS
+    entropy on the first reset.
+
+    **Version history.**
+
+    * v0: initial version.
+    """
+
+    metadata = {
+        "name": "formation_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 20,
+        "is_parallelizable": True,
+    }
+
+    def __init__(self, scenario: Any = "paper_static", max_cycles: int | None = None,
+                 render_mode: str | None = None, **overrides: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: {render_mode!r} is not one of "
+                             f"{[None, *self.metadata['render_modes']]}")
+        self.render_mode = render_mode
+        self.scenario = _resolve_scenario(scenario, overrides, max_cycles)
+        cfg = self.scenario
+        self.max_cycles = int(cfg.max_cycles)
+
+        # A probe World (never stepped) gives the authoritative names and ray geometry.
+        probe = _make_world(cfg, np.random.default_rng(0))
+        self.possible_agents = list(probe.followers)
+        self.agents: list[str] = []
+        self._leader_name = probe.names[0]  # the root leader, "leader"
+        self.dt = float(cfg.control_dt)
+        self.reward_weights = MappingProxyType(_reward_weights(cfg))
+        self._w = np.array([self.reward_weights[k] for k in REWARD_TERMS], dtype=float)
+
+        F = len(self.possible_agents)
+        n_rays = len(probe.ray_angles)
+        self.obs_slices = _layout(n_rays, F)
+        self._obs_size = self.obs_slices["neighbours"].stop
+        self._specs = {name: self._build_spec(name, i, probe) for i, name in
+                       enumerate(self.possible_agents)}
+        self._build_spaces()
+        self._build_arrays()
+
+        self.world = None
+        self._rng: np.random.Generator | None = None
+        self._renderer = None
+        self._trails: dict[str, list] | None = None
+
+    # ------------------------------------------------------------------ construction
+    def _build_spec(self, name: str, index: int, probe) -> AgentSpec:
+        cfg = self.scenario
+        fc = cfg.followers[index]
+        return AgentSpec(
+            agent=name,
+            robot=cfg.robot.robot_params(),
+            dt=self.dt,
+            tau_max=float(cfg.robot.tau_max),
+            v_max=float(fc.v_max),
+            w_max=float(fc.w_max),
+            ray_angles=tuple(float(a) for a in probe.ray_angles),
+            r_d=float(cfg.sensor.max_range),
+            r_p=float(fc.r_p),
+            r_s=float(fc.r_s),
+            leader=str(fc.leader),
+            l=float(fc.l),
+            beta=float(fc.beta),
+            comms_range=float(cfg.comms.range_m),
+            body_radius=float(cfg.robot.body_radius),
+            obstacle_radius=_obstacle_radius_hint(cfg),
+            neighbours=tuple(a for a in self.possible_agents if a != name),
+            obs_slices=MappingProxyType(dict(self.obs_slices)),
+            obs_size=self._obs_size,
+        )
+
+    def _build_spaces(self) -> None:
+        F = len(self.possible_agents)
+        lows, highs = [], []
+        self._action_spaces = {}
+        self._obs_spaces = {}
+        for name in self.possible_agents:
+            lo, hi = _obs_bounds(self._specs[name], F)
+            lows.append(lo)
+            highs.append(hi)
+            self._obs_spaces[name] = gymnasium.spaces.Box(lo, hi, dtype=np.float32)
+            self._action_spaces[name] = gymnasium.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        # float64 copies of the float32 bounds: clipping in float64 then casting stays inside.
+        self._lo = np.stack(lows).astype(np.float64)
+        self._hi = np.stack(highs).astype(np.float64)
+        s_lo = np.concatenate([*lows, np.zeros(1, np.float32)])
+        s_hi = np.concatenate([*highs, np.ones(1, np.float32)])
+        self.state_space = gymnasium.spaces.Box(s_lo, s_hi, dtype=np.float32)
+
+    def _build_arrays(self) -> None:
+        F = len(self.possible_agents)
+        specs = [self._specs[a] for a in self.possible_agents]
+        self._tau_max = np.array([s.tau_max for s in specs])
+        self._l = np.array([s.l for s in specs])
+        self._beta = np.array([s.beta for s in specs])
+        self._r_p = np.array([s.r_p for s in specs])
+        self._body_r = np.array([s.body_radius for s in specs])
+        self._inv_rd = np.array([1.0 / s.r_d for s in specs])
+        self._comms_range = np.array([s.comms_range for s in specs])
+        self._leaders = [s.leader for s in specs]
+        # neighbour index table: row i lists the other followers in possible_agents order
+        self._nb_idx = np.array([[j for j in range(F) if j != i] for i in range(F)],
+                                dtype=np.intp).reshape(F, max(F - 1, 0))
+        self._rows = np.arange(F)[:, None]
+        self._obs = np.zeros((F, self._obs_size))
+        self._act = np.zeros((F, 2))
+        sl = self.obs_slices
+        self._s_ranges, self._s_error = sl["ranges"], sl["error"]
+        self._s_wpv, self._s_wheel = sl["waypoint_velocity"], sl["wheel_velocity"]
+        self._s_comms, self._s_nb = sl["comms"], sl["neighbours"]
+
+    # ------------------------------------------------------------------ PettingZoo API
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        try:
+            return self._obs_spaces[agent]
+        except KeyError:
+            raise KeyError(f"unknown agent {agent!r}; agents: {self.possible_agents}") from None
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        try:
+            return self._action_spaces[agent]
+        except KeyError:
+            raise KeyError(f"unknown agent {agent!r}; agents: {self.possible_agents}") from None
+
+    def agent_spec(self, agent: str) -> AgentSpec:
+        """The public :class:`AgentSpec` of ``agent`` (nothing privileged)."""
+        try:
+            return self._specs[agent]
+        except KeyError:
+            raise KeyError(f"unknown agent {agent!r}; agents: {self.possible_agents}") from None
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        elif self._rng is None:
+            self._rng = np.random.default_rng()
+        else:
+            # deterministic continuation of this env's stream, independent of the global RNG
+            self._rng = np.random.default_rng(self._rng.integers(0, 2 ** 63))
+        self.world = _make_world(self.scenario, self._rng)
+        self.agents = list(self.possible_agents)
+        F = len(self.possible_agents)
+        self._cycle = 0
+        self._path = np.zeros(F)
+        self._held_wp = np.zeros((F, 3))
+        self._held_wpv = np.zeros((F, 2))
+        self._comms = np.ones(F, dtype=bool)
+        self._prev_xy = None
+        self._done = False
+        self._read_world(first=True)
+        zero_terms = dict.fromkeys(REWARD_TERMS, 0.0)
+        obs = self._make_obs()
+        infos = self._make_infos([zero_terms] * F, np.zeros(F, dtype=bool))
+        if self.render_mode is not None:
+            self._trails = {n: [] for n in self.world.names}
+            self._record_trails()
+            if self.render_mode == "human":
+                self.render()
+        return obs, infos
+
+    def step(self, actions: Mapping[str, Any]):
+        if self.world is None:
+            raise RuntimeError("formation_v0: call reset() before step()")
+        if not self.agents:
+            raise RuntimeError("formation_v0: the episode has ended (agents is empty); "
+                               "call reset()")
+        self._check_actions(actions)
+        world = self.world
+        np.clip(self._act, -1.0, 1.0, out=self._act)
+        torques = self._act * self._tau_max[:, None]
+        world.step({name: torques[i] for i, name in enumerate(self.possible_agents)})
+        self._cycle += 1
+        self._read_world(first=False)
+
+        F = len(self.possible_agents)
+        names = self.possible_agents
+        collided = np.array([bool(world.collisions_this_step(n)) for n in names])
+        # reward terms (unweighted), vectorised over followers
+        e_d, e_b = self._e_d, self._e_b
+        formation = -(np.abs(e_d) + self._l * np.abs(e_b))
+        collision = np.where(collided, -1.0, 0.0)
+        # distance from M (the sensor origin) to the nearest obstacle / wall surface
+        intrusion = np.minimum(0.0, (self._clear + self._body_r) - self._r_p) / self._r_p
+        tau = self._torque
+        effort = 0.0 - (tau[:, 0] ** 2 + tau[:, 1] ** 2) / (2.0 * self._tau_max ** 2)
+        terms = np.stack([formation, collision, intrusion, effort], axis=1)
+        total = terms @ self._w
+
+        terminated = bool(self.scenario.terminate_on_collision and collided.any())
+        truncated = (not terminated) and self._cycle >= self.max_cycles
+        obs = self._make_obs()
+        term_dicts = [dict(zip(REWARD_TERMS, row.tolist(), strict=True)) for row in terms]
+        infos = self._make_infos(term_dicts, collided)
+        rewards = dict(zip(names, total.tolist(), strict=True))
+        terminations = dict.fromkeys(names, terminated)
+        truncations = dict.fromkeys(names, truncated)
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode is not None:
+            self._record_trails()
+            if self.render_mode == "human":
+                self.render()
+        del F
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        if self.world is None:
+            raise RuntimeError("formation_v0: call reset() before state()")
+        t_frac = min(1.0, self._cycle / self.max_cycles)
+        return np.concatenate([self._obs32.reshape(-1),
+                               np.array([t_frac], dtype=np.float32)])
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("formation_v0: render() called with render_mode=None; "
+                                  "pass render_mode='human' or 'rgb_array'")
+            return None
+        if self.world is None:
+            raise RuntimeError("formation_v0: call reset() before render()")
+        if self._renderer is None:
+            from formation_marl.envs.rendering import Renderer
+            self._renderer = Renderer(self.scenario, self.render_mode, self.metadata["render_fps"])
+        return self._renderer.draw(self.world, self._render_info())
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __str__(self) -> str:
+        return "formation_v0"
+
+    # ------------------------------------------------------------------ internals
+    def _check_actions(self, actions: Mapping[str, Any]) -> None:
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions: expected a dict agent -> action of shape (2,) in "
+                             f"[-1, 1], got {type(actions).__name__}")
+        if len(actions) != len(self.agents) or any(a not in self._specs for a in actions):
+            unknown = sorted(str(a) for a in actions if a not in self._specs)
+            if unknown:
+                raise ValueError(f"actions: unknown agent(s) {unknown}; agents: {self.agents}")
+        act = self._act
+        for i, name in enumerate(self.possible_agents):
+            try:
+                a = actions[name]
+            except KeyError:
+                raise ValueError(f"actions: missing action for agent {name!r}; every live "
+                                 f"agent needs an action of shape (2,) in [-1, 1]") from None
+            try:
+                arr = np.asarray(a, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"actions[{name!r}]: {a!r} is not numeric; expected shape "
+                                 f"(2,) in [-1, 1]") from None
+            if arr.shape != (2,):
+                raise ValueError(f"actions[{name!r}]: shape {arr.shape}, expected shape (2,) "
+                                 f"with values in [-1, 1] (right, left wheel torque)")
+            act[i] = arr
+        if not np.isfinite(act).all():
+            bad = self.possible_agents[int(np.flatnonzero(~np.isfinite(act).all(axis=1))[0])]
+            raise ValueError(f"actions[{bad!r}]: {actions[bad]!r} contains NaN or inf; "
+                             f"expected finite values of shape (2,) in [-1, 1]")
+
+    def _read_world(self, first: bool) -> None:
+        """Pull everything the step needs from the World once (one call per accessor)."""
+        world = self.world
+        names = self.possible_agents
+        F = len(names)
+        poses = {n: np.asarray(world.pose(n), dtype=float) for n in world.names}
+        vels = {n: world.body_velocity(n) for n in world.names}
+        P = np.stack([poses[n] for n in names])
+        self._poses = poses
+        self._P = P
+        wp_true = np.empty((F, 3))
+        e_d = np.empty(F)
+        e_b = np.empty(F)
+        for i, name in enumerate(names):
+            lead = self._leaders[i]
+            lp = poses[lead]
+            l, beta = self._l[i], self._beta[i]
+            wp_true[i] = formation_waypoint(lp, l, beta)
+            e_d[i], e_b[i] = formation_errors(lp, P[i], l, beta)
+            up = True if first else bool(world.comms_up(name))
+            self._comms[i] = up
+            if up:
+                self._held_wp[i] = wp_true[i]
+                v_l, w_l = vels[lead]
+                self._held_wpv[i] = waypoint_velocity(lp, v_l, w_l, l, beta)
+        self._wp_true, self._e_d, self._e_b = wp_true, e_d, e_b
+        self._wheel = np.stack([np.asarray(world.wheel_velocity(n), dtype=float) for n in names])
+        self._torque = np.stack([np.asarray(world.applied_torque(n), dtype=float)
+                                 for n in names])
+        self._clear = np.array([float(world.min_clearance(n)) for n in names])
+        xy = P[:, :2]
+        if self._prev_xy is not None:
+            self._path += np.hypot(*(xy - self._prev_xy).T)
+        self._prev_xy = xy.copy()
+
+    def _make_obs(self) -> dict[str, np.ndarray]:
+        world = self.world
+        names = self.possible_agents
+        F = len(names)
+        buf = self._obs
+        for i, name in enumerate(names):
+            buf[i, self._s_ranges] = world.scan(name)
+        buf[:, self._s_ranges] *= self._inv_rd[:, None]
+        P = self._P
+        buf[:, self._s_error] = kinematic_error(P.T, self._held_wp.T).T
+        buf[:, self._s_wpv] = self._held_wpv
+        buf[:, self._s_wheel] = self._wheel
+        buf[:, self._s_comms.start] = self._comms
+        if F > 1:
+            d = P[None, :, :2] - P[:, None, :2]  # d[i, j] = p_j - p_i (world)
+            c = np.cos(P[:, 2])[:, None]
+            s = np.sin(P[:, 2])[:, None]
+            bx = c * d[..., 0] + s * d[..., 1]
+            by = -s * d[..., 0] + c * d[..., 1]
+            dth = wrap_angle(P[None, :, 2] - P[:, None, 2])
+            present = (d[..., 0] ** 2 + d[..., 1] ** 2) <= (self._comms_range ** 2)[:, None]
+            nb = np.stack([bx, by, dth, present.astype(float)], axis=-1) * present[..., None]
+            buf[:, self._s_nb] = nb[self._rows, self._nb_idx].reshape(F, -1)
+        np.clip(buf, self._lo, self._hi, out=buf)
+        obs32 = buf.astype(np.float32)
+        self._obs32 = obs32
+        return {name: obs32[i] for i, name in enumerate(names)}
+
+    def _make_infos(self, terms: list[dict], collided: np.ndarray) -> dict[str, dict]:
+        world = self.world
+        t = float(world.t)
+        leader_pose = self._poses[self._leader_name]
+        infos = {}
+        for i, name in enumerate(self.possible_agents):
+            infos[name] = {
+                "distance_error": float(self._e_d[i]),
+                "bearing_error": float(self._e_b[i]),
+                "min_clearance": float(self._clear[i]),
+                "collision": bool(collided[i]),
+                "collisions": int(world.collision_count(name)),
+                "path_length": float(self._path[i]),
+                "comms": bool(self._comms[i]),
+                "reward_terms": terms[i],
+                "pose": self._P[i].copy(),
+                "waypoint": self._wp_true[i].copy(),
+                "wheel_velocity": self._wheel[i].copy(),
+                "torque": self._torque[i].copy(),
+                "time": t,
+                "nearest_obstacle": int(world.nearest_obstacle(name)),
+                "leader_pose": leader_pose.copy(),
+            }
+        return infos
+
+    def _record_trails(self) -> None:
+        for n, q in self._poses.items():
+            self._trails[n].append((float(q[0]), float(q[1])))
+
+    def _render_info(self) -> dict:
+        return {
+            "followers": self.possible_agents,
+            "leader": self._leader_name,
+            "poses": self._poses,
+            "waypoints": {n: self._wp_true[i] for i, n in enumerate(self.possible_agents)},
+            "specs": self._specs,
+            "trails": self._trails,
+            "time": float(self.world.t),
+            "cycle": self._cycle,
+        }
+
+
+# ---------------------------------------------------------------------- helpers
+def _layout(n_rays: int, n_followers: int) -> dict[str, slice]:
+    sizes = {"ranges": n_rays, "error": 3, "waypoint_velocity": 2, "wheel_velocity": 2,
+             "comms": 1, "neighbours": 4 * (n_followers - 1)}
+    out, start = {}, 0
+    for name in OBS_BLOCKS:
+        out[name] = slice(start, start + sizes[name])
+        start += sizes[name]
+    return out
+
+
+def _obs_bounds(spec: AgentSpec, n_followers: int) -> tuple[np.ndarray, np.ndarray]:
+    n = spec.obs_size
+    lo = np.zeros(n, dtype=np.float32)
+    hi = np.zeros(n, dtype=np.float32)
+    sl = spec.obs_slices
+    P, pi = POS_CLIP_M, np.pi
+    wc = spec.wheel_speed_clip
+    k = WAYPOINT_VEL_CLIP
+    lo[sl["ranges"]], hi[sl["ranges"]] = 0.0, 1.0
+    lo[sl["error"]], hi[sl["error"]] = (-P, -P, -pi), (P, P, pi)
+    lo[sl["waypoint_velocity"]] = (-k * spec.v_max, -k * spec.w_max)
+    hi[sl["waypoint_velocity"]] = (k * spec.v_max, k * spec.w_max)
+    lo[sl["wheel_velocity"]], hi[sl["wheel_velocity"]] = (-wc, -wc), (wc, wc)
+    lo[sl["comms"]], hi[sl["comms"]] = 0.0, 1.0
+    K = n_followers - 1
+    lo[sl["neighbours"]] = np.tile([-P, -P, -pi, 0.0], K)
+    hi[sl["neighbours"]] = np.tile([P, P, pi, 1.0], K)
+    return lo, hi
+
+
+def _resolve_scenario(scenario: Any, overrides: dict[str, Any], max_cycles: int | None):
+    """ScenarioConfig from a name / path / config plus overrides (and ``max_cycles``)."""
+    from formation_marl.sim.config import ScenarioConfig
+
+    if isinstance(scenario, ScenarioConfig):
+        cfg = scenario.with_overrides(**overrides) if overrides else scenario
+    elif isinstance(scenario, (str, os.PathLike)):
+        from formation_marl.sim.scenarios import load_scenario
+
+        cfg = load_scenario(scenario, **overrides)
+    else:
+        raise ValueError(f"scenario: expected a scenario name, a YAML path or a ScenarioConfig, "
+                         f"got {type(scenario).__name__} {scenario!r}")
+    if max_cycles is not None:
+        if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) \
+                or max_cycles < 1:
+            raise ValueError(f"max_cycles: {max_cycles!r} must be an integer >= 1")
+        if int(max_cycles) != cfg.max_cycles:
+            # re-validated: the leader's velocity limits are checked over the new horizon
+            cfg = cfg.with_overrides(max_cycles=int(max_cycles))
+    return cfg
+
+
+def _make_world(cfg, rng: np.random.Generator):
+    from formation_marl.sim.world import World
+
+    return World(cfg, rng)
+
+
+def _reward_weights(cfg) -> dict[str, float]:
+    rw = dataclasses.asdict(cfg.reward)
+    return {k: float(rw[k]) for k in REWARD_TERMS}
+
+
+def _obstacle_radius_hint(cfg) -> float | None:
+    """Largest radius (m) of the scenario's moving circular obstacles, ``None`` if none.
+
+    Paper Section 3.1.2 assumes a moving obstacle is a circle of known radius; this is the
+    sensor-model assumption handed to the follower (the largest one when radii differ, which
+    is conservative for GOACM's obstacle-centre estimate)."""
+    radii = [float(o.radius) for o in cfg.obstacles if o.is_moving and o.shape == "circle"]
+    return max(radii) if radii else None
