@@ -73,6 +73,7 @@ def test_static_goacm_on_ray_cast_scenes(circles, segments, n, kind, r_s, eps):
         sets.append(goacm.merge_intersections(groups, start_angle=start))
     for inter in sets:
         assert np.all(np.isfinite(inter.points))
+        assert np.all((inter.angles >= -math.pi) & (inter.angles < math.pi))
         for use in ("first", "last"):
             sol = goacm.static_solution(inter, use, r_s, epsilon=eps)
             vals = [sol.r_A1A2, sol.alpha_1, sol.alpha_2, sol.alpha_3, sol.r_wp]
