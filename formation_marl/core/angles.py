@@ -10,6 +10,8 @@ TWO_PI = 2.0 * np.pi
 def wrap_angle(angle_rad):
     """Wrap an angle (scalar or array, rad) into ``[-pi, pi)``."""
     wrapped = (np.asarray(angle_rad, dtype=float) + np.pi) % TWO_PI - np.pi
+    # Rounding can land exactly on +pi (inputs just below -pi): keep the half-open contract.
+    wrapped = np.where(wrapped >= np.pi, wrapped - TWO_PI, wrapped)
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
 

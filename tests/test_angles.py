@@ -1,0 +1,28 @@
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from formation_marl.core.angles import body_to_world, world_to_body, wrap_angle
+
+
+@given(st.floats(-1e6, 1e6, allow_nan=False))
+def test_wrap_is_half_open_and_equivalent(a):
+    w = wrap_angle(a)
+    assert -np.pi <= w < np.pi
+    assert abs(np.sin(w) - np.sin(a)) < 1e-6 and abs(np.cos(w) - np.cos(a)) < 1e-6
+
+
+def test_wrap_edge_cases():
+    assert wrap_angle(np.pi) == -np.pi
+    assert wrap_angle(np.nextafter(-np.pi, -4)) < np.pi
+    assert wrap_angle(np.nextafter(-np.pi, -4)) >= -np.pi
+    arr = wrap_angle(np.array([3 * np.pi, -3 * np.pi, 0.5]))
+    assert np.all(arr < np.pi) and np.isclose(arr[2], 0.5)
+
+
+def test_frames_round_trip():
+    pose = (1.0, -2.0, 0.7)
+    pts = np.array([[0.3, 0.4], [-1.0, 2.0]])
+    np.testing.assert_allclose(world_to_body(body_to_world(pts, pose), pose), pts, atol=1e-12)
+    np.testing.assert_allclose(body_to_world([1.0, 0.0], (0, 0, np.pi / 2)), [0.0, 1.0],
+                               atol=1e-12)
