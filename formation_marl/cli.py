@@ -20,6 +20,10 @@ from formation_marl.configio import ConfigError
 COMMANDS: dict[str, tuple[str, str]] = {
     "track": ("formation_marl.commands.track",
               "closed-loop tracking of the eq. (42) reference with the adaptive controllers"),
+    "evaluate": ("formation_marl.commands.evaluate",
+                 "evaluate policies on a scenario: per-episode JSON, summary, plots"),
+    "train": ("formation_marl.commands.train",
+              "train PPO followers (shared policy, seeded, checkpoints, resume)"),
 }
 
 
