@@ -47,7 +47,7 @@ import numpy as np
 import pymunk
 
 from formation_marl.core.angles import wrap_angle
-from formation_marl.core.robot import mass_matrix, wheel_acceleration, wheel_speeds
+from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
 
 #: pymunk collision slop (m): allowed overlap before contact correction, metre-scale worlds.
@@ -148,7 +148,13 @@ class World:
         k = (p.r / (2.0 * p.b)) ** 2
         mb2 = p.m * p.b ** 2
         m_rigid = k * np.array([[mb2 + p.I, mb2 - p.I], [mb2 - p.I, mb2 + p.I]])
-        self._dM = mass_matrix(p) - m_rigid
+        m_bar = mass_matrix(p)
+        self._dM = m_bar - m_rigid
+        # Hot-path form of core.robot.wheel_acceleration (eq. (7) solved for dv/dt):
+        # dv/dt = Mbar^-1 (u - Vbar v), u = tau - tau_d; so r F = u - dM dv/dt = u - K (u - Vbar v)
+        # with K = dM Mbar^-1 (tests check it against wheel_acceleration).
+        self._K = tuple(map(float, (self._dM @ np.linalg.inv(m_bar)).ravel()))
+        self._coupling = coupling_coefficient(p)
 
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
@@ -388,12 +394,16 @@ class World:
         traj = self._leader_traj
         p0 = traj.position(tk)
         p1 = traj.position(tk + h)
-        th1 = float(traj.pose(tk + h)[2])
+        vel = traj.velocity(tk + h)
+        if vel[0] * vel[0] + vel[1] * vel[1] > 1e-18:
+            th1 = math.atan2(vel[1], vel[0])
+        else:
+            th1 = float(traj.pose(tk + h)[2])
         body = lead.body
         body.position = (float(p0[0]), float(p0[1]))
         body.angle = lead.theta
         body.velocity = (float(p1[0] - p0[0]) / h, float(p1[1] - p0[1]) / h)
-        dth = wrap_angle(th1 - lead.theta)
+        dth = (th1 - lead.theta + math.pi) % (2.0 * math.pi) - math.pi
         body.angular_velocity = dth / h
         lead.theta += dth
         for st, body, otraj in self._moving:
@@ -415,15 +425,21 @@ class World:
         return vx + d * w * s, vy - d * w * c, w, c, s
 
     def _apply_wheel_forces(self, rb: _Robot) -> None:
+        """Wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` (module doc)."""
         vmx, vmy, w, _, _ = self._m_velocity(rb)
         am = rb.body.angle + 0.5 * w * self._h
         v = vmx * math.cos(am) + vmy * math.sin(am)
         p = self.params
-        phi_dot = ((v + p.b * w) / p.r, (v - p.b * w) / p.r)
-        acc = wheel_acceleration(p, phi_dot, rb.tau, rb.tau_d)
-        force = (rb.tau - rb.tau_d - self._dM @ acc) / p.r
-        rb.body.apply_force_at_local_point((float(force[0]), 0.0), (0.0, -p.b))
-        rb.body.apply_force_at_local_point((float(force[1]), 0.0), (0.0, p.b))
+        v1, v2 = (v + p.b * w) / p.r, (v - p.b * w) / p.r  # eq. (2)
+        u1 = rb.tau[0] - rb.tau_d[0]
+        u2 = rb.tau[1] - rb.tau_d[1]
+        cw = self._coupling * w  # Vbar = [[0, c w], [-c w, 0]]
+        g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
+        k11, k12, k21, k22 = self._K
+        f1 = (u1 - (k11 * g1 + k12 * g2)) / p.r
+        f2 = (u2 - (k21 * g1 + k22 * g2)) / p.r
+        rb.body.apply_force_at_local_point((f1, 0.0), (0.0, -p.b))
+        rb.body.apply_force_at_local_point((f2, 0.0), (0.0, p.b))
 
     def _project_no_slip(self, rb: _Robot, h: float) -> None:
         """Constraint (3): remove M's lateral velocity by an impulse at M (see module doc)."""
