@@ -66,21 +66,25 @@ class FormationEnv(ParallelEnv):
     returned on every call. Read entries through ``env.obs_slices[name]`` (or
     ``env.agent_spec(agent).obs_slices``); never hard-code indices. Symbols:
 
-    | symbol | value                                   |
-    |--------|-----------------------------------------|
-    | N      | n_rays                                  |
-    | K      | n_followers - 1                         |
-    | P      | 10                                      |
-    | Wc     | 2*(v_max + b*w_max)/r                   |
+    | symbol | value                  |
+    |--------|------------------------|
+    | N      | n_rays                 |
+    | K      | n_followers - 1        |
+    | P      | 10                     |
+    | V      | max_v_max              |
+    | W      | max_w_max              |
+    | Wc     | 2*(V + b*W)/r          |
 
-    (``n_rays``, ``v_max``, ``w_max``, ``r_d`` from the agent's ``AgentSpec``; ``b``, ``r``
-    from its ``RobotParams``; ``P`` is ``POS_CLIP_M``.)
+    (``n_rays``, ``r_d`` from the ``AgentSpec``; ``max_v_max`` / ``max_w_max`` are the largest
+    ``v_max`` / ``w_max`` over the scenario's followers, so every agent has the SAME observation
+    space (parameter sharing); ``b``, ``r`` from the (homogeneous) ``RobotParams``; ``P`` is
+    ``POS_CLIP_M``.)
 
     | name              | slice         | unit         | low                | high             |
     |-------------------|---------------|--------------|--------------------|------------------|
     | ranges            | 0 : N         | 1            | 0                  | 1                |
     | error             | N : N+3       | m, m, rad    | -P, -P, -pi        | P, P, pi         |
-    | waypoint_velocity | N+3 : N+5     | m/s, rad/s   | -2*v_max, -2*w_max | 2*v_max, 2*w_max |
+    | waypoint_velocity | N+3 : N+5     | m/s, rad/s   | -2*V, -2*W         | 2*V, 2*W         |
     | wheel_velocity    | N+5 : N+7     | rad/s, rad/s | -Wc, -Wc           | Wc, Wc           |
     | comms             | N+7 : N+8     | 1            | 0                  | 1                |
     | neighbours        | N+8 : N+8+4*K | m, m, rad, 1 | (-P, -P, -pi, 0)*K | (P, P, pi, 1)*K  |
@@ -225,21 +229,18 @@ class FormationEnv(ParallelEnv):
 
     def _build_spaces(self) -> None:
         F = len(self.possible_agents)
-        lows, highs = [], []
+        lo, hi = _obs_bounds([self._specs[a] for a in self.possible_agents], F)
         self._action_spaces = {}
         self._obs_spaces = {}
         for name in self.possible_agents:
-            lo, hi = _obs_bounds(self._specs[name], F)
-            lows.append(lo)
-            highs.append(hi)
-            self._obs_spaces[name] = gymnasium.spaces.Box(lo, hi, dtype=np.float32)
+            self._obs_spaces[name] = gymnasium.spaces.Box(lo.copy(), hi.copy(), dtype=np.float32)
             self._action_spaces[name] = gymnasium.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         # float64 copies of the float32 bounds: clipping in float64 then casting stays inside.
-        self._lo = np.stack(lows).astype(np.float64)
-        self._hi = np.stack(highs).astype(np.float64)
-        s_lo = np.concatenate([*lows, np.zeros(1, np.float32)])
-        s_hi = np.concatenate([*highs, np.ones(1, np.float32)])
-        self.state_space = gymnasium.spaces.Box(s_lo, s_hi, dtype=np.float32)
+        self._lo = np.tile(lo.astype(np.float64), (F, 1))
+        self._hi = np.tile(hi.astype(np.float64), (F, 1))
+        self.state_space = gymnasium.spaces.Box(
+            np.concatenate([*([lo] * F), np.zeros(1, np.float32)]),
+            np.concatenate([*([hi] * F), np.ones(1, np.float32)]), dtype=np.float32)
 
     def _build_arrays(self) -> None:
         F = len(self.possible_agents)
@@ -530,18 +531,21 @@ def _layout(n_rays: int, n_followers: int) -> dict[str, slice]:
     return out
 
 
-def _obs_bounds(spec: AgentSpec, n_followers: int) -> tuple[np.ndarray, np.ndarray]:
+def _obs_bounds(specs: list[AgentSpec], n_followers: int) -> tuple[np.ndarray, np.ndarray]:
+    """Observation bounds (float32), identical for every agent (docstring table)."""
+    spec = specs[0]
     n = spec.obs_size
     lo = np.zeros(n, dtype=np.float32)
     hi = np.zeros(n, dtype=np.float32)
     sl = spec.obs_slices
     P, pi = POS_CLIP_M, np.pi
-    wc = spec.wheel_speed_clip
+    V = max(s.v_max for s in specs)
+    W = max(s.w_max for s in specs)
+    wc = 2.0 * (V + spec.robot.b * W) / spec.robot.r
     k = WAYPOINT_VEL_CLIP
     lo[sl["ranges"]], hi[sl["ranges"]] = 0.0, 1.0
     lo[sl["error"]], hi[sl["error"]] = (-P, -P, -pi), (P, P, pi)
-    lo[sl["waypoint_velocity"]] = (-k * spec.v_max, -k * spec.w_max)
-    hi[sl["waypoint_velocity"]] = (k * spec.v_max, k * spec.w_max)
+    lo[sl["waypoint_velocity"]], hi[sl["waypoint_velocity"]] = (-k * V, -k * W), (k * V, k * W)
     lo[sl["wheel_velocity"]], hi[sl["wheel_velocity"]] = (-wc, -wc), (wc, wc)
     lo[sl["comms"]], hi[sl["comms"]] = 0.0, 1.0
     K = n_followers - 1

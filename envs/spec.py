@@ -78,12 +78,6 @@ class AgentSpec:
         arr.flags.writeable = False
         return arr
 
-    @property
-    def wheel_speed_clip(self) -> float:
-        """Observation clip of the wheel speeds (rad/s): ``2 (v_max + b w_max) / r``, twice the
-        wheel speed of eq. (2) at the velocity constraints."""
-        return 2.0 * (self.v_max + self.robot.b * self.w_max) / self.robot.r
-
     def neighbour_slice(self, other: str) -> slice:
         """Slice of ``(dx, dy, dtheta, present)`` of follower ``other`` in the observation."""
         if other not in self.neighbours:

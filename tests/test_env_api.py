@@ -1,0 +1,121 @@
+"""PettingZoo's own conformance tests on formation_v0 (AEC and parallel), on the default
+scenario and on a random_clutter world. Few rays and short episodes keep them fast."""
+
+from __future__ import annotations
+
+import functools
+import types
+
+import numpy as np
+import pettingzoo
+import pytest
+from formation_marl.envs import ENV_ID, formation_v0
+from formation_marl.envs.formation_env import FormationEnv
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    render_test,
+    seed_test,
+    state_test,
+)
+
+from formation_marl.sim.scenarios import random_clutter
+
+SMALL = {"sensor.n_rays": 8}
+CASES = {
+    "paper_static": dict(scenario="paper_static", **SMALL),
+    "random_clutter": dict(scenario=random_clutter(seed=3, n_followers=3, n_static=6,
+                                                   n_moving=2), **SMALL),
+}
+
+
+def _kwargs(case: str, **extra):
+    return {**CASES[case], **extra}
+
+
+@pytest.fixture(params=list(CASES))
+def case(request):
+    return request.param
+
+
+def test_api_test_aec(case):
+    env = formation_v0.env(**_kwargs(case, max_cycles=40))
+    api_test(env, num_cycles=40)
+
+
+def test_parallel_api_test(case):
+    env = formation_v0.parallel_env(**_kwargs(case))
+    parallel_api_test(env, num_cycles=40)
+
+
+def test_seed_test_aec(case):
+    seed_test(functools.partial(formation_v0.env, **_kwargs(case, max_cycles=30)),
+              num_cycles=30)
+
+
+def test_parallel_seed_test(case):
+    parallel_seed_test(functools.partial(formation_v0.parallel_env,
+                                         **_kwargs(case, max_cycles=30)), num_cycles=30)
+
+
+def test_max_cycles_test(case):
+    mod = types.SimpleNamespace(
+        env=functools.partial(formation_v0.env, **_kwargs(case)),
+        parallel_env=functools.partial(formation_v0.parallel_env, **_kwargs(case)),
+    )
+    max_cycles_test(mod)
+
+
+def test_max_cycles_test_on_the_module_itself():
+    max_cycles_test(formation_v0)
+
+
+def test_render_test(case, monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    render_test(functools.partial(formation_v0.env, **_kwargs(case, max_cycles=20)))
+
+
+def test_state_test(case):
+    state_test(formation_v0.env(**_kwargs(case, max_cycles=20)),
+               formation_v0.parallel_env(**_kwargs(case, max_cycles=20)), num_cycles=10)
+
+
+def test_entry_points_and_unwrapped():
+    par = formation_v0.parallel_env(**SMALL)
+    assert isinstance(par, FormationEnv) and isinstance(par, pettingzoo.ParallelEnv)
+    aec = formation_v0.env(**SMALL)
+    assert isinstance(aec, pettingzoo.AECEnv)
+    assert isinstance(aec.unwrapped, FormationEnv)
+    assert isinstance(formation_v0.raw_env(**SMALL).unwrapped, FormationEnv)
+    assert par.scenario.name == "paper_static" and par.possible_agents == ["follower_0",
+                                                                           "follower_1"]
+    assert par.metadata is formation_v0.metadata
+
+
+def test_registered_with_pettingzoo_registry():
+    assert hasattr(pettingzoo, "make"), "pettingzoo >= 1.28 has a registry"
+    par = pettingzoo.make("parallel", ENV_ID, max_cycles=5, **SMALL)
+    assert isinstance(par, FormationEnv) and par.max_cycles == 5
+    aec = pettingzoo.make("aec", "formation_marl/formation_v0", **SMALL)
+    assert isinstance(aec.unwrapped, FormationEnv)
+
+
+def test_aec_and_parallel_agree():
+    """The AEC view steps the same World as the parallel env (same seed, same actions)."""
+    kw = _kwargs("random_clutter", max_cycles=15)
+    par = formation_v0.parallel_env(**kw)
+    aec = formation_v0.env(**kw)
+    obs, _ = par.reset(seed=4)
+    aec.reset(seed=4)
+    rng = np.random.default_rng(0)
+    while par.agents:
+        actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in par.agents}
+        for agent in aec.agent_iter(len(par.agents)):
+            o, *_ = aec.last()
+            np.testing.assert_array_equal(o, obs[agent])
+            aec.step(actions[agent])
+        obs, rewards, *_ = par.step(actions)
+        for agent in par.possible_agents:
+            assert aec.rewards[agent] == rewards[agent]
