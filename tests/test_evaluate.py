@@ -287,6 +287,8 @@ def test_evaluate_writes_valid_documents(tmp_path):
         assert doc["timeseries"] == f"episode_{k:04d}.npz" and (out / doc["timeseries"]).exists()
         assert doc["metrics"]["n_steps"] == 30
         assert doc["package"]["version"]
+        assert doc["obstacles"] == [{"id": 0, "label": "disc", "shape": "circle",
+                                     "static": True}]
         schema.validate_episode(doc)
         schema.validate_episode(doc, use_jsonschema=False)
     summary = json.loads((out / "summary.json").read_text())
@@ -294,7 +296,7 @@ def test_evaluate_writes_valid_documents(tmp_path):
     assert summary["summary"]["agents"]["follower_0"]["path_length_m"]["n"] == 3
     md = (out / "summary.md").read_text()
     assert "| metric | follower_0 | follower_1 |" in md
-    assert "obstacle 0 (m)" in md  # Table 1 layout: the tracker avoided obstacle 0
+    assert "obstacle 0: disc (m)" in md  # Table 1 layout: the tracker avoided obstacle 0
     pngs = sorted(p.name for p in (out / "plots").glob("*.png"))
     assert "episode_0000_trajectories.png" in pngs
     assert "episode_0000_follower_0_tracking.png" in pngs
@@ -430,6 +432,7 @@ def test_cli_policy_for_syntax_and_unknown_policy():
 def _real_env_or_skip():
     try:
         from formation_marl.envs import formation_v0
+
         from formation_marl.sim.scenarios import list_scenarios
 
         names = list_scenarios()

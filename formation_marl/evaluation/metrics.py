@@ -89,8 +89,9 @@ class AgentTrace:
         tracking_error: (T, 3) eq. (24) ``(x_E, y_E, theta_E)`` (m, m, rad) from the policy, or
             None (then computed from ``pose`` and ``waypoint`` by :func:`tracking_error_eq24`).
         velocity_error: (T, 2) eq. (34) ``E_c`` (rad/s) from the policy, or None.
-        goacm_waypoint: (T, 3) waypoint actually tracked (GOACM safe waypoint while avoiding),
-            or None.
+        goacm_waypoint: (T, 3) world-frame GOACM safe waypoint tracked during step ``k``
+            (NaN rows when not avoiding), or None. (The expert's diagnostic is body-frame at
+            decision time; the runner converts it with the pose before the step.)
         reward: (T,) per-step reward, or None.
         desired_distance: l of the formation link (m).
         desired_bearing: beta of the formation link (rad), or None.

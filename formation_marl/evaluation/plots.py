@@ -171,7 +171,7 @@ def plot_trajectories(record: EpisodeRecord, path: str | Path | None = None, ax=
     for k in snaps:
         if traces and k < n:
             tr0 = traces[0][1]
-            ax.annotate(f"t={times[k]:.1f}s", tr0.pose[k, :2], textcoords="offset points",
+            ax.annotate(f"t={times[k]:.2f}s", tr0.pose[k, :2], textcoords="offset points",
                         xytext=(4, 4), fontsize=6)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")

@@ -84,10 +84,16 @@ def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]],
 
 
 def obstacle_path_table(summaries_by_policy: Mapping[str, Mapping[str, Any]],
-                        digits: int = 4) -> str:
+                        digits: int = 4, labels: Mapping[str, str] | None = None) -> str:
     """Table 1 layout: rows (follower, policy), columns obstacles, cells the mean path length
     while avoiding that obstacle with its CI. ``summaries_by_policy`` maps a policy label to
-    the ``"summary"`` part of a ``summary.json`` (or the whole document)."""
+    the ``"summary"`` part of a ``summary.json`` (or the whole document, whose ``obstacles``
+    list then names the columns). ``labels`` maps obstacle id (str) -> column name."""
+    labels = dict(labels or {})
+    for v in summaries_by_policy.values():
+        for ob in v.get("obstacles") or []:
+            if ob.get("label"):
+                labels.setdefault(str(ob["id"]), ob["label"])
     sums = {k: v.get("summary", v) for k, v in summaries_by_policy.items()}
     obstacles: list[str] = []
     followers: list[str] = []
@@ -98,7 +104,9 @@ def obstacle_path_table(summaries_by_policy: Mapping[str, Mapping[str, Any]],
             for o in m.get("path_length_by_obstacle_m", {}):
                 if o not in obstacles:
                     obstacles.append(o)
-    headers = ["follower", "policy"] + [f"obstacle {o} (m)" for o in obstacles]
+    headers = ["follower", "policy"] + [
+        f"obstacle {o}: {labels[o]} (m)" if o in labels else f"obstacle {o} (m)"
+        for o in obstacles]
     rows = []
     for a in followers:
         for label, s in sums.items():
@@ -137,7 +145,9 @@ def summary_markdown(doc: Mapping[str, Any], digits: int = 3) -> str:
     if any(m.get("path_length_by_obstacle_m") for m in agents.values()):
         label = ",".join(sorted(set(pol.values()))) or "policy"
         out += ["## Path length while avoiding each obstacle (Table 1)", "",
-                obstacle_path_table({label: s}, digits=max(digits, 4))]
+                obstacle_path_table({label: s}, digits=max(digits, 4), labels={
+                    str(o["id"]): o["label"] for o in doc.get("obstacles") or []
+                    if o.get("label")})]
     team = s.get("team", {})
     out += ["## Team", ""]
     trows = [[k, format_ci(v, digits)] for k, v in team.items() if isinstance(v, Mapping)]

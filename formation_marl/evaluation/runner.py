@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from formation_marl import __version__
+from formation_marl.core.angles import body_to_world, wrap_angle
 from formation_marl.evaluation.metrics import (
     DEFAULT_THRESHOLDS,
     AgentTrace,
@@ -48,6 +49,7 @@ __all__ = [
     "save_record_npz",
     "load_record_npz",
     "episode_filename",
+    "obstacle_table",
 ]
 
 SCHEMA_VERSION = 1
@@ -247,6 +249,7 @@ def run_episode(env, team, seed: int | None, max_cycles: int | None = None,
     obstacles0 = _obstacle_snapshot(env)
     obstacle_poses: list[list] = [] if obstacles0 is not None else None  # type: ignore[assignment]
     no_obstacle = _no_obstacle_clearance()
+    prev_pose = dict(init_pose)
     step = 0
     terminated_early = False
     while env.agents and (max_cycles is None or step < max_cycles):
@@ -285,9 +288,20 @@ def run_episode(env, team, seed: int | None, max_cycles: int | None = None,
                 s.add("avoiding", bool(d["avoiding"]))
             else:
                 s.avoid_missing = True
-            for k, n in (("goacm_waypoint", 3), ("tracking_error", 3), ("velocity_error", 2)):
+            for k, n in (("tracking_error", 3), ("velocity_error", 2)):
                 v = d.get(k)
                 s.add(k, np.full(n, np.nan) if v is None else _vec(v, n, k, a))
+            # the expert reports the GOACM waypoint in its body frame at decision time (the
+            # pose before this step); store it in the world frame
+            v = d.get("goacm_waypoint")
+            if v is None or prev_pose[a] is None:
+                s.add("goacm_waypoint", np.full(3, np.nan))
+            else:
+                wb = _vec(v, 3, "goacm_waypoint", a)
+                q = prev_pose[a]
+                xy = body_to_world(wb[:2], q)
+                s.add("goacm_waypoint", np.array([xy[0], xy[1], wrap_angle(q[2] + wb[2])]))
+            prev_pose[a] = s.rows["pose"][-1]
         if obstacle_poses is not None:
             snap = _obstacle_snapshot(env) or []
             obstacle_poses.append([np.asarray(o["pose"], dtype=float) for o in snap])
@@ -584,9 +598,20 @@ def episode_document(record: EpisodeRecord, *, episode: int, scenario_config: An
         "dt_s": record.dt,
         "terminated_early": record.terminated_early,
         "thresholds": dataclasses.asdict(thresholds),
+        "obstacles": obstacle_table(record),
         "metrics": dict(metrics) if metrics is not None else episode_metrics(record, thresholds),
         "timeseries": timeseries,
     }
+
+
+def obstacle_table(record: EpisodeRecord) -> list[dict[str, Any]] | None:
+    """``[{"id", "label", "shape", "static"}]`` of the record's obstacles (None if unknown);
+    ids are the ``nearest_obstacle`` ids used by the per-obstacle metrics."""
+    if record.obstacles is None:
+        return None
+    return [{"id": int(ob.get("id", i)), "label": str(ob.get("label", "") or ""),
+             "shape": str(ob.get("shape", "circle")), "static": bool(ob.get("static", False))}
+            for i, ob in enumerate(record.obstacles)]
 
 
 def _dump_json(doc, path: Path) -> None:
@@ -715,6 +740,7 @@ def evaluate(scenario, policy_spec: str | Mapping[str, str], episodes: int = 1, 
         "seeds": [seed + k for k in range(episodes)],
         "max_cycles": max_cycles,
         "thresholds": dataclasses.asdict(thresholds),
+        "obstacles": docs[0]["obstacles"] if docs else None,
         "summary": summarize(docs, n_resamples=n_resamples, rng=seed),
     }
     if out is not None:
