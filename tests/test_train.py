@@ -8,15 +8,15 @@ import json
 import numpy as np
 import pytest
 import yaml
-from test_vec_env import HAVE_FORMATION, ToyParallelEnv
-
-from formation_marl.configio import ConfigError
 from formation_marl.train.config import (
     TrainConfig,
     default_config_path,
     load_train_config,
     with_overrides,
 )
+from test_vec_env import HAVE_FORMATION, ToyParallelEnv
+
+from formation_marl.configio import ConfigError
 
 torch = pytest.importorskip("torch")
 needs_formation = pytest.mark.skipif(not HAVE_FORMATION, reason="formation_v0 not available")
@@ -181,7 +181,9 @@ def test_formation_ppo_smoke_is_reproducible(tmp_path):
     cfg = _formation_cfg(total_timesteps=2 * 64 * n_followers, seed=0)
     a = train(cfg, tmp_path / "a")
     b = train(cfg, tmp_path / "b")
+    c = train(with_overrides(cfg, seed=1), tmp_path / "c")
     assert same_params(params(a), params(b))
+    assert not same_params(params(a), params(c))
     run = json.loads((tmp_path / "a" / "run.json").read_text())
     assert run["num_timesteps"] == 2 * 64 * n_followers and run["n_slots"] == n_followers
 

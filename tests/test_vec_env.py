@@ -6,10 +6,9 @@ import importlib.util
 
 import numpy as np
 import pytest
+from formation_marl.train.vec_env import AgentEndError, FunctionPolicy, ParallelEnvVecEnv
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
-
-from formation_marl.train.vec_env import AgentEndError, FunctionPolicy, ParallelEnvVecEnv
 
 
 class ToyParallelEnv(ParallelEnv):
@@ -23,7 +22,7 @@ class ToyParallelEnv(ParallelEnv):
     metadata = {"name": "toy_v0", "render_modes": ["rgb_array"]}
 
     def __init__(self, n_agents=3, max_cycles=5, x_term=10.0, individual_end=False,
-                 obs_dim=4, render_mode=None):
+                 obs_dim=4, render_mode=None, per_agent_bounds=False, act_high=1.0):
         self.possible_agents = [f"follower_{i}" for i in range(n_agents)]
         self.agents = []
         self.max_cycles = max_cycles
@@ -31,6 +30,8 @@ class ToyParallelEnv(ParallelEnv):
         self.individual_end = individual_end
         self.render_mode = render_mode
         self._obs_dim = obs_dim
+        self.per_agent_bounds = per_agent_bounds
+        self.act_high = act_high
         self._rng = None
         self.reset_seeds = []          # seeds passed to reset, for the tests
         self.last_actions = {}
@@ -38,10 +39,14 @@ class ToyParallelEnv(ParallelEnv):
 
     def observation_space(self, agent):
         dim = self._obs_dim + (1 if agent == "follower_1" and self._obs_dim < 0 else 0)
+        if self.per_agent_bounds:   # agent i: [-(i+1), i+1] (like per-follower v_max bounds)
+            b = 1.0 + self.possible_agents.index(agent)
+            return spaces.Box(-b, b, (abs(dim),), np.float32)
         return spaces.Box(-np.inf, np.inf, (abs(dim),), np.float32)
 
     def action_space(self, agent):
-        return spaces.Box(-1.0, 1.0, (2,), np.float32)
+        high = self.act_high if agent == "follower_2" else 1.0
+        return spaces.Box(-high, high, (2,), np.float32)
 
     def _obs(self):
         n = len(self.possible_agents)
@@ -112,6 +117,12 @@ def test_spaces_and_slot_layout():
     # agent-index feature sits in the right slot
     np.testing.assert_allclose(obs[:, 2], [0, 1 / 3, 2 / 3] * 2, rtol=1e-6)
     assert venv.reset_infos[4] == {"reset": True}
+
+
+def test_observation_space_is_envelope_of_agent_bounds():
+    venv = make_vec(n_envs=2, per_agent_bounds=True)
+    np.testing.assert_array_equal(venv.observation_space.low, np.full(4, -3.0, np.float32))
+    np.testing.assert_array_equal(venv.observation_space.high, np.full(4, 3.0, np.float32))
 
 
 def test_step_routes_actions_and_rewards_per_slot():
@@ -199,6 +210,8 @@ def test_individual_agent_end_raises():
 def test_bad_construction_and_use():
     with pytest.raises(ValueError, match="parameter sharing"):
         ParallelEnvVecEnv(lambda: ToyParallelEnv(obs_dim=-4), 1)  # follower_1 obs differs
+    with pytest.raises(ValueError, match="identical action spaces"):
+        make_vec(n_envs=1, act_high=2.0)
     with pytest.raises(ValueError, match="n_envs"):
         make_vec(n_envs=0)
     with pytest.raises(ValueError, match="controlled_agents"):
@@ -272,9 +285,16 @@ def test_sb3_ppo_seed_and_vecmonitor():
 
 # ---------------------------------------------------------------- formation_v0 (H4's env)
 def _formation_available() -> bool:
-    """formation_v0 and the physics world it needs are both in this checkout."""
-    return all(importlib.util.find_spec(m) is not None
-               for m in ("formation_marl.envs.formation_v0", "formation_marl.sim.world"))
+    """formation_v0 and everything it imports are in this checkout (skip while in progress)."""
+    if importlib.util.find_spec("formation_marl.envs.formation_v0") is None:
+        return False
+    try:
+        from formation_marl.envs import formation_v0
+
+        formation_v0.parallel_env().close()
+    except ImportError:
+        return False
+    return True
 
 
 HAVE_FORMATION = _formation_available()

@@ -3,7 +3,8 @@
 Parameter sharing: ``n_envs`` copies of a :class:`pettingzoo.ParallelEnv` are flattened into
 ``n_envs * n_agents`` VecEnv slots, slot ``s = copy * n_agents + j`` holding agent
 ``agents[j]`` of copy ``copy``. One SB3 policy therefore drives every follower (all agents must
-share the same observation and action space). This replaces SuperSuit's
+share one observation shape / dtype and one action space; the VecEnv observation space is
+the envelope of the agents' observation bounds). This replaces SuperSuit's
 ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``, whose seeding is broken with SB3 2.x
 (``PPO(seed=...)`` fails with ``'ConcatVecEnv' object has no attribute 'seed'`` and ``reset``
 drops the seed).
@@ -77,6 +78,42 @@ class FunctionPolicy:
         return {a: np.asarray(self.functions[a](o)) for a, o in observations.items()}
 
 
+def _box_text(space: Any) -> str:
+    if isinstance(space, spaces.Box):
+        return f"Box(shape={space.shape}, dtype={space.dtype})"
+    return type(space).__name__
+
+
+def _shared_spaces(envs: Sequence[Any], agents: Sequence[str]) -> tuple[spaces.Box, spaces.Box]:
+    """Observation / action space shared by ``agents`` of every env copy.
+
+    Parameter sharing needs one observation shape and dtype and one action space. Observation
+    *bounds* may differ per agent (e.g. followers with different ``v_max``): PPO's MLP does
+    not use them, so the shared space is their envelope (elementwise min of lows, max of highs).
+    Action spaces must be identical, because SB3 clips actions to them.
+    """
+    ref = agents[0]
+    obs0, act0 = envs[0].observation_space(ref), envs[0].action_space(ref)
+    if not isinstance(obs0, spaces.Box) or not isinstance(act0, spaces.Box):
+        raise TypeError("ParallelEnvVecEnv needs Box observation and action spaces, got "
+                        f"{type(obs0).__name__} and {type(act0).__name__} for agent {ref!r}")
+    low, high = obs0.low.copy(), obs0.high.copy()
+    for i, env in enumerate(envs):
+        for a in agents:
+            obs, act = env.observation_space(a), env.action_space(a)
+            if (not isinstance(obs, spaces.Box) or obs.shape != obs0.shape
+                    or obs.dtype != obs0.dtype):
+                raise ValueError(f"agent {a!r} (copy {i}) has observation space {_box_text(obs)},"
+                                 f" agent {ref!r} has {_box_text(obs0)}; parameter sharing "
+                                 "needs one observation shape and dtype")
+            if act != act0:
+                raise ValueError(f"agent {a!r} (copy {i}) has action space {act}, agent {ref!r} "
+                                 f"has {act0}; parameter sharing needs identical action spaces")
+            np.minimum(low, obs.low, out=low)
+            np.maximum(high, obs.high, out=high)
+    return spaces.Box(low, high, obs0.shape, obs0.dtype), act0
+
+
 class ParallelEnvVecEnv(VecEnv):
     """``n_envs`` copies of a PettingZoo ParallelEnv as one SB3 VecEnv, one slot per agent.
 
@@ -127,20 +164,7 @@ class ParallelEnvVecEnv(VecEnv):
                                if self.fixed_agents else [])
         self.n_agents = len(controlled)
 
-        env0 = self.envs[0]
-        obs_space = env0.observation_space(controlled[0])
-        act_space = env0.action_space(controlled[0])
-        if not isinstance(obs_space, spaces.Box) or not isinstance(act_space, spaces.Box):
-            raise TypeError("ParallelEnvVecEnv needs Box observation and action spaces, got "
-                            f"{obs_space} and {act_space}")
-        for i, env in enumerate(self.envs):
-            for a in controlled:
-                if env.observation_space(a) != obs_space or env.action_space(a) != act_space:
-                    raise ValueError(
-                        f"agent {a!r} (copy {i}) has observation space {env.observation_space(a)}"
-                        f" / action space {env.action_space(a)}, agent {controlled[0]!r} has "
-                        f"{obs_space} / {act_space}; parameter sharing needs identical spaces")
-
+        obs_space, act_space = _shared_spaces(self.envs, controlled)
         num_slots = n_envs * self.n_agents
         self._slot_copy = np.repeat(np.arange(n_envs), self.n_agents)
         self._obs_buf = np.zeros((num_slots, *obs_space.shape), dtype=obs_space.dtype)
