@@ -435,11 +435,12 @@ def _real_env_or_skip():
 
         from formation_marl.sim.scenarios import list_scenarios
 
-        names = list_scenarios()
-        env = formation_v0.parallel_env(scenario=names[0], max_cycles=100)
-    except (ImportError, AttributeError, IndexError) as exc:  # pragma: no cover
+        if "paper_static" not in list_scenarios():
+            raise ImportError("scenario paper_static is not packaged")
+        env = formation_v0.parallel_env(scenario="paper_static", max_cycles=100)
+    except (ImportError, AttributeError) as exc:  # pragma: no cover
         pytest.skip(f"formation_v0 not available yet: {exc}")
-    return env, names[0]
+    return env, "paper_static"
 
 
 def test_real_env_zero_policy_100_steps():
@@ -469,3 +470,28 @@ def test_real_env_evaluate_validates_and_is_deterministic(tmp_path):
         assert (a.out_dir / f"episode_{k:04d}.json").read_text() == \
             (b.out_dir / f"episode_{k:04d}.json").read_text()
     assert (a.out_dir / "plots" / "episode_0000_trajectories.png").exists()
+
+
+def test_real_env_mixed_team_uses_policy_diagnostics(tmp_path):
+    env, name = _real_env_or_skip()
+    env.close()
+    res = evaluate(name, {"default": "expert", "follower_1": "apfm"}, episodes=1, seed=0,
+                   out_dir=None, max_cycles=40, quiet=True, n_resamples=50)
+    doc = res.documents[0]
+    assert doc["policies"] == {"follower_0": "expert", "follower_1": "apfm"}
+    schema.validate_episode(json.loads(json.dumps(doc)))
+    for agent in ("follower_0", "follower_1"):
+        m = doc["metrics"]["agents"][agent]
+        assert m["avoidance_source"] == "policy"
+        assert m["tracking_error_source"] == "policy"
+        assert m["velocity_error_rms"] is not None
+        assert m["n_steps"] == 40
+
+
+def test_real_env_cli_unknown_agent_lists_agents(tmp_path):
+    _real_env_or_skip()[0].close()
+    cmd, args = _parse(["--scenario", "paper_static", "--policy-for", "follower_9=apfm",
+                        "--quiet", "--out", str(tmp_path / "x")])
+    with pytest.raises(ValueError, match=r"--policy-for: .*follower_9.*follower_0"):
+        cmd.run(args)
+    assert not (tmp_path / "x").exists()
