@@ -49,6 +49,7 @@ import pymunk
 from formation_marl.core.angles import wrap_angle
 from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
+from formation_marl.sim.sensors import RangeFinder
 
 #: pymunk collision slop (m): allowed overlap before contact correction, metre-scale worlds.
 COLLISION_SLOP = 0.005
@@ -178,10 +179,8 @@ class World:
             self.space.on_collision(ROBOT_CT, ct, begin=self._on_begin,
                                     separate=self._on_separate, data=kind)
 
-        self.ray_angles = scenario.sensor.ray_angles()
-        self._ray_cos = np.cos(self.ray_angles)
-        self._ray_sin = np.sin(self.ray_angles)
-        self._max_range = float(scenario.sensor.max_range)
+        self.range_finder = RangeFinder(scenario.sensor)
+        self.ray_angles = self.range_finder.angles
         self._scan_cache: dict[str, tuple[int, np.ndarray]] = {}
         self._clear_cache: dict[str, tuple[int, float, int]] = {}
         self.state_size = 1 + 6 * len(self.names) + 5 * len(self.obstacles)
@@ -522,30 +521,7 @@ class World:
         rb = self._robot(name)
         body = rb.body
         x, y = body.position
-        R = self._max_range
-        ranges = np.full(len(self.ray_angles), R)
-        near = self.space.point_query((x, y), R, rb.ray_filter)
-        if near:
-            a = body.angle
-            c, s = math.cos(a), math.sin(a)
-            ex = x + R * (c * self._ray_cos - s * self._ray_sin)
-            ey = y + R * (s * self._ray_cos + c * self._ray_sin)
-            query = self.space.segment_query_first
-            filt = rb.ray_filter
-            start = (x, y)
-            for i in range(len(ranges)):
-                hit = query(start, (float(ex[i]), float(ey[i])), 0.0, filt)
-                if hit is not None:
-                    ranges[i] = hit.alpha * R
-        sensor = self.scenario.sensor
-        if sensor.noise_std > 0.0:
-            noise = self.rng.normal(0.0, sensor.noise_std, size=ranges.shape)
-            hit_mask = ranges < R
-            ranges[hit_mask] += noise[hit_mask]
-            np.clip(ranges, 0.0, R, out=ranges)
-        if sensor.dropout_prob > 0.0:
-            drop = self.rng.random(ranges.shape) < sensor.dropout_prob
-            ranges[drop] = R
+        ranges = self.range_finder.scan(self.space, x, y, body.angle, rb.ray_filter, self.rng)
         self._scan_cache[name] = (self._step_index, ranges)
         return ranges.copy()
 

@@ -1,0 +1,338 @@
+"""Physics of formation_marl.sim.world.World against the paper's model (eqs. (1)-(3), (7))."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from formation_marl.configio import from_mapping
+from formation_marl.core.robot import PAPER_SIM_ROBOT, integrate_dynamics
+from formation_marl.core.trajectories import Linear, Sinusoid
+from formation_marl.sim.config import ScenarioConfig
+from formation_marl.sim.world import NO_OBSTACLE_CLEARANCE, World
+
+FAR = [10.0, 10.0, 0.3]  # far from the leader's start at the origin
+
+
+def make(followers=None, **kw) -> ScenarioConfig:
+    data = {
+        "leader": {"v_max": 0.6},
+        "followers": followers or [{"l": 1.2, "beta": -1.0, "initial_pose": FAR}],
+    }
+    data.update(kw)
+    return from_mapping(ScenarioConfig, data)
+
+
+def world(scenario: ScenarioConfig, seed: int = 0) -> World:
+    return World(scenario, np.random.default_rng(seed))
+
+
+# --------------------------------------------------------------------------- eq. (7)
+PROFILES = {
+    "straight": lambda t: np.array([0.1, 0.1]),
+    "spin": lambda t: np.array([0.1, -0.1]),
+    "turn": lambda t: np.array([0.15 + 0.1 * np.sin(1.3 * t), 0.05 - 0.1 * np.cos(0.7 * t)]),
+}
+
+
+def open_loop_errors(profile, substeps: int, steps: int = 150):
+    """Max errors of World vs a fine RK4 integration of eqs. (6)-(7) (core.robot)."""
+    sc = make(substeps=substeps, enforce_velocity_limits=False)
+    w = world(sc)
+    q, wv = np.array(FAR), np.zeros(2)
+    e_pos = e_th = e_wv = 0.0
+    for k in range(steps):
+        tau = PROFILES[profile](k * sc.control_dt)
+        w.step({"follower_0": tau})
+        q, wv = integrate_dynamics(q, wv, tau, sc.control_dt, PAPER_SIM_ROBOT,
+                                   max_substep=0.002)
+        pose = w.pose("follower_0")
+        e_pos = max(e_pos, float(np.hypot(*(pose[:2] - q[:2]))))
+        e_th = max(e_th, abs(math.remainder(pose[2] - q[2], 2 * math.pi)))
+        e_wv = max(e_wv, float(np.max(np.abs(w.wheel_velocity("follower_0") - wv))))
+    return e_pos, e_th, e_wv, wv
+
+
+@pytest.mark.parametrize("profile", sorted(PROFILES))
+def test_open_loop_matches_eq7_rk4(profile):
+    """3 s of open-loop torques (no contacts, no disturbance) at the default 0.005 s substep:
+    position within 5 mm, heading within 2 mrad, wheel speeds within 0.01 rad/s of RK4."""
+    e_pos, e_th, e_wv, wv = open_loop_errors(profile, substeps=4)
+    assert np.max(np.abs(wv)) > 0.5  # the robot really moved
+    assert e_pos < 5e-3
+    assert e_th < 2e-3
+    assert e_wv < 1e-2
+
+
+def test_open_loop_error_is_first_order_in_substep():
+    """Semi-implicit Euler: 4x smaller substeps -> about 4x smaller error (ratio < 0.35)."""
+    coarse = open_loop_errors("turn", substeps=4)
+    fine = open_loop_errors("turn", substeps=16)
+    for c, f in zip(coarse[:3], fine[:3], strict=True):
+        assert f < 0.35 * c
+
+
+def test_rigid_body_matches_paper_parameters():
+    w = world(make())
+    body = w._robots["follower_0"].body
+    p = PAPER_SIM_ROBOT
+    d_cog = p.m_c * p.d / p.m
+    assert body.mass == pytest.approx(p.m)
+    assert body.center_of_gravity.x == pytest.approx(d_cog)
+    assert body.center_of_gravity.y == 0.0
+    # parallel axis: inertia about M equals the paper's I
+    assert body.moment + p.m * d_cog ** 2 == pytest.approx(p.I)
+    np.testing.assert_allclose(w.pose("follower_0"), FAR, atol=1e-12)
+
+
+def test_no_lateral_slip_while_turning():
+    """Constraint (3): M's displacement over each control period lies along the mean heading;
+    lateral slip speed stays below 1e-3 m/s during hard turning at up to 1 m/s."""
+    sc = make(enforce_velocity_limits=False)
+    w = world(sc)
+    prev = w.pose("follower_0")
+    worst, fastest = 0.0, 0.0
+    for k in range(250):
+        t = k * sc.control_dt
+        w.step({"follower_0": np.array([0.4 + 0.3 * np.sin(2 * t), -0.1 + 0.3 * np.cos(t)])})
+        pose = w.pose("follower_0")
+        dp = pose[:2] - prev[:2]
+        th_mid = prev[2] + 0.5 * math.remainder(pose[2] - prev[2], 2 * math.pi)
+        slip = (-math.sin(th_mid) * dp[0] + math.cos(th_mid) * dp[1]) / sc.control_dt
+        worst = max(worst, abs(slip))
+        fastest = max(fastest, abs(w.body_velocity("follower_0")[1]))
+        prev = pose
+    assert fastest > 0.8  # turning hard (rad/s)
+    assert worst < 1e-3
+
+
+def test_zero_torque_keeps_robot_at_rest():
+    w = world(make())
+    for _ in range(50):
+        w.step({})
+    np.testing.assert_allclose(w.pose("follower_0"), FAR, atol=1e-12)
+    np.testing.assert_allclose(w.body_velocity("follower_0"), 0.0, atol=1e-12)
+
+
+def test_torque_clipping_and_velocity_limits():
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": FAR, "v_max": 0.5,
+                          "w_max": 0.8}], robot={"tau_max": 2.0})
+    w = world(sc)
+    for _ in range(200):
+        w.step({"follower_0": [50.0, 3.0]})
+        np.testing.assert_array_equal(w.applied_torque("follower_0"), [2.0, 2.0])
+        v, om = w.body_velocity("follower_0")
+        assert abs(v) <= 0.5 + 1e-9 and abs(om) <= 0.8 + 1e-9
+    assert w.body_velocity("follower_0")[0] == pytest.approx(0.5)
+    w.step({"follower_0": [2.0, -2.0]})
+    for _ in range(100):
+        w.step({"follower_0": [2.0, -2.0]})
+    assert w.body_velocity("follower_0")[1] == pytest.approx(0.8)
+
+
+def test_bad_torque_inputs_rejected():
+    w = world(make())
+    with pytest.raises(ValueError, match="follower_0"):
+        w.step({"follower_0": [float("nan"), 0.0]})
+    with pytest.raises(ValueError, match="follower_0"):
+        w.step({"follower_0": [1.0, 2.0, 3.0]})
+    with pytest.raises(KeyError, match="follower_9"):
+        w.step({"follower_9": [0.0, 0.0]})
+    with pytest.raises(KeyError, match="leader"):
+        w.step({"leader": [0.0, 0.0]})
+
+
+def test_disturbance_bounded_seeded_and_applied():
+    sc = make(disturbance={"kind": "uniform", "max_torque": 3.0})
+    a, b, c = world(sc, 1), world(sc, 1), world(sc, 2)
+    seen = []
+    for _ in range(100):
+        for w in (a, b, c):
+            w.step({})
+        da = a.disturbance_torque("follower_0")
+        assert np.all(np.abs(da) <= 3.0)
+        np.testing.assert_array_equal(da, b.disturbance_torque("follower_0"))
+        seen.append(da)
+    assert not np.array_equal(a.disturbance_torque("follower_0"),
+                              c.disturbance_torque("follower_0"))
+    assert np.max(np.abs(seen)) > 2.0  # spans the allowed range
+    # the disturbance moves a robot that gets no command
+    assert np.hypot(*(a.pose("follower_0")[:2] - np.array(FAR[:2]))) > 1e-4
+
+
+# --------------------------------------------------------------------------- leader, obstacles
+def test_leader_tracks_its_reference_exactly():
+    sc = make()
+    w = world(sc)
+    ref = Sinusoid()
+    # initial heading = the reference's tangent (eq. (42): atan2(0.27, 0.38))
+    assert w.pose("leader")[2] == pytest.approx(math.atan2(1.5 * 0.18, 0.38))
+    for _ in range(300):
+        w.step({})
+        np.testing.assert_allclose(w.pose("leader"), ref.pose(w.t), atol=1e-9)
+        np.testing.assert_allclose(w.leader_velocity(), ref.unicycle(w.t), atol=1e-12)
+    assert w.t == pytest.approx(6.0)
+    assert w.leader_reference() == ref
+
+
+def test_moving_obstacles_follow_their_trajectories():
+    sc = make(obstacles=[
+        {"shape": "circle", "radius": 0.2,
+         "motion": {"kind": "linear", "x0": -0.35, "y0": 2.42, "vx": 0.1, "vy": -0.1}},
+        {"shape": "box", "size": [0.4, 0.2], "angle": 0.3,
+         "motion": {"kind": "piecewise", "x0": 5.0, "y0": -3.0, "segments": [
+             {"duration": 1.0, "heading": 0.0, "speed": 0.3, "accel": -0.3},
+             {"duration": 1.0, "heading": math.pi, "speed": 0.0, "accel": 0.5}]}},
+    ])
+    w = world(sc)
+    lin = Linear(x0=-0.35, y0=2.42, vx=0.1, vy=-0.1)
+    pw = sc.obstacles[1].motion.build()
+    for _ in range(150):
+        w.step({})
+        np.testing.assert_allclose(w.obstacles[0].position, lin.position(w.t), atol=1e-9)
+        np.testing.assert_allclose(w.obstacles[0].velocity, [0.1, -0.1], atol=1e-12)
+        np.testing.assert_allclose(w.obstacles[1].position, pw.position(w.t), atol=1e-9)
+        body = w._moving[0][1]
+        np.testing.assert_allclose(tuple(body.position), lin.position(w.t), atol=1e-9)
+    # piecewise: stopped at t = 1 s, reversed, 0.5 m/s^2 for 2 s (last segment continues)
+    np.testing.assert_allclose(w.obstacles[1].velocity, [-1.0, 0.0], atol=1e-9)
+    verts = w.obstacles[1].vertices()
+    assert verts.shape == (4, 2)
+    np.testing.assert_allclose(verts.mean(axis=0), w.obstacles[1].position, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- contacts
+def drive(w: World, name: str, steps: int, tau=(1.0, 1.0)) -> None:
+    for _ in range(steps):
+        w.step({name: np.array(tau)})
+
+
+def test_contact_with_wall_registers():
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [8.5, 0.0, 0.0]}],
+              arena={"bounds": [-5.0, 9.5, -5.0, 5.0], "walls": True})
+    w = world(sc)
+    assert w.min_clearance("follower_0") == pytest.approx(9.5 - 8.5 - 0.2)
+    assert w.collision_count("follower_0") == 0
+    hit_step = None
+    for k in range(200):
+        w.step({"follower_0": np.array([1.0, 1.0])})
+        if w.collisions_this_step("follower_0") and hit_step is None:
+            hit_step = k
+    assert hit_step is not None
+    assert w.collision_counts("follower_0")["wall"] >= 1
+    assert w.collision_counts("follower_0")["obstacle"] == 0
+    # pushed against the wall: the hull stops at the wall (within the collision slop)
+    assert w.pose("follower_0")[0] == pytest.approx(9.5 - 0.2, abs=0.02)
+    assert w.collisions_this_step("follower_0")  # still touching
+
+
+def test_contact_with_static_obstacle_and_clearance():
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [6.0, 0.0, 0.0]}],
+              obstacles=[{"shape": "circle", "position": [7.5, 0.0], "radius": 0.3},
+                         {"shape": "box", "position": [6.0, 3.0], "size": [1.0, 1.0]}])
+    w = world(sc)
+    assert w.min_clearance("follower_0") == pytest.approx(1.5 - 0.3 - 0.2)
+    assert w.nearest_obstacle("follower_0") == 0
+    drive(w, "follower_0", 150, tau=(0.5, 0.5))
+    assert w.collision_counts("follower_0")["obstacle"] >= 1
+    assert w.min_clearance("follower_0") == pytest.approx(0.0, abs=0.02)
+    assert w.collisions_this_step("follower_0")
+
+
+def test_robot_robot_contact_counts_both():
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [5.0, 0.0, 0.0]},
+                         {"l": 1.2, "beta": 1.0, "initial_pose": [6.5, 0.0, math.pi]}])
+    w = world(sc)
+    assert w.robot_clearance("follower_0") == pytest.approx(1.5 - 0.4)
+    for _ in range(120):
+        w.step({"follower_0": np.array([0.5, 0.5]), "follower_1": np.array([0.5, 0.5])})
+    assert w.collision_counts("follower_0")["robot"] >= 1
+    assert w.collision_counts("follower_1")["robot"] >= 1
+    assert w.collision_count("follower_0") == w.collision_counts("follower_0")["robot"]
+
+
+def test_follower_hit_by_leader_counts():
+    # the leader starts at the origin heading ~35 deg; a follower sits on its path
+    ref = Sinusoid()
+    p = ref.position(2.0)
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [p[0], p[1], 0.0]}])
+    w = world(sc)
+    for _ in range(150):
+        w.step({})
+    assert w.collision_counts("follower_0")["robot"] >= 1
+    assert w.collision_counts("leader")["robot"] >= 1
+
+
+def test_no_obstacles_clearance_sentinel():
+    w = world(make())
+    assert w.min_clearance("follower_0") == NO_OBSTACLE_CLEARANCE
+    assert w.nearest_obstacle("follower_0") == -1
+
+
+# --------------------------------------------------------------------------- comms, state
+def test_comms_range_and_scheduled_loss():
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [-1.0, 1.0, 0.0]},
+                         {"l": 1.2, "beta": 1.0, "initial_pose": [30.0, 0.0, 0.0]}],
+              comms={"range_m": 5.0, "loss_start_s": 0.1, "loss_end_s": 0.2,
+                     "loss_followers": ["follower_0"]})
+    w = world(sc)
+    assert w.comms_up("leader")
+    assert w.comms_up("follower_0")
+    assert not w.comms_up("follower_1")  # 30 m away, range 5 m
+    ups = []
+    for _ in range(15):
+        w.step({})
+        ups.append(w.comms_up("follower_0"))
+    # t = 0.02 k: down for 0.1 <= t < 0.2, i.e. steps 5..9
+    assert ups == [t < 0.1 - 1e-12 or t >= 0.2 - 1e-12 for t in 0.02 * np.arange(1, 16)]
+
+
+def test_state_vector_layout():
+    sc = make(obstacles=[{"shape": "circle", "radius": 0.2,
+                          "motion": {"kind": "linear", "x0": 3.0, "y0": 0.0, "vx": -0.1}}])
+    w = world(sc)
+    w.step({"follower_0": [0.3, 0.1]})
+    sv = w.state_vector()
+    assert sv.shape == (w.state_size,) == (1 + 6 * 2 + 5,)
+    assert sv[0] == pytest.approx(0.02)
+    f = 1 + 6
+    pose = w.pose("follower_0")
+    np.testing.assert_allclose(sv[f:f + 4], [pose[0], pose[1], math.cos(pose[2]),
+                                             math.sin(pose[2])])
+    np.testing.assert_allclose(sv[f + 4:f + 6], w.body_velocity("follower_0"))
+    np.testing.assert_allclose(sv[-5:], [3.0 - 0.002, 0.0, -0.1, 0.0, 0.2])
+    assert np.all(np.isfinite(sv))
+
+
+# --------------------------------------------------------------------------- determinism
+def test_same_seed_bit_identical_replay():
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [-1.0, 1.0, 0.0]},
+                         {"l": 1.2, "beta": 1.0, "initial_pose": [-0.6, -1.0, 0.3]}],
+              obstacles=[{"shape": "circle", "position": [0.5, 1.2], "radius": 0.3},
+                         {"shape": "circle", "radius": 0.2, "motion": {
+                             "kind": "linear", "x0": 2.0, "y0": -1.0, "vx": -0.2, "vy": 0.1}}],
+              disturbance={"kind": "uniform", "max_torque": 3.0},
+              sensor={"noise_std": 0.02, "dropout_prob": 0.1},
+              seed_jitter=0.1, seed_jitter_theta=0.1)
+
+    def run(seed):
+        w = world(sc, seed)
+        act = np.random.default_rng(99)
+        states, scans = [], []
+        for _ in range(200):
+            w.step({n: act.uniform(-3, 3, 2) for n in w.followers})
+            states.append(w.state_vector())
+            scans.append(np.concatenate([w.scan(n) for n in w.followers]))
+        counts = [w.collision_count(n) for n in w.followers]
+        return np.array(states), np.array(scans), counts
+
+    s1, r1, c1 = run(5)
+    s2, r2, c2 = run(5)
+    s3, _, _ = run(6)
+    assert np.array_equal(s1, s2)
+    assert np.array_equal(r1, r2)
+    assert c1 == c2
+    assert not np.array_equal(s1, s3)
+    assert sum(c1) >= 1  # contacts happened, so the replay covers the contact solver
