@@ -200,17 +200,52 @@ def test_formation_ppo_smoke_is_reproducible(tmp_path):
 
 @needs_formation
 def test_cli_train_runs(tmp_path, capsys):
+    from formation_marl import configio
+    from formation_marl.cli import build_parser, main
+
+    try:
+        build_parser()
+    except ModuleNotFoundError as exc:  # another subcommand's module not written yet
+        if exc.name == "formation_marl.commands.train":
+            raise
+        pytest.skip(f"CLI incomplete in this checkout: {exc}")
+    cfg_path = tmp_path / "cfg.yaml"
+    configio.dump_yaml(_formation_cfg(total_timesteps=64), cfg_path)
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(cfg_path), "--seed", "2", "--timesteps", "64",
+                 "--out", str(out)]) == 0
+    assert "saved model" in capsys.readouterr().out
+    assert load_train_config(out / "config.yaml").seed == 2
+    assert (out / "model.zip").is_file()
+    assert main(["train", "--config", str(cfg_path), "--n-envs", "0"]) == 2
+    assert "n_envs" in capsys.readouterr().err
+    assert main(["train", "--config", str(cfg_path), "--out", str(out),
+                 "--resume", str(tmp_path / "missing.zip")]) == 2
+    assert "missing.zip" in capsys.readouterr().err
+
+
+def test_train_parser_defaults():
+    from formation_marl.commands import train as cmd
+
+    parser = argparse.ArgumentParser()
+    cmd.add_arguments(parser)
+    args = parser.parse_args([])
+    assert args.config is None and args.resume is None and args.out == "runs/ppo"
+    assert (args.scenario, args.timesteps, args.seed, args.n_envs) == (None,) * 4
+
+
+@needs_formation
+def test_cli_module_run_applies_overrides(tmp_path, capsys):
+    from formation_marl import configio
     from formation_marl.commands import train as cmd
 
     cfg_path = tmp_path / "cfg.yaml"
-    from formation_marl import configio
-
     configio.dump_yaml(_formation_cfg(total_timesteps=64), cfg_path)
     parser = argparse.ArgumentParser()
     cmd.add_arguments(parser)
-    args = parser.parse_args(["--config", str(cfg_path), "--seed", "2", "--timesteps", "64",
+    args = parser.parse_args(["--config", str(cfg_path), "--seed", "5", "--max-cycles", "7",
                               "--out", str(tmp_path / "run")])
     assert cmd.run(args) == 0
     assert "saved model" in capsys.readouterr().out
-    assert load_train_config(tmp_path / "run" / "config.yaml").seed == 2
-    assert (tmp_path / "run" / "model.zip").is_file()
+    saved = load_train_config(tmp_path / "run" / "config.yaml")
+    assert (saved.seed, saved.max_cycles, saved.total_timesteps) == (5, 7, 64)

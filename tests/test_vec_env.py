@@ -350,3 +350,24 @@ def test_formation_v0_seeded_streams():
 
     a, b = stream(1), stream(1)
     assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+@needs_formation
+def test_formation_v0_mixed_team_with_baseline_policy():
+    """Only follower_1 learns; follower_0 is driven by the baselines' zero-torque floor."""
+    from formation_marl.baselines import make_policy
+
+    venv = ParallelEnvVecEnv(_formation_fn(max_cycles=3), 2, controlled_agents=["follower_1"],
+                             fixed_policy_fn=lambda env, agents: make_policy("zero", env, agents))
+    assert venv.num_envs == 2 and venv.fixed_agents == ["follower_0"]
+    venv.seed(0)
+    venv.reset()
+    tau_max = venv.envs[0].agent_spec("follower_1").tau_max
+    _, _, done, infos = venv.step(np.ones((2, 2), np.float32))
+    assert not done.any()
+    for copy in range(2):   # applied torques (N m): learner's action * tau_max, fixed agent 0
+        np.testing.assert_allclose(infos[copy]["torque"], [tau_max, tau_max])
+        np.testing.assert_allclose(venv._fixed_infos[copy]["follower_0"]["torque"], [0.0, 0.0])
+    for _ in range(2):
+        obs, _, done, _ = venv.step(np.ones((2, 2), np.float32))
+    assert done.all() and np.all(np.isfinite(obs))
