@@ -110,9 +110,12 @@ def test_avoidance_segment_known_start_end_and_path():
     assert s.end_time_s == pytest.approx(26 * DT)
     # straight at 1 m/s: path = duration
     assert s.path_length_m == pytest.approx(16 * DT)
+    # only the 10 avoiding steps 10..19
+    assert s.flag_path_length_m == pytest.approx(10 * DT)
     m = agent_metrics(tr, DT)
     assert m["path_length_by_obstacle_m"] == {"7": pytest.approx(16 * DT)}
     assert m["segments_by_obstacle"] == {"7": 1}
+    assert m["flag_path_length_by_obstacle_m"] == {"7": pytest.approx(10 * DT)}
     # regain time: from last avoiding sample 19 (t = 20 dt) to sample 25 (t = 26 dt)
     assert m["regained"] is True
     assert m["regain_time_s"] == pytest.approx(6 * DT)

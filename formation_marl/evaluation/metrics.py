@@ -250,6 +250,8 @@ class Segment:
             never regained.
         regained: whether the formation was regained (held for ``hold_s``) within the episode.
         path_length_m: path travelled from the state before step ``start`` to sample ``end``.
+        flag_path_length_m: path travelled during the segment's steps with the avoiding flag
+            on only (excludes the return to formation; an alternative reading of Table 1).
         obstacle: id of the obstacle nearest at the closest approach of the segment, or None.
         obstacles_seen: sorted ids that were the nearest obstacle at some sample of the segment.
         min_clearance_m: minimum clearance during the segment, or None (nothing in range).
@@ -261,6 +263,7 @@ class Segment:
     end: int
     regained: bool
     path_length_m: float
+    flag_path_length_m: float
     obstacle: int | None
     obstacles_seen: tuple[int, ...]
     min_clearance_m: float | None
@@ -276,7 +279,8 @@ class Segment:
             "start_step": self.start, "last_avoid_step": self.last_avoid, "end_step": self.end,
             "start_time_s": self.start_time_s, "end_time_s": self.end_time_s,
             "duration_s": self.duration_s, "regained": self.regained,
-            "path_length_m": self.path_length_m, "obstacle": self.obstacle,
+            "path_length_m": self.path_length_m,
+            "flag_path_length_m": self.flag_path_length_m, "obstacle": self.obstacle,
             "obstacles_seen": list(self.obstacles_seen),
             "min_clearance_m": self.min_clearance_m,
         }
@@ -422,9 +426,12 @@ def avoidance_segments(trace: AgentTrace, dt: float,
             else:
                 obstacle = int(ids[int(np.argmin(cv))])
         finite_clear = clear[np.isfinite(clear)]
+        prev = np.concatenate([[trace.path_length_start], trace.path_length[:-1]])
+        ds = trace.path_length[idx] - prev[idx]
         segments.append(Segment(
             start=start, last_avoid=last, end=end, regained=done,
             path_length_m=float(trace.path_length[end] - _cum_before(trace, start)),
+            flag_path_length_m=float(np.sum(ds[avoid[idx]])),
             obstacle=obstacle,
             obstacles_seen=tuple(sorted({int(i) for i in ids[valid]})),
             min_clearance_m=float(finite_clear.min()) if finite_clear.size else None,
@@ -471,7 +478,8 @@ def agent_metrics(trace: AgentTrace, dt: float,
     ``tracking_error_source`` (``"policy"`` or ``"formation_waypoint"``),
     ``velocity_error_rms`` / ``velocity_error_max`` (eq. 34, rad/s, or None), ``segments``
     (list of :meth:`Segment.to_dict`), ``path_length_by_obstacle_m`` (obstacle id (str) ->
-    summed segment path length) and ``segments_by_obstacle`` (id -> count).
+    summed segment path length), ``flag_path_length_by_obstacle_m`` (the same with
+    :attr:`Segment.flag_path_length_m`) and ``segments_by_obstacle`` (id -> count).
     """
     n = len(trace)
     segs = avoidance_segments(trace, dt, thresholds)
@@ -516,10 +524,12 @@ def agent_metrics(trace: AgentTrace, dt: float,
         return [fn(x[:, i]) for i in range(x.shape[1])]
 
     by_obstacle: dict[str, float] = {}
+    flag_by_obstacle: dict[str, float] = {}
     count_obstacle: dict[str, int] = {}
     for s in segs:
         key = "none" if s.obstacle is None else str(s.obstacle)
         by_obstacle[key] = by_obstacle.get(key, 0.0) + s.path_length_m
+        flag_by_obstacle[key] = flag_by_obstacle.get(key, 0.0) + s.flag_path_length_m
         count_obstacle[key] = count_obstacle.get(key, 0) + 1
 
     avoid_steps = int(np.count_nonzero(trace.avoiding))
@@ -555,6 +565,7 @@ def agent_metrics(trace: AgentTrace, dt: float,
         "velocity_error_max": vec_stats(trace.velocity_error, _maxabs),
         "segments": [s.to_dict() for s in segs],
         "path_length_by_obstacle_m": by_obstacle,
+        "flag_path_length_by_obstacle_m": flag_by_obstacle,
         "segments_by_obstacle": count_obstacle,
     }
 
@@ -651,7 +662,8 @@ def summarize(episodes: Sequence[Mapping[str, Any]], n_resamples: int = 2000, ci
         {"n_episodes": N, "ci": 0.95, "n_resamples": 2000,
          "agents": {agent: {metric: {"mean", "ci_low", "ci_high", "n"}, ...,
                             "regained_frac": float | None,
-                            "path_length_by_obstacle_m": {obstacle: {...CI...}}}},
+                            "path_length_by_obstacle_m": {obstacle: {...CI...}},
+                            "flag_path_length_by_obstacle_m": {obstacle: {...CI...}}}},
          "team": {metric: {...CI...}}}
 
     ``path_length_by_obstacle_m`` averages, over the episodes in which the follower avoided that
@@ -676,16 +688,16 @@ def summarize(episodes: Sequence[Mapping[str, Any]], n_resamples: int = 2000, ci
         out: dict[str, Any] = {m: ci_of([r.get(m) for r in rows]) for m in SUMMARY_METRICS}
         reg = [r.get("regained") for r in rows if r.get("regained") is not None]
         out["regained_frac"] = float(np.mean(reg)) if reg else None
-        obstacles: list[str] = []
-        for r in rows:
-            for k in r.get("path_length_by_obstacle_m", {}):
-                if k not in obstacles:
-                    obstacles.append(k)
-        out["path_length_by_obstacle_m"] = {
-            k: ci_of([r["path_length_by_obstacle_m"][k] for r in rows
-                      if k in r.get("path_length_by_obstacle_m", {})])
-            for k in sorted(obstacles, key=_obstacle_sort_key)
-        }
+        for table in ("path_length_by_obstacle_m", "flag_path_length_by_obstacle_m"):
+            obstacles: list[str] = []
+            for r in rows:
+                for k in r.get(table, {}):
+                    if k not in obstacles:
+                        obstacles.append(k)
+            out[table] = {
+                k: ci_of([r[table][k] for r in rows if k in r.get(table, {})])
+                for k in sorted(obstacles, key=_obstacle_sort_key)
+            }
         agents_out[a] = out
     team_keys = ("collisions", "min_clearance_m", "path_length_m", "control_effort_N2m2s",
                  "regain_time_s")

@@ -84,11 +84,14 @@ def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]],
 
 
 def obstacle_path_table(summaries_by_policy: Mapping[str, Mapping[str, Any]],
-                        digits: int = 4, labels: Mapping[str, str] | None = None) -> str:
+                        digits: int = 4, labels: Mapping[str, str] | None = None,
+                        key: str = "path_length_by_obstacle_m") -> str:
     """Table 1 layout: rows (follower, policy), columns obstacles, cells the mean path length
     while avoiding that obstacle with its CI. ``summaries_by_policy`` maps a policy label to
     the ``"summary"`` part of a ``summary.json`` (or the whole document, whose ``obstacles``
-    list then names the columns). ``labels`` maps obstacle id (str) -> column name."""
+    list then names the columns). ``labels`` maps obstacle id (str) -> column name. ``key``
+    selects ``"path_length_by_obstacle_m"`` (segment until formation regained, default) or
+    ``"flag_path_length_by_obstacle_m"`` (avoiding flag on only); docs/metrics.md."""
     labels = dict(labels or {})
     for v in summaries_by_policy.values():
         for ob in v.get("obstacles") or []:
@@ -101,7 +104,7 @@ def obstacle_path_table(summaries_by_policy: Mapping[str, Mapping[str, Any]],
         for a, m in s.get("agents", {}).items():
             if a not in followers:
                 followers.append(a)
-            for o in m.get("path_length_by_obstacle_m", {}):
+            for o in m.get(key, {}):
                 if o not in obstacles:
                     obstacles.append(o)
     headers = ["follower", "policy"] + [
@@ -113,7 +116,7 @@ def obstacle_path_table(summaries_by_policy: Mapping[str, Mapping[str, Any]],
             m = s.get("agents", {}).get(a)
             if m is None:
                 continue
-            po = m.get("path_length_by_obstacle_m", {})
+            po = m.get(key, {})
             rows.append([a, label] + [format_ci(po.get(o), digits) for o in obstacles])
     return markdown_table(headers, rows, align=["l", "l"] + ["r"] * len(obstacles))
 
@@ -144,10 +147,13 @@ def summary_markdown(doc: Mapping[str, Any], digits: int = 3) -> str:
     out.append(markdown_table(headers, rows))
     if any(m.get("path_length_by_obstacle_m") for m in agents.values()):
         label = ",".join(sorted(set(pol.values()))) or "policy"
+        names = {str(o["id"]): o["label"] for o in doc.get("obstacles") or [] if o.get("label")}
         out += ["## Path length while avoiding each obstacle (Table 1)", "",
-                obstacle_path_table({label: s}, digits=max(digits, 4), labels={
-                    str(o["id"]): o["label"] for o in doc.get("obstacles") or []
-                    if o.get("label")})]
+                "From the start of avoidance until the formation is regained:", "",
+                obstacle_path_table({label: s}, digits=max(digits, 4), labels=names),
+                "While the avoiding flag is on only:", "",
+                obstacle_path_table({label: s}, digits=max(digits, 4), labels=names,
+                                    key="flag_path_length_by_obstacle_m")]
     team = s.get("team", {})
     out += ["## Team", ""]
     trows = [[k, format_ci(v, digits)] for k, v in team.items() if isinstance(v, Mapping)]
