@@ -138,6 +138,13 @@ def test_ppo_policy_loads_and_acts(tmp_path):
     assert all(np.array_equal(act[a], again[a]) for a in act)            # deterministic
     batch, _ = policy.predict(np.stack([obs[a] for a in env.possible_agents]))
     np.testing.assert_array_equal(batch[1], act["follower_1"])          # shared network
+    from formation_marl.baselines import Policy, make_policy
+
+    assert isinstance(policy, Policy)
+    via_registry = make_policy(f"ppo:{path}", env, ["follower_0"])
+    # batch of 1 vs 3 may differ in the last float32 bits (different matmul kernels)
+    np.testing.assert_allclose(via_registry.act(obs)["follower_0"], act["follower_0"],
+                               rtol=1e-5, atol=1e-7)
     sub = PPOPolicy.load(path, agents=["follower_2"])
     assert list(sub.act(obs)) == ["follower_2"] and sub.agents == ("follower_2",)
     with pytest.raises(ValueError, match="observation shape"):
