@@ -1,0 +1,389 @@
+"""Robust adaptive tracking controllers of the paper, section 4 (pure numpy).
+
+Cascade, per robot:
+
+1. kinematic loop (section 4.1): pose error ``E_q`` (24) -> auxiliary velocities ``(v_f, w_f)``
+   (26) -> wheel-speed command ``v_c = [[a1h, a2h], [a1h, -a2h]] (v_f, w_f)`` (28) with the
+   estimates ``a_hat`` of ``a1 = 1/r``, ``a2 = b/r`` adapted by (32);
+2. dynamic loop (section 4.2): wheel-speed error ``E_c = v - v_c`` (34) -> torque
+   ``tau = Bbar^-1 (-K_d E_c + Y_c P_hat - A s(E_c))`` (37), ``A = c0h + c1h |v|``, with
+   ``P_hat``, ``c0_hat``, ``c1_hat`` adapted by (40).
+
+``s(E_c)`` is ``sgn(E_c)`` in the paper. The defaults of :class:`TorqueGains` add the robust
+fixes documented (with the numbers that justify them) in ``docs/controllers.md``: a boundary
+layer ``s = sat(E_c / phi)`` with adaptation stopped inside it (dead zone), sigma-leakage and
+projection bounds on the estimates. ``TorqueGains.paper()`` is the paper's exact law.
+
+Sign of (40), derived from (39) with ``P_tilde = P_hat - P`` and the ``+Y_c P_hat`` in (37):
+``d/dt P_hat = -Gamma Y_c^T E_c``, ``d/dt c0_hat = gamma3 |E_c|``,
+``d/dt c1_hat = gamma4 |v| |E_c|`` (the paper's printed (40) is right once (39) is read this way;
+(41) calls gamma3, gamma4 "alpha_i0, alpha_i1").
+
+All estimates are integrated with forward Euler over the control period ``dt``. ``dv_c`` (the
+derivative of the wheel-speed command needed by ``Y_c``) is the backward finite difference of
+successive commands (:class:`AdaptiveTrackingController`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from formation_marl.configio import bounds, validate
+from formation_marl.core.angles import wrap_angle
+from formation_marl.core.robot import RobotParams, mass_matrix, parameter_vector, regressor
+
+#: Default control period of the whole project (s): 50 Hz. The paper's torque loop with the
+#: robust fixes is stable here with margin; see docs/controllers.md ("Safe control period").
+DEFAULT_CONTROL_DT = 0.02
+
+_POS = bounds(0.0, None, lo_open=True)
+_NONNEG = bounds(0.0, None)
+
+
+@dataclass(frozen=True)
+class KinematicGains:
+    """Gains of eqs. (26) and (32).
+
+    ``K1`` (1/s), ``K2`` (1/m^2; missing from section 5, section 6 uses 0.2, which also makes the
+    eq. (42) tracking converge, see docs/controllers.md), ``K3`` (1/s), adaptation rates
+    ``gamma1``, ``gamma2``: default 1.0 instead of the paper's 0.001, with which 20 % wrong
+    estimates of ``1/r, b/r`` leave a ~0.6 m steady error for hours (``paper()`` gives the
+    paper's values). ``a_hat_floor`` (fraction of the initial estimate) keeps the
+    estimates of the positive quantities ``1/r`` and ``b/r`` from crossing zero (never active
+    with the paper's rates; a safety projection only).
+    """
+
+    K1: float = field(default=0.1, metadata=_POS)
+    K2: float = field(default=0.2, metadata=_POS)
+    K3: float = field(default=0.28, metadata=_POS)
+    gamma1: float = field(default=1.0, metadata=_NONNEG)
+    gamma2: float = field(default=1.0, metadata=_NONNEG)
+    a_hat_floor: float = field(default=0.1, metadata=bounds(0.0, 1.0, lo_open=True))
+
+    def __post_init__(self) -> None:
+        validate(self, "KinematicGains")
+
+    @classmethod
+    def paper(cls, **overrides) -> KinematicGains:
+        """Section 5/6 values: ``K1=0.1, K2=0.2, K3=0.28, gamma1=gamma2=0.001``."""
+        base = dict(K1=0.1, K2=0.2, K3=0.28, gamma1=0.001, gamma2=0.001)
+        base.update(overrides)
+        return cls(**base)
+
+
+@dataclass(frozen=True)
+class TorqueGains:
+    """Gains of eqs. (37) and (40) plus the robust fixes (``paper()`` turns the fixes off).
+
+    Attributes:
+        K_d: diagonal of ``K_d`` (N m s / rad).
+        Gamma: diagonal of the ``P_hat`` adaptation gain ``Gamma``.
+        gamma3, gamma4: adaptation rates of ``c0_hat`` and ``c1_hat``.
+        boundary_layer: ``phi`` (rad/s). 0 = the paper's ``sgn(E_c)``; > 0 uses
+            ``sat(E_c / phi)`` and adapts only on ``E_c - phi sat(E_c / phi)`` (dead zone).
+        leakage: sigma-modification rate (1/s): ``c_hat`` leak towards 0, ``P_hat`` towards its
+            initial estimate. 0 = the paper.
+        c0_max: projection bound (N m) on ``c0_hat`` in ``[0, c0_max]``; None = unbounded.
+        c1_max: projection bound (N m s / rad) on ``c1_hat`` in ``[0, c1_max]``; None = unbounded.
+        P_rel_bound: ``P_hat`` is kept within ``P_hat0 +- P_rel_bound |P_hat0|`` (per component);
+            None = unbounded.
+    """
+
+    K_d: tuple[float, float] = field(default=(0.5, 0.5), metadata=_POS)
+    Gamma: tuple[float, float, float] = field(default=(0.01, 0.01, 0.01), metadata=_NONNEG)
+    gamma3: float = field(default=0.01, metadata=_NONNEG)
+    gamma4: float = field(default=0.01, metadata=_NONNEG)
+    boundary_layer: float = field(default=3.0, metadata=_NONNEG)
+    leakage: float = field(default=0.01, metadata=_NONNEG)
+    c0_max: float | None = field(default=4.5, metadata=_NONNEG)
+    c1_max: float | None = field(default=0.05, metadata=_NONNEG)
+    P_rel_bound: float | None = field(default=0.5, metadata=bounds(0.0, 1.0))
+
+    def __post_init__(self) -> None:
+        validate(self, "TorqueGains")
+
+    @classmethod
+    def paper(cls, **overrides) -> TorqueGains:
+        """The paper's exact law (37), (40): ``sgn``, no leakage, no projection."""
+        base = dict(boundary_layer=0.0, leakage=0.0, c0_max=None, c1_max=None, P_rel_bound=None)
+        base.update(overrides)
+        return cls(**base)
+
+
+def _check_dt(dt: float) -> float:
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt: {dt!r} must be a finite number > 0 s")
+    return dt
+
+
+def _finite(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: {arr.tolist()} contains NaN or inf")
+    return arr
+
+
+def kinematic_error(q, q_w) -> np.ndarray:
+    """Eq. (24): ``E_q = (x_E, y_E, theta_E)``, the waypoint ``q_w`` in the body frame of ``q``.
+
+    ``x_E = cos(th)(x_w - x) + sin(th)(y_w - y)``, ``y_E = -sin(th)(x_w - x) + cos(th)(y_w - y)``,
+    ``theta_E = wrap(theta_w - theta)`` (m, m, rad).
+    """
+    q = np.asarray(q, dtype=float)
+    q_w = np.asarray(q_w, dtype=float)
+    dx, dy = q_w[0] - q[0], q_w[1] - q[1]
+    c, s = np.cos(q[2]), np.sin(q[2])
+    return np.array([c * dx + s * dy, -s * dx + c * dy, wrap_angle(q_w[2] - q[2])])
+
+
+def kinematic_law(E_q, v_w: float, w_w: float, gains: KinematicGains) -> tuple[float, float]:
+    """Eq. (26): ``v_f = v_w cos(theta_E) + K1 x_E`` (m/s),
+    ``w_f = w_w + K2 v_w y_E + K3 sin(theta_E)`` (rad/s)."""
+    x_e, y_e, th_e = float(E_q[0]), float(E_q[1]), float(E_q[2])
+    v_f = v_w * math.cos(th_e) + gains.K1 * x_e
+    w_f = w_w + gains.K2 * v_w * y_e + gains.K3 * math.sin(th_e)
+    return float(v_f), float(w_f)
+
+
+class AdaptiveKinematicController:
+    """Adaptive kinematic controller, eqs. (26), (28), (32).
+
+    ``a_hat0 = (a1_hat, a2_hat)``: initial estimates of ``1/r`` (1/m) and ``b/r`` (-), > 0.
+    """
+
+    def __init__(self, a_hat0, gains: KinematicGains | None = None) -> None:
+        self.gains = gains if gains is not None else KinematicGains()
+        a0 = _finite("a_hat0", a_hat0, (2,))
+        if np.any(a0 <= 0.0):
+            raise ValueError(f"a_hat0: {a0.tolist()} must be > 0 (estimates of 1/r and b/r)")
+        self._a0 = a0.copy()
+        self.reset()
+
+    def reset(self, a_hat0=None) -> None:
+        """Restore the initial estimates (or set new ones)."""
+        if a_hat0 is not None:
+            a0 = _finite("a_hat0", a_hat0, (2,))
+            if np.any(a0 <= 0.0):
+                raise ValueError(f"a_hat0: {a0.tolist()} must be > 0")
+            self._a0 = a0.copy()
+        self.a_hat = self._a0.copy()
+        self.v_f = 0.0
+        self.w_f = 0.0
+
+    def step(self, E_q, v_w: float, w_w: float, dt: float, v_max: float = math.inf,
+             w_max: float = math.inf) -> np.ndarray:
+        """One control period: returns the wheel-speed command ``v_c`` (2,) rad/s, eq. (28).
+
+        ``(v_f, w_f)`` of (26) are clipped to ``[-v_max, v_max]`` m/s and ``[-w_max, w_max]``
+        rad/s before (28); the estimates are then updated by (32) (forward Euler over ``dt``)
+        with the clipped values, which are the ones actually commanded.
+        """
+        dt = _check_dt(dt)
+        E_q = _finite("E_q", E_q, (3,))
+        g = self.gains
+        v_f, w_f = kinematic_law(E_q, float(v_w), float(w_w), g)
+        v_f = float(np.clip(v_f, -v_max, v_max))
+        w_f = float(np.clip(w_f, -w_max, w_max))
+        a1h, a2h = self.a_hat
+        v_c = np.array([a1h * v_f + a2h * w_f, a1h * v_f - a2h * w_f])
+        # eq. (32)
+        da1 = g.gamma1 * E_q[0] * v_f
+        da2 = g.gamma2 * w_f * math.sin(E_q[2]) / g.K2
+        self.a_hat = np.maximum(self.a_hat + dt * np.array([da1, da2]), g.a_hat_floor * self._a0)
+        self.v_f, self.w_f = v_f, w_f
+        return v_c
+
+
+class AdaptiveTorqueController:
+    """Robust adaptive torque controller, eqs. (37) and (40), with optional robust fixes.
+
+    ``P_hat0``: initial estimate of ``P`` (3,) of eq. (36) (kg m^2); ``c0_hat0`` (N m) and
+    ``c1_hat0`` (N m s/rad): initial estimates of the disturbance bound of Assumption 1.
+    """
+
+    def __init__(self, P_hat0, gains: TorqueGains | None = None, c0_hat0: float = 0.0,
+                 c1_hat0: float = 0.0) -> None:
+        self.gains = gains if gains is not None else TorqueGains()
+        self._P0 = _finite("P_hat0", P_hat0, (3,)).copy()
+        if c0_hat0 < 0.0 or c1_hat0 < 0.0:
+            raise ValueError(f"c0_hat0, c1_hat0: ({c0_hat0}, {c1_hat0}) must be >= 0")
+        self._c0 = (float(c0_hat0), float(c1_hat0))
+        self.reset()
+
+    def reset(self) -> None:
+        """Restore the initial estimates."""
+        self.P_hat = self._P0.copy()
+        self.c0_hat, self.c1_hat = self._c0
+        self.E_c = np.zeros(2)
+
+    def robust_switch(self, E_c: np.ndarray) -> np.ndarray:
+        """``sgn(E_c)`` (paper) or ``sat(E_c / phi)`` (boundary layer ``phi > 0``)."""
+        phi = self.gains.boundary_layer
+        if phi > 0.0:
+            return np.clip(E_c / phi, -1.0, 1.0)
+        return np.sign(E_c)
+
+    def step(self, wheel_vel, v_c, dv_c, theta_dot: float, dt: float,
+             tau_max: float | None = None) -> np.ndarray:
+        """One control period: returns the wheel torques ``tau`` (2,) N m, eq. (37).
+
+        ``wheel_vel``: measured wheel speeds ``v`` (rad/s); ``v_c``, ``dv_c``: command (28) and
+        its time derivative (rad/s, rad/s^2); ``theta_dot``: measured yaw rate (rad/s);
+        ``tau_max``: optional symmetric actuator limit (N m, component-wise clip).
+        Estimates are then updated by (40) (forward Euler over ``dt``).
+        """
+        dt = _check_dt(dt)
+        g = self.gains
+        v = _finite("wheel_vel", wheel_vel, (2,))
+        v_c = _finite("v_c", v_c, (2,))
+        dv_c = _finite("dv_c", dv_c, (2,))
+        E_c = v - v_c                                            # eq. (34)
+        Y = regressor(dv_c, v_c, float(theta_dot))               # eq. (36)
+        v_norm = float(np.linalg.norm(v))
+        A = self.c0_hat + self.c1_hat * v_norm
+        K_d = np.asarray(g.K_d)
+        tau = -K_d * E_c + Y @ self.P_hat - A * self.robust_switch(E_c)   # eq. (37), Bbar = I
+        if tau_max is not None:
+            tau = np.clip(tau, -tau_max, tau_max)
+        # adaptation, eq. (40) (dead zone of the boundary layer when phi > 0)
+        phi = g.boundary_layer
+        E_a = E_c - phi * np.clip(E_c / phi, -1.0, 1.0) if phi > 0.0 else E_c
+        e_norm = float(np.linalg.norm(E_a))
+        dP = -np.asarray(g.Gamma) * (Y.T @ E_a) - g.leakage * (self.P_hat - self._P0)
+        dc0 = g.gamma3 * e_norm - g.leakage * self.c0_hat
+        dc1 = g.gamma4 * v_norm * e_norm - g.leakage * self.c1_hat
+        P_new = self.P_hat + dt * dP
+        if g.P_rel_bound is not None:
+            span = g.P_rel_bound * np.abs(self._P0)
+            P_new = np.clip(P_new, self._P0 - span, self._P0 + span)
+        c0_new = max(0.0, self.c0_hat + dt * dc0)
+        c1_new = max(0.0, self.c1_hat + dt * dc1)
+        if g.c0_max is not None:
+            c0_new = min(c0_new, g.c0_max)
+        if g.c1_max is not None:
+            c1_new = min(c1_new, g.c1_max)
+        self.P_hat, self.c0_hat, self.c1_hat = P_new, c0_new, c1_new
+        self.E_c = E_c
+        return tau
+
+
+class AdaptiveTrackingController:
+    """The full cascade (24) -> (26), (28), (32) -> (37), (40) for one robot.
+
+    ``dv_c`` is the backward finite difference ``(v_c[k] - v_c[k-1]) / dt`` (0 at the first
+    step after ``reset``).
+    """
+
+    def __init__(self, a_hat0, P_hat0, kinematic_gains: KinematicGains | None = None,
+                 torque_gains: TorqueGains | None = None, c0_hat0: float = 0.0,
+                 c1_hat0: float = 0.0) -> None:
+        self.kinematic = AdaptiveKinematicController(a_hat0, kinematic_gains)
+        self.torque = AdaptiveTorqueController(P_hat0, torque_gains, c0_hat0, c1_hat0)
+        self._v_c_prev: np.ndarray | None = None
+        self.E_q = np.zeros(3)
+        self.v_c = np.zeros(2)
+        self.dv_c = np.zeros(2)
+
+    @classmethod
+    def from_params(cls, params: RobotParams, estimate_error=0.0, **kwargs
+                    ) -> AdaptiveTrackingController:
+        """Controller whose initial estimates are the values of ``params`` scaled by
+        ``(1 + e)``: ``estimate_error`` is a scalar (applied as ``(+e, -e)`` to ``(a1, a2)`` and
+        ``(+e, -e, +e)`` to ``P``) or a tuple of 5 relative errors ``(a1, a2, P1, P2, P3)``."""
+        e = np.asarray(estimate_error, dtype=float)
+        if e.ndim == 0:
+            e = float(e) * np.array([1.0, -1.0, 1.0, -1.0, 1.0])
+        e = _finite("estimate_error", e, (5,))
+        if np.any(e <= -1.0):
+            raise ValueError(f"estimate_error: {e.tolist()} must be > -1 (estimates stay > 0)")
+        a0 = np.array([params.a1, params.a2]) * (1.0 + e[:2])
+        P0 = parameter_vector(params) * (1.0 + e[2:])
+        return cls(a0, P0, **kwargs)
+
+    def reset(self) -> None:
+        self.kinematic.reset()
+        self.torque.reset()
+        self._v_c_prev = None
+        self.dv_c = np.zeros(2)
+
+    def step(self, q, q_w, v_w: float, w_w: float, wheel_vel, theta_dot: float, dt: float,
+             v_max: float = math.inf, w_max: float = math.inf,
+             tau_max: float | None = None) -> np.ndarray:
+        """Pose ``q`` (of M), waypoint ``q_w`` and its inputs ``(v_w, w_w)`` (eqs. 21-23),
+        measured wheel speeds and yaw rate -> wheel torques ``tau`` (2,) N m."""
+        dt = _check_dt(dt)
+        self.E_q = kinematic_error(q, q_w)
+        v_c = self.kinematic.step(self.E_q, v_w, w_w, dt, v_max, w_max)
+        self.dv_c = np.zeros(2) if self._v_c_prev is None else (v_c - self._v_c_prev) / dt
+        self._v_c_prev = v_c
+        self.v_c = v_c
+        return self.torque.step(wheel_vel, v_c, self.dv_c, theta_dot, dt, tau_max)
+
+
+def max_stable_control_period(params: RobotParams, gains: TorqueGains | None = None,
+                              wheel_speed_norm_max: float = 20.0) -> float:
+    """Largest control period (s) for which the sampled torque loop is stable (linear bound).
+
+    With ``tau`` held over ``dt`` the fastest (translational) wheel-speed mode, inertia
+    ``M_t = Mbar_11 + Mbar_12 = r^2 m / 2 + I_w``, obeys ``E[k+1] = (1 - dt K / M_t) E[k]``
+    with the effective gain ``K = max(K_d) + A_max / phi`` (the boundary-layer slope of the
+    robust term; ``A_max = c0_max + c1_max |v|_max``). Stability needs ``dt < 2 M_t / K``.
+    For the paper's ``sgn`` law (``phi = 0``) or unbounded ``c_hat`` only the ``K_d`` part is
+    returned, a necessary condition (the ``sgn`` term then chatters with amplitude
+    ``A dt / M_t`` and ``c_hat`` grows, see docs/controllers.md).
+    """
+    g = gains if gains is not None else TorqueGains()
+    M = mass_matrix(params)
+    m_t = float(M[0, 0] + M[0, 1])
+    k = max(g.K_d)
+    if g.boundary_layer > 0.0 and g.c0_max is not None and g.c1_max is not None:
+        k += (g.c0_max + g.c1_max * wheel_speed_norm_max) / g.boundary_layer
+    return 2.0 * m_t / k
+
+
+def lyapunov_v1(E_q, a_tilde, params: RobotParams, gains: KinematicGains) -> float:
+    """Eq. (30): ``V1 = (x_E^2 + y_E^2)/2 + (1 - cos theta_E)/K2
+    + a1t^2 / (2 gamma1 a1) + a2t^2 / (2 gamma2 a2)``, ``a_tilde = a_hat - a``.
+
+    Requires ``gamma1, gamma2 > 0``.
+    """
+    if gains.gamma1 <= 0.0 or gains.gamma2 <= 0.0:
+        raise ValueError("lyapunov_v1: gamma1 and gamma2 must be > 0 for eq. (30)")
+    x_e, y_e, th_e = float(E_q[0]), float(E_q[1]), float(E_q[2])
+    a1t, a2t = float(a_tilde[0]), float(a_tilde[1])
+    return (0.5 * (x_e ** 2 + y_e ** 2) + (1.0 - math.cos(th_e)) / gains.K2
+            + a1t ** 2 / (2.0 * gains.gamma1 * params.a1)
+            + a2t ** 2 / (2.0 * gains.gamma2 * params.a2))
+
+
+def lyapunov_v2(E_q, a_tilde, E_c, P_tilde, c0_tilde: float, c1_tilde: float,
+                params: RobotParams, kinematic_gains: KinematicGains,
+                torque_gains: TorqueGains) -> float:
+    """Eq. (38): ``V2 = V1 + E_c^T Mbar E_c / 2 + P_tilde^T Gamma^-1 P_tilde / 2
+    + c0t^2 / (2 gamma3) + c1t^2 / (2 gamma4)``; tildes are estimate minus true value.
+
+    Requires all of ``Gamma``, ``gamma3``, ``gamma4`` > 0.
+    """
+    g = torque_gains
+    if min(g.Gamma) <= 0.0 or g.gamma3 <= 0.0 or g.gamma4 <= 0.0:
+        raise ValueError("lyapunov_v2: Gamma, gamma3 and gamma4 must be > 0 for eq. (38)")
+    E_c = np.asarray(E_c, dtype=float)
+    P_t = np.asarray(P_tilde, dtype=float)
+    return (lyapunov_v1(E_q, a_tilde, params, kinematic_gains)
+            + 0.5 * float(E_c @ mass_matrix(params) @ E_c)
+            + 0.5 * float(np.sum(P_t ** 2 / np.asarray(g.Gamma)))
+            + c0_tilde ** 2 / (2.0 * g.gamma3) + c1_tilde ** 2 / (2.0 * g.gamma4))
+
+
+__all__ = [
+    "DEFAULT_CONTROL_DT", "KinematicGains", "TorqueGains",
+    "AdaptiveKinematicController", "AdaptiveTorqueController", "AdaptiveTrackingController",
+    "kinematic_error", "kinematic_law", "lyapunov_v1", "lyapunov_v2",
+    "max_stable_control_period",
+]
