@@ -24,7 +24,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-from formation_marl.configio import ConfigError, bounds, from_mapping, read_yaml, to_dict
+from formation_marl.configio import (
+    ConfigError,
+    bounds,
+    from_mapping,
+    read_yaml,
+    to_dict,
+    validate,
+)
 from formation_marl.sim.config import ObstacleConfig, ScenarioConfig, TrajectoryConfig
 
 _PACKAGE = "formation_marl.configs.scenarios"
@@ -157,6 +164,10 @@ class RandomClutterParams:
     disturbance: float = field(default=0.0, metadata=bounds(0.0, None))
 
     def __post_init__(self) -> None:
+        validate(self, "random_clutter")
+        if self.formation not in ("wedge", "line", "column"):
+            raise ConfigError(f"formation: {self.formation!r} is not one of "
+                              f"['wedge', 'line', 'column']")
         for name in ("size_range", "speed_range"):
             lo, hi = getattr(self, name)
             if lo > hi:
@@ -196,12 +207,16 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
     Static obstacles (circles, or boxes at a random angle; half-size in ``size_range``) are centred
     on a random follower's nominal path at a random time, shifted sideways by up to
     ``(1 - difficulty)`` m. Moving circles (radius in ``size_range``, speed in ``speed_range``)
-    travel on straight lines that cross a follower's nominal path at a random time, at 45 to 135
-    degrees to it (head-on crossings when ``difficulty`` is 1). Rejection sampling guarantees:
-    every obstacle surface stays ``leader_clearance`` + hull radius away from the leader's path
-    (static) or the leader's position at the same time (moving), ``r_p`` + hull radius away from
-    every initial robot, and obstacles do not overlap each other (moving ones checked over the
-    horizon). Walls, if requested, enclose everything with a 1.5 m margin.
+    travel on straight lines that cross a follower's nominal path at a random time, at 45 to
+    ``135 + 45 difficulty`` degrees to it (up to head-on when ``difficulty`` is 1).
+
+    Rejection sampling guarantees: every obstacle surface stays ``leader_clearance`` + hull
+    radius away from the leader's path (static) or from the leader's position at the same time
+    (moving); ``r_p`` + hull radius away from every initial robot; obstacles do not overlap each
+    other (moving ones checked over the horizon). In a ``column`` the followers' nominal paths
+    are the leader's own path, so static obstacles go just outside the leader's clearance
+    corridor (only moving ones cross the column). Walls, if requested, enclose everything with a
+    1.5 m margin. Raises ``ValueError`` if an obstacle cannot be placed in 500 attempts.
     """
     p = RandomClutterParams(seed=seed, n_followers=n_followers, formation=formation,
                             n_static=n_static, n_moving=n_moving, size_range=tuple(size_range),
@@ -274,8 +289,12 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
                 x, y, th = paths[name][min(i, len(times) - 1)]
                 nx, ny = -math.sin(th), math.cos(th)
                 off = float(rng.uniform(-1.0, 1.0)) * lateral
-                cx, cy = x + off * nx, y + off * ny
                 size = float(rng.uniform(*p.size_range))
+                if p.formation == "column" and kind == "static":
+                    # the column's paths are the leader's path: keep statics beside the corridor
+                    off = math.copysign(p.leader_clearance + body_r + size * math.sqrt(2)
+                                        + 0.05 + abs(off) * 0.5, off)
+                cx, cy = x + off * nx, y + off * ny
                 if kind == "static":
                     if rng.random() < 0.6:
                         oc = ObstacleConfig(shape="circle", position=(cx, cy), radius=size,
@@ -288,8 +307,7 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
                                             angle=ang, label=f"static near {name}")
                 else:
                     speed = float(rng.uniform(*p.speed_range))
-                    cross = float(rng.uniform(math.pi / 4, 3 * math.pi / 4))
-                    cross = (1 - p.difficulty) * cross + p.difficulty * math.pi
+                    cross = float(rng.uniform(math.pi / 4, (3 + p.difficulty) * math.pi / 4))
                     psi = th + cross * (1 if rng.random() < 0.5 else -1)
                     vxo, vyo = speed * math.cos(psi), speed * math.sin(psi)
                     motion = TrajectoryConfig(kind="linear", x0=cx - vxo * t, y0=cy - vyo * t,
