@@ -1,0 +1,141 @@
+"""The paper's comparison baseline as a policy: artificial potential field method (Section 5.1).
+
+``APFMPolicy`` differs from ``expert`` ONLY in the avoidance waypoint: instead of GOACM
+(9)-(20) it steps along the potential-field force of
+:mod:`formation_marl.core.apfm` -- attraction to the eq. (8) formation waypoint, and per sensed
+obstacle a repulsion whose MAGNITUDE comes from the nearest sensed point and whose DIRECTION
+comes from the obstacle centre (the least-squares circle centre when the obstacle radius is
+known, else the centroid of the sensed points), as the paper describes ref. [19].
+
+Everything else is shared with the expert (:mod:`formation_marl.baselines.tracking`): the
+observation decoding, the comms-loss waypoint prediction, the waypoint-reaching rule (the APFM
+step is tracked with (26) at the formation controller's speed demand and the pure-pursuit turn
+rate) and the adaptive kinematic + torque cascade (26)-(40). With no obstacle within the
+influence distance ``rho_0`` the repulsion is zero and the policy tracks the formation waypoint
+exactly like ``formation_only``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from formation_marl.baselines.base import BasePolicy, register_policy
+from formation_marl.baselines.tracking import (
+    TrackingConfig,
+    TrackingStack,
+    WaypointPredictor,
+    cruise_speed,
+    parse_observation,
+    pursuit_inputs,
+)
+from formation_marl.configio import bounds, validate
+from formation_marl.core import apfm
+from formation_marl.core.sensing import group_hits
+
+__all__ = ["APFMConfig", "APFMPolicy"]
+
+
+@dataclass(frozen=True)
+class APFMConfig:
+    """Parameters of :class:`APFMPolicy`.
+
+    Attributes:
+        tracking: the shared tracking stack (the same defaults as ``expert``).
+        potential: APFM gains (:class:`formation_marl.core.apfm.APFMParams`). ``rho_0 = None``
+            below uses ``2 r_p`` of each robot.
+        rho_0_factor: influence distance as a multiple of the robot's ``r_p`` (the paper
+            gives no APFM parameters; 2 reproduces ``rho_0 = 0.7`` m at ``r_p = 0.35`` m).
+        cruise_speed_min: lowest speed (m/s) while repelled (as ``ExpertConfig``).
+    """
+
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    potential: apfm.APFMParams = field(default_factory=apfm.APFMParams)
+    rho_0_factor: float | None = field(default=2.0, metadata=bounds(1.0, 100.0))
+    cruise_speed_min: float = field(default=0.15, metadata=bounds(0.0, None))
+
+    def __post_init__(self) -> None:
+        validate(self, "APFMConfig")
+
+
+class APFMPolicy(BasePolicy):
+    """APFM avoidance + the shared adaptive tracking stack, for any number of followers."""
+
+    name = "apfm"
+
+    def __init__(self, specs: Mapping[str, object], config: APFMConfig | None = None) -> None:
+        specs = dict(specs)
+        super().__init__(list(specs))
+        self.specs = specs
+        self.config = config if config is not None else APFMConfig()
+        c = self.config
+        self.stacks = {a: TrackingStack.from_spec(s, c.tracking) for a, s in specs.items()}
+        self.predictors = {a: WaypointPredictor(s.dt) for a, s in specs.items()}
+        self.params = {}
+        for a, s in specs.items():
+            p = c.potential
+            if c.rho_0_factor is not None:
+                p = apfm.APFMParams(k_att=p.k_att, k_rep=p.k_rep,
+                                    rho_0=c.rho_0_factor * s.r_p, step=p.step,
+                                    rho_min=min(p.rho_min, 0.5 * c.rho_0_factor * s.r_p))
+            self.params[a] = p
+        self._diag: dict[str, dict] = {}
+
+    @classmethod
+    def from_env(cls, env, agents: Sequence[str], config: APFMConfig | None = None
+                 ) -> APFMPolicy:
+        return cls({a: env.agent_spec(a) for a in agents}, config)
+
+    def reset(self, seed: int | None = None) -> None:
+        for a in self.agents:
+            self.stacks[a].reset()
+            self.predictors[a].reset()
+        self._diag = {}
+
+    def diagnostics(self) -> dict[str, dict]:
+        """Per agent: ``avoiding`` (a repulsion is active), ``mode`` (``"formation"`` or
+        ``"apfm"``), ``goacm_waypoint`` (the APFM waypoint tracked, body frame, or None),
+        ``tracking_error``, ``velocity_error``, ``intersection`` (None), ``force`` (body
+        frame, m), ``comms``."""
+        return {a: dict(d) for a, d in self._diag.items()}
+
+    def act(self, observations, infos=None) -> dict[str, np.ndarray]:
+        out = {}
+        c = self.config
+        for a in self.agents:
+            if a not in observations:
+                continue
+            spec = self.specs[a]
+            st = self.stacks[a]
+            ob = parse_observation(observations[a], spec)
+            st.observe(ob.wheel_vel)
+            E_form = self.predictors[a].predict(ob.E_q, ob.v_w, ob.w_w, ob.comms)
+            groups = group_hits(ob.ranges, spec.ray_angles, spec.r_d)
+            terms = apfm.obstacle_terms(groups, spec.obstacle_radius) if groups else []
+            params = self.params[a]
+            repelled = any(apfm.repulsive_magnitude(float(np.hypot(*near)), params) > 0.0
+                           for near, _ in terms)
+            force = apfm.apfm_force(E_form[:2], terms, params)
+            if repelled:
+                wp = apfm.apfm_waypoint(E_form[:2], terms, params)
+                if float(np.hypot(wp[0], wp[1])) < 1e-9:  # local minimum: stop and wait
+                    E_q, v_w, w_w = np.zeros(3), 0.0, 0.0
+                else:
+                    E_q = wp.copy()
+                    v = cruise_speed(E_form, ob.v_w, ob.w_w, c.tracking.kinematic,
+                                     c.cruise_speed_min, spec.v_max)
+                    v_w, w_w = pursuit_inputs(wp, v, spec.w_max)
+            else:
+                E_q, v_w, w_w = E_form, ob.v_w, ob.w_w
+            out[a] = st.step(E_q, v_w, w_w, ob.wheel_vel)
+            self._diag[a] = {
+                "avoiding": bool(repelled), "mode": "apfm" if repelled else "formation",
+                "goacm_waypoint": E_q.copy() if repelled else None,
+                "tracking_error": st.E_q.copy(), "velocity_error": st.E_c.copy(),
+                "intersection": None, "force": force, "comms": bool(ob.comms)}
+        return out
+
+
+register_policy("apfm", APFMPolicy.from_env)
