@@ -431,10 +431,10 @@ def test_cli_policy_for_syntax_and_unknown_policy():
 
 def _real_env_or_skip():
     try:
-        from formation_marl.envs import formation_v0
+        import importlib
 
-        from formation_marl.sim.scenarios import list_scenarios
-
+        formation_v0 = importlib.import_module("formation_marl.envs.formation_v0")
+        list_scenarios = importlib.import_module("formation_marl.sim.scenarios").list_scenarios
         if "paper_static" not in list_scenarios():
             raise ImportError("scenario paper_static is not packaged")
         env = formation_v0.parallel_env(scenario="paper_static", max_cycles=100)
@@ -495,3 +495,15 @@ def test_real_env_cli_unknown_agent_lists_agents(tmp_path):
     with pytest.raises(ValueError, match=r"--policy-for: .*follower_9.*follower_0"):
         cmd.run(args)
     assert not (tmp_path / "x").exists()
+
+
+def test_zero_step_episode_document_is_valid():
+    env = FakeEnv(max_cycles=10)
+    rec = run_episode(env, {a: Zero([a]) for a in env.possible_agents}, seed=0, max_cycles=0)
+    assert rec.n_steps == 0
+    from formation_marl.evaluation.runner import episode_document
+
+    doc = json.loads(json.dumps(episode_document(rec, episode=0), allow_nan=False))
+    schema.validate_episode(doc)
+    schema.validate_episode(doc, use_jsonschema=False)
+    assert doc["metrics"]["agents"]["follower_0"]["path_length_m"] == 0.0
