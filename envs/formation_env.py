@@ -13,21 +13,16 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Mapping
+from math import atan2, cos, hypot, pi, sin
 from types import MappingProxyType
 from typing import Any
 
 import gymnasium
 import numpy as np
-from formation_marl.envs.spec import AgentSpec
 from pettingzoo import ParallelEnv
 
-from formation_marl.core.angles import wrap_angle
-from formation_marl.core.controllers import kinematic_error
-from formation_marl.core.formation import (
-    formation_errors,
-    formation_waypoint,
-    waypoint_velocity,
-)
+from formation_marl.core.angles import TWO_PI
+from formation_marl.envs.spec import AgentSpec
 
 #: Observation clip of body-frame positions (waypoint error, neighbour offsets), m.
 POS_CLIP_M = 10.0
@@ -185,7 +180,7 @@ class FormationEnv(ParallelEnv):
         self._leader_name = probe.names[0]  # the root leader, "leader"
         self.dt = float(cfg.control_dt)
         self.reward_weights = MappingProxyType(_reward_weights(cfg))
-        self._w = np.array([self.reward_weights[k] for k in REWARD_TERMS], dtype=float)
+        self._w = tuple(self.reward_weights[k] for k in REWARD_TERMS)
 
         F = len(self.possible_agents)
         n_rays = len(probe.ray_angles)
@@ -243,26 +238,34 @@ class FormationEnv(ParallelEnv):
             np.concatenate([*([hi] * F), np.ones(1, np.float32)]), dtype=np.float32)
 
     def _build_arrays(self) -> None:
+        """Per-follower constants as Python lists (scalar hot path) and numpy buffers."""
         F = len(self.possible_agents)
         specs = [self._specs[a] for a in self.possible_agents]
         self._tau_max = np.array([s.tau_max for s in specs])
-        self._l = np.array([s.l for s in specs])
-        self._beta = np.array([s.beta for s in specs])
-        self._r_p = np.array([s.r_p for s in specs])
-        self._body_r = np.array([s.body_radius for s in specs])
+        self._l_l = [s.l for s in specs]
+        self._beta_l = [s.beta for s in specs]
+        self._l_sin_beta_l = [s.l * sin(s.beta) for s in specs]
+        self._r_p_l = [s.r_p for s in specs]
+        self._body_r_l = [s.body_radius for s in specs]
+        self._inv_2tau2_l = [1.0 / (2.0 * s.tau_max ** 2) for s in specs]
         self._inv_rd = np.array([1.0 / s.r_d for s in specs])
-        self._comms_range = np.array([s.comms_range for s in specs])
-        self._leaders = [s.leader for s in specs]
+        self._comms_r2 = np.array([s.comms_range ** 2 for s in specs])[:, None]
+        self._robot_names = (self._leader_name, *self.possible_agents)
+        self._lead_idx_l = [self._robot_names.index(s.leader) for s in specs]
+        robot = specs[0].robot
+        self._b, self._inv_r = robot.b, 1.0 / robot.r
         # neighbour index table: row i lists the other followers in possible_agents order
         self._nb_idx = np.array([[j for j in range(F) if j != i] for i in range(F)],
                                 dtype=np.intp).reshape(F, max(F - 1, 0))
         self._rows = np.arange(F)[:, None]
+        self._nb_buf = np.zeros((F, F, 4))
         self._obs = np.zeros((F, self._obs_size))
         self._act = np.zeros((F, 2))
         sl = self.obs_slices
-        self._s_ranges, self._s_error = sl["ranges"], sl["error"]
-        self._s_wpv, self._s_wheel = sl["waypoint_velocity"], sl["wheel_velocity"]
-        self._s_comms, self._s_nb = sl["comms"], sl["neighbours"]
+        self._s_ranges, self._s_nb = sl["ranges"], sl["neighbours"]
+        # error, waypoint_velocity, wheel_velocity, comms are contiguous: one 8-wide block
+        assert sl["comms"].stop - sl["error"].start == 8
+        self._s_mid = slice(sl["error"].start, sl["comms"].stop)
 
     # ------------------------------------------------------------------ PettingZoo API
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -296,16 +299,14 @@ class FormationEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         F = len(self.possible_agents)
         self._cycle = 0
-        self._path = np.zeros(F)
-        self._held_wp = np.zeros((F, 3))
-        self._held_wpv = np.zeros((F, 2))
-        self._comms = np.ones(F, dtype=bool)
-        self._prev_xy = None
-        self._done = False
+        self._path = [0.0] * F
+        self._held_wp_l = [(0.0, 0.0, 0.0)] * F
+        self._held_wpv_l = [(0.0, 0.0)] * F
+        self._prev_q = None
         self._read_world(first=True)
-        zero_terms = dict.fromkeys(REWARD_TERMS, 0.0)
         obs = self._make_obs()
-        infos = self._make_infos([zero_terms] * F, np.zeros(F, dtype=bool))
+        infos = self._make_infos([dict.fromkeys(REWARD_TERMS, 0.0) for _ in range(F)],
+                                 [False] * F)
         if self.render_mode is not None:
             self._trails = {n: [] for n in self.world.names}
             self._record_trails()
@@ -327,26 +328,28 @@ class FormationEnv(ParallelEnv):
         self._cycle += 1
         self._read_world(first=False)
 
-        F = len(self.possible_agents)
         names = self.possible_agents
-        collided = np.array([bool(world.collisions_this_step(n)) for n in names])
-        # reward terms (unweighted), vectorised over followers
-        e_d, e_b = self._e_d, self._e_b
-        formation = -(np.abs(e_d) + self._l * np.abs(e_b))
-        collision = np.where(collided, -1.0, 0.0)
-        # distance from M (the sensor origin) to the nearest obstacle / wall surface
-        intrusion = np.minimum(0.0, (self._clear + self._body_r) - self._r_p) / self._r_p
-        tau = self._torque
-        effort = 0.0 - (tau[:, 0] ** 2 + tau[:, 1] ** 2) / (2.0 * self._tau_max ** 2)
-        terms = np.stack([formation, collision, intrusion, effort], axis=1)
-        total = terms @ self._w
+        collisions_this_step = world.collisions_this_step
+        collided = [bool(collisions_this_step(n)) for n in names]
+        w_f, w_c, w_i, w_e = self._w
+        rewards, term_dicts = {}, []
+        for i, name in enumerate(names):
+            # unweighted reward terms (class docstring)
+            formation = -(abs(self._e_d[i]) + self._l_l[i] * abs(self._e_b[i]))
+            collision = -1.0 if collided[i] else 0.0
+            r_p = self._r_p_l[i]
+            # distance from M (the sensor origin) to the nearest obstacle / wall surface
+            intrusion = min(0.0, self._clear[i] + self._body_r_l[i] - r_p) / r_p
+            t_r, t_l = self._torque[i].tolist()
+            effort = 0.0 - (t_r * t_r + t_l * t_l) * self._inv_2tau2_l[i]
+            term_dicts.append({"formation": formation, "collision": collision,
+                               "intrusion": intrusion, "effort": effort})
+            rewards[name] = w_f * formation + w_c * collision + w_i * intrusion + w_e * effort
 
-        terminated = bool(self.scenario.terminate_on_collision and collided.any())
+        terminated = bool(self.scenario.terminate_on_collision and any(collided))
         truncated = (not terminated) and self._cycle >= self.max_cycles
         obs = self._make_obs()
-        term_dicts = [dict(zip(REWARD_TERMS, row.tolist(), strict=True)) for row in terms]
         infos = self._make_infos(term_dicts, collided)
-        rewards = dict(zip(names, total.tolist(), strict=True))
         terminations = dict.fromkeys(names, terminated)
         truncations = dict.fromkeys(names, truncated)
         if terminated or truncated:
@@ -355,7 +358,6 @@ class FormationEnv(ParallelEnv):
             self._record_trails()
             if self.render_mode == "human":
                 self.render()
-        del F
         return obs, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
@@ -416,89 +418,122 @@ class FormationEnv(ParallelEnv):
                              f"expected finite values of shape (2,) in [-1, 1]")
 
     def _read_world(self, first: bool) -> None:
-        """Pull everything the step needs from the World once (one call per accessor)."""
+        """Pull everything the step needs from the World (one call per accessor and robot) and
+        evaluate eqs. (8), (21)-(23) and (24) for every follower.
+
+        Per-follower scalar math uses :mod:`math` on Python floats: on these tiny sizes one
+        numpy ufunc call costs more than the whole scalar expression. The formulas are those
+        of :mod:`formation_marl.core.formation` and
+        :func:`formation_marl.core.controllers.kinematic_error`; ``tests/test_env_behaviour.py``
+        checks the results against those functions.
+        """
         world = self.world
         names = self.possible_agents
-        F = len(names)
-        poses = {n: np.asarray(world.pose(n), dtype=float) for n in world.names}
-        vels = {n: world.body_velocity(n) for n in world.names}
-        P = np.stack([poses[n] for n in names])
-        self._poses = poses
-        self._P = P
-        wp_true = np.empty((F, 3))
-        e_d = np.empty(F)
-        e_b = np.empty(F)
-        for i, name in enumerate(names):
-            lead = self._leaders[i]
-            lp = poses[lead]
-            l, beta = self._l[i], self._beta[i]
-            wp_true[i] = formation_waypoint(lp, l, beta)
-            e_d[i], e_b[i] = formation_errors(lp, P[i], l, beta)
-            up = True if first else bool(world.comms_up(name))
-            self._comms[i] = up
-            if up:
-                self._held_wp[i] = wp_true[i]
-                v_l, w_l = vels[lead]
-                self._held_wpv[i] = waypoint_velocity(lp, v_l, w_l, l, beta)
+        pose = world.pose
+        Q = [pose(n) for n in self._robot_names]  # fresh arrays: reused in the infos
+        q = [p.tolist() for p in Q]
+        body_velocity = world.body_velocity
+        vw = [world.leader_velocity()] + [body_velocity(n).tolist() for n in names]
+        if first:
+            comms = [True] * len(names)
+        else:
+            comms_up = world.comms_up
+            comms = [bool(comms_up(n)) for n in names]
+        held_wp, held_wpv = self._held_wp_l, self._held_wpv_l
+        b_r, inv_r = self._b, self._inv_r
+        wp_true, e_d, e_b, mid = [], [], [], []
+        for i, k in enumerate(self._lead_idx_l):
+            xl, yl, thl = q[k]
+            x, y, th = q[i + 1]
+            l, beta = self._l_l[i], self._beta_l[i]
+            a = beta + thl
+            wp = (xl - l * cos(a), yl - l * sin(a), _wrap(thl))  # eq. (8)
+            wp_true.append(wp)
+            dx, dy = xl - x, yl - y
+            e_d.append(hypot(dx, dy) - l)
+            e_b.append(_wrap(_wrap(atan2(dy, dx) - thl) - beta))
+            if comms[i]:
+                held_wp[i] = wp
+                v_l, w_l = vw[k]
+                held_wpv[i] = (v_l + self._l_sin_beta_l[i] * w_l, w_l)  # eqs. (21)-(23)
+            hx, hy, hth = held_wp[i]
+            c, s = cos(th), sin(th)
+            ex, ey = hx - x, hy - y
+            v, w = vw[i + 1]
+            hv, hw = held_wpv[i]
+            # E_q of eq. (24), waypoint inputs, wheel speeds of eq. (2), comms flag
+            mid.append((c * ex + s * ey, -s * ex + c * ey, _wrap(hth - th), hv, hw,
+                        (v + b_r * w) * inv_r, (v - b_r * w) * inv_r, 1.0 if comms[i] else 0.0))
+        self._Q, self._q, self._mid = Q, q, mid
+        self._comms = comms
         self._wp_true, self._e_d, self._e_b = wp_true, e_d, e_b
-        self._wheel = np.stack([np.asarray(world.wheel_velocity(n), dtype=float) for n in names])
-        self._torque = np.stack([np.asarray(world.applied_torque(n), dtype=float)
-                                 for n in names])
-        self._clear = np.array([float(world.min_clearance(n)) for n in names])
-        xy = P[:, :2]
-        if self._prev_xy is not None:
-            self._path += np.hypot(*(xy - self._prev_xy).T)
-        self._prev_xy = xy.copy()
+        applied_torque, min_clearance = world.applied_torque, world.min_clearance
+        self._torque = [applied_torque(n) for n in names]
+        self._clear = [min_clearance(n) for n in names]
+        prev = self._prev_q
+        if prev is not None:
+            path = self._path
+            for i in range(len(names)):
+                path[i] += hypot(q[i + 1][0] - prev[i + 1][0], q[i + 1][1] - prev[i + 1][1])
+        self._prev_q = q
+        if self.render_mode is not None:
+            self._poses = dict(zip(self._robot_names, Q, strict=True))
 
     def _make_obs(self) -> dict[str, np.ndarray]:
         world = self.world
         names = self.possible_agents
         F = len(names)
         buf = self._obs
+        scan = world.scan
         for i, name in enumerate(names):
-            buf[i, self._s_ranges] = world.scan(name)
+            buf[i, self._s_ranges] = scan(name)
         buf[:, self._s_ranges] *= self._inv_rd[:, None]
-        P = self._P
-        buf[:, self._s_error] = kinematic_error(P.T, self._held_wp.T).T
-        buf[:, self._s_wpv] = self._held_wpv
-        buf[:, self._s_wheel] = self._wheel
-        buf[:, self._s_comms.start] = self._comms
+        buf[:, self._s_mid] = self._mid
         if F > 1:
+            P = np.array(self._q[1:])
             d = P[None, :, :2] - P[:, None, :2]  # d[i, j] = p_j - p_i (world)
-            c = np.cos(P[:, 2])[:, None]
-            s = np.sin(P[:, 2])[:, None]
-            bx = c * d[..., 0] + s * d[..., 1]
-            by = -s * d[..., 0] + c * d[..., 1]
-            dth = wrap_angle(P[None, :, 2] - P[:, None, 2])
-            present = (d[..., 0] ** 2 + d[..., 1] ** 2) <= (self._comms_range ** 2)[:, None]
-            nb = np.stack([bx, by, dth, present.astype(float)], axis=-1) * present[..., None]
+            th = P[:, 2]
+            c = np.cos(th)[:, None]
+            s = np.sin(th)[:, None]
+            dx, dy = d[..., 0], d[..., 1]
+            nb = self._nb_buf
+            nb[..., 0] = c * dx + s * dy
+            nb[..., 1] = c * dy - s * dx
+            dth = th[None, :] - th[:, None]  # in (-2 pi, 2 pi): one wrap step
+            nb[..., 2] = dth - TWO_PI * np.floor((dth + np.pi) / TWO_PI)
+            present = (dx * dx + dy * dy) <= self._comms_r2
+            nb[..., 3] = present
+            nb *= present[..., None]
             buf[:, self._s_nb] = nb[self._rows, self._nb_idx].reshape(F, -1)
         np.clip(buf, self._lo, self._hi, out=buf)
         obs32 = buf.astype(np.float32)
         self._obs32 = obs32
-        return {name: obs32[i] for i, name in enumerate(names)}
+        return dict(zip(names, obs32, strict=True))
 
-    def _make_infos(self, terms: list[dict], collided: np.ndarray) -> dict[str, dict]:
+    def _make_infos(self, terms: list[dict], collided) -> dict[str, dict]:
         world = self.world
         t = float(world.t)
-        leader_pose = self._poses[self._leader_name]
+        Q = self._Q
+        leader_pose = Q[0]
+        collision_count, nearest = world.collision_count, world.nearest_obstacle
         infos = {}
         for i, name in enumerate(self.possible_agents):
+            w = self._mid[i]
             infos[name] = {
-                "distance_error": float(self._e_d[i]),
-                "bearing_error": float(self._e_b[i]),
+                "distance_error": self._e_d[i],
+                "bearing_error": self._e_b[i],
                 "min_clearance": float(self._clear[i]),
                 "collision": bool(collided[i]),
-                "collisions": int(world.collision_count(name)),
-                "path_length": float(self._path[i]),
-                "comms": bool(self._comms[i]),
+                "collisions": int(collision_count(name)),
+                "path_length": self._path[i],
+                "comms": self._comms[i],
                 "reward_terms": terms[i],
-                "pose": self._P[i].copy(),
-                "waypoint": self._wp_true[i].copy(),
-                "wheel_velocity": self._wheel[i].copy(),
-                "torque": self._torque[i].copy(),
+                "pose": Q[i + 1],
+                "waypoint": np.array(self._wp_true[i]),
+                "wheel_velocity": np.array(w[5:7]),
+                "torque": self._torque[i],
                 "time": t,
-                "nearest_obstacle": int(world.nearest_obstacle(name)),
+                "nearest_obstacle": int(nearest(name)),
                 "leader_pose": leader_pose.copy(),
             }
         return infos
@@ -512,7 +547,7 @@ class FormationEnv(ParallelEnv):
             "followers": self.possible_agents,
             "leader": self._leader_name,
             "poses": self._poses,
-            "waypoints": {n: self._wp_true[i] for i, n in enumerate(self.possible_agents)},
+            "waypoints": dict(zip(self.possible_agents, self._wp_true, strict=True)),
             "specs": self._specs,
             "trails": self._trails,
             "time": float(self.world.t),
@@ -521,6 +556,11 @@ class FormationEnv(ParallelEnv):
 
 
 # ---------------------------------------------------------------------- helpers
+def _wrap(angle_rad: float) -> float:
+    """Scalar :func:`formation_marl.core.angles.wrap_angle` on a Python float: ``[-pi, pi)``."""
+    return (angle_rad + pi) % TWO_PI - pi
+
+
 def _layout(n_rays: int, n_followers: int) -> dict[str, slice]:
     sizes = {"ranges": n_rays, "error": 3, "waypoint_velocity": 2, "wheel_velocity": 2,
              "comms": 1, "neighbours": 4 * (n_followers - 1)}

@@ -13,8 +13,9 @@ action); NaN / wrong-shape actions raise ``ValueError`` in all three views.
 
 from __future__ import annotations
 
-from formation_marl.envs.formation_env import FormationEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
+
+from formation_marl.envs.formation_env import FormationEnv
 
 __all__ = ["FormationEnv", "env", "metadata", "parallel_env", "raw_env"]
 

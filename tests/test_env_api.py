@@ -9,8 +9,6 @@ import types
 import numpy as np
 import pettingzoo
 import pytest
-from formation_marl.envs import ENV_ID, formation_v0
-from formation_marl.envs.formation_env import FormationEnv
 from pettingzoo.test import (
     api_test,
     max_cycles_test,
@@ -21,6 +19,8 @@ from pettingzoo.test import (
     state_test,
 )
 
+from formation_marl.envs import ENV_ID, formation_v0
+from formation_marl.envs.formation_env import FormationEnv
 from formation_marl.sim.scenarios import random_clutter
 
 SMALL = {"sensor.n_rays": 8}
@@ -119,3 +119,42 @@ def test_aec_and_parallel_agree():
         obs, rewards, *_ = par.step(actions)
         for agent in par.possible_agents:
             assert aec.rewards[agent] == rewards[agent]
+
+
+def test_render_command_writes_gif_and_frames(tmp_path, capsys):
+    import argparse
+
+    from PIL import Image
+
+    from formation_marl.commands import render
+
+    parser = argparse.ArgumentParser()
+    render.add_arguments(parser)
+    gif = tmp_path / "run.gif"
+    assert render.run(parser.parse_args(["--steps", "6", "--policy", "random", "--every", "2",
+                                         "--out", str(gif)])) == 0
+    with Image.open(gif) as im:
+        assert im.n_frames == 4  # reset frame + steps 2, 4, 6
+    frames = tmp_path / "frames"
+    assert render.run(parser.parse_args(["--steps", "3", "--every", "1",
+                                         "--out", str(frames)])) == 0
+    assert sorted(p.name for p in frames.iterdir()) == [f"frame_{i:05d}.png" for i in range(4)]
+    assert "GIF with 4 frames" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="--policy"):
+        render.run(parser.parse_args(["--policy", "nope"]))
+
+
+def test_bench_command_quick_cell_runs(capsys):
+    import argparse
+
+    from formation_marl.commands import bench
+
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    assert bench.run(parser.parse_args(["--followers", "2", "--obstacles", "10", "--rays", "8",
+                                        "--steps", "5"])) == 0
+    out = capsys.readouterr().out
+    assert "env step/s" in out and "agent step/s" in out and "pymunk step/s" in out
+    row = out.strip().splitlines()[-1].split()
+    assert row[:2] == ["2", "10"] and all(float(v) > 0 for v in row[2:])
+    assert len(bench.clutter_scenario(2, 60, 8).obstacles) == 60

@@ -8,11 +8,11 @@ import math
 
 import numpy as np
 import pytest
-from formation_marl.envs.formation_env import POS_CLIP_M, REWARD_TERMS, FormationEnv
-from formation_marl.envs.formation_v0 import parallel_env
 
 from formation_marl.configio import from_mapping
 from formation_marl.core.angles import wrap_angle
+from formation_marl.envs.formation_env import POS_CLIP_M, REWARD_TERMS, FormationEnv
+from formation_marl.envs.formation_v0 import parallel_env
 from formation_marl.sim.config import ScenarioConfig
 
 F0, F1 = "follower_0", "follower_1"
@@ -411,3 +411,50 @@ def test_constructor_arguments_are_checked():
     env = parallel_env(scenario=scenario(), max_cycles=7, terminate_on_collision=True)
     assert env.max_cycles == 7 and env.scenario.terminate_on_collision is True
     assert env.scenario.max_cycles == 7
+
+
+def test_hot_path_math_agrees_with_core_functions():
+    """The env evaluates eqs. (8), (21)-(24) with scalar math; they must equal the reference
+    implementations in core.formation / core.controllers (also for a follower chain)."""
+    from formation_marl.core.controllers import kinematic_error
+    from formation_marl.core.formation import (
+        formation_errors,
+        formation_waypoint,
+        waypoint_velocity,
+    )
+
+    cfg = scenario(followers=[
+        dict(l=1.2, beta=-math.pi / 3, initial_pose=[-1.5, 1.2, 0.0]),
+        dict(l=0.9, beta=2.5, leader="follower_0", initial_pose=[-2.5, 1.0, -3.0]),
+        dict(l=1.5, beta=math.pi / 3, initial_pose=[-0.5, -2.2, math.pi / 6])])
+    env = parallel_env(scenario=cfg, max_cycles=40)
+    obs, infos = env.reset(seed=4)
+    rng = np.random.default_rng(9)
+    sl = env.obs_slices
+    while True:
+        world = env.world
+        for agent in env.possible_agents:
+            spec = env.agent_spec(agent)
+            info = infos[agent]
+            lead = world.pose(spec.leader)
+            np.testing.assert_allclose(info["pose"], world.pose(agent), rtol=0, atol=0)
+            np.testing.assert_allclose(info["waypoint"],
+                                       formation_waypoint(lead, spec.l, spec.beta),
+                                       rtol=1e-12, atol=1e-12)
+            e_d, e_b = formation_errors(lead, info["pose"], spec.l, spec.beta)
+            assert info["distance_error"] == pytest.approx(e_d, abs=1e-12)
+            assert info["bearing_error"] == pytest.approx(e_b, abs=1e-12)
+            np.testing.assert_allclose(obs[agent][sl["error"]],
+                                       kinematic_error(info["pose"], info["waypoint"]),
+                                       rtol=1e-6, atol=1e-5)
+            v_l, w_l = world.body_velocity(spec.leader)
+            np.testing.assert_allclose(obs[agent][sl["waypoint_velocity"]],
+                                       waypoint_velocity(lead, v_l, w_l, spec.l, spec.beta),
+                                       rtol=1e-6, atol=1e-6)
+            np.testing.assert_allclose(obs[agent][sl["wheel_velocity"]],
+                                       world.wheel_velocity(agent), rtol=1e-6, atol=1e-5)
+            np.testing.assert_allclose(info["wheel_velocity"], world.wheel_velocity(agent),
+                                       rtol=1e-12, atol=1e-12)
+        if not env.agents:
+            break
+        obs, _, _, _, infos = env.step(random_actions(env, rng))

@@ -1,0 +1,198 @@
+"""``formation-marl bench``: env throughput against the bare physics floor.
+
+For every (followers, obstacles) cell of the grid (default 2/4/8/16 followers x 10/50/200
+obstacles, 32 rays, ``random_clutter`` worlds) it times, with zero torques:
+
+Worlds: :func:`clutter_scenario` (``random_clutter`` topped up with scattered static circles,
+since its rejection sampler cannot place 200 obstacles on the followers' paths).
+
+* ``env``: ``formation_v0`` parallel ``step`` (actions checked, World stepped, observations,
+  rewards and infos built);
+* ``world``: the same :class:`~formation_marl.sim.world.World` calls with no env around them
+  (``World.step`` + one ``scan`` per follower);
+* ``pymunk``: the bare floor, the same pymunk substeps (``space.step(h)`` x ``substeps``) and the
+  same ray queries (``segment_query_first`` per ray per follower) with no Python physics around.
+
+It prints env-steps/s, agent-steps/s (= env-steps/s x followers) and the ratios
+``env / world`` and ``env / pymunk`` of the time per step. ``--quick`` runs a small grid briefly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+DEFAULT_FOLLOWERS = (2, 4, 8, 16)
+DEFAULT_OBSTACLES = (10, 50, 200)
+QUICK_FOLLOWERS = (2, 8)
+QUICK_OBSTACLES = (10, 200)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true",
+                        help="small grid (2/8 followers x 10/200 obstacles), short timing")
+    parser.add_argument("--followers", type=int, nargs="+", default=None,
+                        help=f"follower counts (default {' '.join(map(str, DEFAULT_FOLLOWERS))})")
+    parser.add_argument("--obstacles", type=int, nargs="+", default=None,
+                        help=f"obstacle counts (default {' '.join(map(str, DEFAULT_OBSTACLES))})")
+    parser.add_argument("--rays", type=int, default=32, help="range-finder rays (default 32)")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="timed steps per cell (default 300, --quick 100)")
+    parser.add_argument("--seed", type=int, default=0, help="random_clutter / reset seed")
+
+
+#: random_clutter's rejection sampler places at most about this many obstacles per world.
+_CLUTTER_STATIC, _CLUTTER_MOVING = 40, 8
+
+
+def clutter_scenario(n_followers: int, n_obstacles: int, n_rays: int, seed: int = 0):
+    """A walled ``random_clutter`` world with exactly ``n_obstacles`` obstacles.
+
+    ``random_clutter`` places up to 40 static + 8 moving obstacles on the followers' paths
+    (20 % of the count moving); the rest are static circles (radius 0.05-0.15 m) scattered
+    uniformly inside the walls, kept clear of the leader's path and of every robot's start.
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from formation_marl.sim.config import ObstacleConfig
+    from formation_marl.sim.scenarios import nominal_paths, random_clutter
+
+    n_moving = min(n_obstacles // 5, _CLUTTER_MOVING)
+    n_static = min(n_obstacles - n_moving, _CLUTTER_STATIC)
+    cfg = random_clutter(seed=seed, n_followers=n_followers, n_static=n_static,
+                         n_moving=n_moving, size_range=(0.05, 0.15), difficulty=0.3,
+                         horizon_s=40.0)
+    extra = n_obstacles - len(cfg.obstacles)
+    if extra > 0:
+        rng = np.random.default_rng(seed + 7919)
+        xmin, xmax, ymin, ymax = cfg.arena.bounds
+        times = np.linspace(0.0, cfg.max_cycles * cfg.control_dt, 200)
+        paths = nominal_paths(cfg, times)
+        lead = paths["leader"][:, :2]
+        starts = np.array([paths[n][0, :2] for n in paths])
+        body = cfg.robot.body_radius
+        r_p = max(f.r_p for f in cfg.followers)
+        added: list = []
+        centres = [o.centre() for o in cfg.obstacles if not o.is_moving]
+        for _ in range(100 * extra):
+            if len(added) == extra:
+                break
+            radius = float(rng.uniform(0.05, 0.15))
+            c = np.array([rng.uniform(xmin + 0.3, xmax - 0.3), rng.uniform(ymin + 0.3, ymax - 0.3)])
+            if np.min(np.hypot(*(lead - c).T)) < radius + body + 0.5:
+                continue
+            if np.min(np.hypot(*(starts - c).T)) < radius + body + r_p:
+                continue
+            if centres and np.min(np.hypot(*(np.array(centres) - c).T)) < radius + 0.35:
+                continue
+            centres.append(c)
+            added.append(ObstacleConfig(shape="circle", position=(float(c[0]), float(c[1])),
+                                        radius=radius, label="bench clutter"))
+        if len(added) < extra:
+            raise ValueError(f"bench: could only place {len(cfg.obstacles) + len(added)} of "
+                             f"{n_obstacles} obstacles")
+        cfg = dataclasses.replace(cfg, obstacles=cfg.obstacles + tuple(added))
+    return cfg.with_overrides(**{"sensor.n_rays": n_rays})
+
+
+def _time_interleaved(fns: dict, steps: int, reps: int = 5, warmup: int = 5) -> dict:
+    """Seconds per call of each function: ``reps`` rounds, each timing ``steps // reps`` calls
+    of every function in turn; the minimum over rounds (robust to other load on the machine)."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn()
+    chunk = max(1, steps // reps)
+    best = dict.fromkeys(fns, float("inf"))
+    for _ in range(reps):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(chunk):
+                fn()
+            best[name] = min(best[name], (time.perf_counter() - t0) / chunk)
+    return best
+
+
+def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int = 300,
+               seed: int = 0) -> dict:
+    """Seconds per step of env, world and pymunk floor for one grid cell (see module doc)."""
+    import numpy as np
+    import pymunk
+
+    from formation_marl.envs.formation_env import FormationEnv
+    from formation_marl.sim.world import World
+
+    cfg = clutter_scenario(n_followers, n_obstacles, n_rays, seed)
+    n_obs_actual = len(cfg.obstacles)
+    cfg = cfg.with_overrides(max_cycles=max(cfg.max_cycles, steps + 100))
+
+    env = FormationEnv(scenario=cfg)
+    env.reset(seed=seed)
+    zero = {a: np.zeros(2, dtype=np.float32) for a in env.possible_agents}
+
+    world = World(cfg, np.random.default_rng(seed))
+    names = world.followers
+    ztau = {n: np.zeros(2) for n in names}
+
+    def world_step():
+        world.step(ztau)
+        for n in names:
+            world.scan(n)
+
+
+    floor_world = World(cfg, np.random.default_rng(seed))
+    space = floor_world.space
+    h = cfg.control_dt / cfg.substeps
+    substeps = cfg.substeps
+    bodies = [floor_world._robots[n].body for n in names]  # noqa: SLF001 - floor needs the bodies
+    filters = [pymunk.ShapeFilter(group=floor_world._robots[n].group) for n in names]  # noqa: SLF001
+    angles = np.asarray(floor_world.ray_angles, dtype=float)
+    R = float(cfg.sensor.max_range)
+
+    def pymunk_step():
+        for _ in range(substeps):
+            space.step(h)
+        query = space.segment_query_first
+        for body, filt in zip(bodies, filters, strict=True):
+            x, y = body.position
+            a = body.angle + angles
+            ex, ey = x + R * np.cos(a), y + R * np.sin(a)
+            for i in range(len(angles)):
+                query((x, y), (float(ex[i]), float(ey[i])), 0.0, filt)
+
+    t = _time_interleaved({"env": lambda: env.step(zero), "world": world_step,
+                           "pymunk": pymunk_step}, steps)
+    t_env, t_world, t_pymunk = t["env"], t["world"], t["pymunk"]
+    return {"followers": n_followers, "obstacles": n_obs_actual, "rays": n_rays,
+            "env_s": t_env, "world_s": t_world, "pymunk_s": t_pymunk,
+            "env_steps_per_s": 1.0 / t_env, "agent_steps_per_s": n_followers / t_env,
+            "env_over_world": t_env / t_world, "env_over_pymunk": t_env / t_pymunk}
+
+
+def run(args: argparse.Namespace) -> int:
+    followers = args.followers or (QUICK_FOLLOWERS if args.quick else DEFAULT_FOLLOWERS)
+    obstacles = args.obstacles or (QUICK_OBSTACLES if args.quick else DEFAULT_OBSTACLES)
+    steps = args.steps or (100 if args.quick else 300)
+    for name, values in (("--followers", followers), ("--obstacles", obstacles)):
+        if any(v < (1 if name == "--followers" else 0) for v in values):
+            raise ValueError(f"{name}: {list(values)} must be >= "
+                             f"{1 if name == '--followers' else 0}")
+    if args.rays < 1 or steps < 1:
+        raise ValueError(f"--rays {args.rays} and --steps {steps} must be >= 1")
+    print(f"formation_v0 bench: {args.rays} rays, {steps} timed steps per cell, zero torques, "
+          f"random_clutter(seed={args.seed})")
+    header = (f"{'foll':>4} {'obst':>4} {'env step/s':>11} {'agent step/s':>13} "
+              f"{'world step/s':>13} {'pymunk step/s':>14} {'env/world':>9} {'env/pymunk':>10}")
+    print(header)
+    print("-" * len(header))
+    rows = []
+    for f in followers:
+        for o in obstacles:
+            r = bench_cell(f, o, args.rays, steps, args.seed)
+            rows.append(r)
+            print(f"{r['followers']:>4} {r['obstacles']:>4} {r['env_steps_per_s']:>11.0f} "
+                  f"{r['agent_steps_per_s']:>13.0f} {1 / r['world_s']:>13.0f} "
+                  f"{1 / r['pymunk_s']:>14.0f} {r['env_over_world']:>9.2f} "
+                  f"{r['env_over_pymunk']:>10.2f}", flush=True)
+    return 0
