@@ -336,3 +336,15 @@ def test_same_seed_bit_identical_replay():
     assert c1 == c2
     assert not np.array_equal(s1, s3)
     assert sum(c1) >= 1  # contacts happened, so the replay covers the contact solver
+
+
+def test_moving_obstacle_pushes_a_resting_robot():
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [6.0, 0.0, 0.0]}],
+              obstacles=[{"shape": "circle", "radius": 0.2, "motion": {
+                  "kind": "linear", "x0": 6.0, "y0": -1.5, "vx": 0.0, "vy": 0.5}}])
+    w = world(sc)
+    for _ in range(150):  # 3 s: the obstacle passes y = 0 at t = 3 s
+        w.step({})
+    assert w.collision_counts("follower_0")["obstacle"] == 1
+    pose = w.pose("follower_0")
+    assert np.hypot(pose[0] - 6.0, pose[1]) > 0.05 or abs(pose[2]) > 0.05  # shoved
