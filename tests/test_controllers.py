@@ -270,3 +270,17 @@ def test_safe_control_period_bound():
     assert bound == pytest.approx(
         2 * 0.0242 / (0.5 + (g.c0_max + g.c1_max * 20.0) / g.boundary_layer))
     assert DEFAULT_CONTROL_DT < bound
+
+
+def test_kinematic_projection_bounds_estimates():
+    a0 = np.array([P.a1, P.a2])
+    kc = AdaptiveKinematicController(a0, KinematicGains(gamma1=100.0, gamma2=100.0,
+                                                        a_rel_bound=0.5))
+    for _ in range(200):
+        kc.step([1.0, 0.0, 1.0], 0.5, 0.0, dt=0.1)
+    np.testing.assert_allclose(kc.a_hat, a0 * 1.5)
+    free = AdaptiveKinematicController(a0, KinematicGains(gamma1=100.0, gamma2=100.0,
+                                                          a_rel_bound=None))
+    for _ in range(200):
+        free.step([1.0, 0.0, 1.0], 0.5, 0.0, dt=0.1)
+    assert np.all(free.a_hat > 1.5 * a0)

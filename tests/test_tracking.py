@@ -103,3 +103,31 @@ def test_smooth_disturbance_bounded():
 def test_bad_arguments(kw, field):
     with pytest.raises(ValueError, match=field):
         simulate_tracking(duration_s=kw.pop("duration_s", 1.0), **kw)
+
+
+def test_track_command_writes_outputs(tmp_path, capsys):
+    from formation_marl.cli import main
+    from formation_marl.commands.track import TrackSettings
+    from formation_marl.configio import load_yaml
+
+    rc = main(["track", "--duration", "2", "--seed", "1", "--out", str(tmp_path)])
+    assert rc == 0
+    for name in ("errors.png", "timeseries.npz", "timeseries.csv", "settings.yaml"):
+        assert (tmp_path / name).stat().st_size > 0
+    settings = load_yaml(TrackSettings, tmp_path / "settings.yaml")
+    assert settings.duration_s == 2.0 and settings.seed == 1
+    assert settings.torque_gains == TorqueGains()
+    data = np.load(tmp_path / "timeseries.npz")
+    assert data["q"].shape == (int(round(2.0 / DEFAULT_CONTROL_DT)) + 1, 3)
+    assert "RMS position error" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--dt", "0"], "--dt"), (["--duration", "-3"], "--duration"),
+    (["--estimate-error", "2"], "--estimate-error"), (["--disturbance", "nan"], "--disturbance"),
+])
+def test_track_command_rejects_bad_args(tmp_path, capsys, argv, field):
+    from formation_marl.cli import main
+
+    assert main(["track", "--out", str(tmp_path), *argv]) == 2
+    assert field in capsys.readouterr().err

@@ -51,9 +51,10 @@ class KinematicGains:
     eq. (42) tracking converge, see docs/controllers.md), ``K3`` (1/s), adaptation rates
     ``gamma1``, ``gamma2``: default 1.0 instead of the paper's 0.001, with which 20 % wrong
     estimates of ``1/r, b/r`` leave a ~0.6 m steady error for hours (``paper()`` gives the
-    paper's values). ``a_hat_floor`` (fraction of the initial estimate) keeps the
-    estimates of the positive quantities ``1/r`` and ``b/r`` from crossing zero (never active
-    with the paper's rates; a safety projection only).
+    paper's values). ``a_rel_bound``: projection of ``a_hat`` onto
+    ``a_hat0 (1 +- a_rel_bound)``; it stops the drift of ``a2_hat`` under the torque noise
+    (to 2-3x its true value in 60 s with ``gamma2 = 1`` unprojected). ``None`` = the paper (only a
+    positivity floor ``1e-3 a_hat0`` is kept, never active in practice).
     """
 
     K1: float = field(default=0.1, metadata=_POS)
@@ -61,7 +62,7 @@ class KinematicGains:
     K3: float = field(default=0.28, metadata=_POS)
     gamma1: float = field(default=1.0, metadata=_NONNEG)
     gamma2: float = field(default=1.0, metadata=_NONNEG)
-    a_hat_floor: float = field(default=0.1, metadata=bounds(0.0, 1.0, lo_open=True))
+    a_rel_bound: float | None = field(default=0.5, metadata=bounds(0.0, 1.0, hi_open=True))
 
     def __post_init__(self) -> None:
         validate(self, "KinematicGains")
@@ -69,7 +70,7 @@ class KinematicGains:
     @classmethod
     def paper(cls, **overrides) -> KinematicGains:
         """Section 5/6 values: ``K1=0.1, K2=0.2, K3=0.28, gamma1=gamma2=0.001``."""
-        base = dict(K1=0.1, K2=0.2, K3=0.28, gamma1=0.001, gamma2=0.001)
+        base = dict(K1=0.1, K2=0.2, K3=0.28, gamma1=0.001, gamma2=0.001, a_rel_bound=None)
         base.update(overrides)
         return cls(**base)
 
@@ -195,7 +196,11 @@ class AdaptiveKinematicController:
         # eq. (32)
         da1 = g.gamma1 * E_q[0] * v_f
         da2 = g.gamma2 * w_f * math.sin(E_q[2]) / g.K2
-        self.a_hat = np.maximum(self.a_hat + dt * np.array([da1, da2]), g.a_hat_floor * self._a0)
+        a_new = self.a_hat + dt * np.array([da1, da2])
+        if g.a_rel_bound is not None:
+            a_new = np.clip(a_new, self._a0 * (1.0 - g.a_rel_bound),
+                            self._a0 * (1.0 + g.a_rel_bound))
+        self.a_hat = np.maximum(a_new, 1e-3 * self._a0)
         self.v_f, self.w_f = v_f, w_f
         return v_c
 

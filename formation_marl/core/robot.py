@@ -138,8 +138,8 @@ def mass_matrix(params: RobotParams) -> np.ndarray:
     """``Mbar`` of eq. (7) (kg m^2), constant, symmetric positive definite (Property 1).
 
     ``Mbar = (r/2b)^2 [[m b^2 + I, m b^2 - I], [m b^2 - I, m b^2 + I]] + I_w Id``
-    (``I_w`` outside the factor, as in eq. (36)). Eigen-modes: translation ``(1, 1)`` with ``r^2 m / 2 + I_w`` and
-    rotation ``(1, -1)`` with ``r^2 I / (2 b^2) + I_w``.
+    (``I_w`` outside the factor, as in eq. (36)). Eigen-modes: translation ``(1, 1)`` with
+    ``r^2 m / 2 + I_w`` and rotation ``(1, -1)`` with ``r^2 I / (2 b^2) + I_w``.
     """
     k = (params.r / (2.0 * params.b)) ** 2
     mb2 = params.m * params.b ** 2
