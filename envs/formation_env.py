@@ -14,7 +14,6 @@ import dataclasses
 import os
 from collections.abc import Mapping
 from math import atan2, cos, hypot, pi, sin
-from types import MappingProxyType
 from typing import Any
 
 import gymnasium
@@ -22,7 +21,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from formation_marl.core.angles import TWO_PI
-from formation_marl.envs.spec import AgentSpec
+from formation_marl.envs.spec import AgentSpec, ObsSlices
 
 #: Observation clip of body-frame positions (waypoint error, neighbour offsets), m.
 POS_CLIP_M = 10.0
@@ -110,8 +109,8 @@ class FormationEnv(ParallelEnv):
     * ``formation = -(|e_d| + l |e_b|)`` (m): ``e_d`` distance error, ``e_b`` bearing error
       (``formation.formation_errors``, true leader pose); ``l |e_b|`` is the arc length of the
       bearing error at the desired distance, so both parts are metres.
-    * ``collision = -1`` in a step in which the follower touched an obstacle or another robot,
-      else ``0``.
+    * ``collision = -1`` in a step in which the follower touched an obstacle, a wall or another
+      robot (the leader included), else ``0`` (``World.collisions_this_step``).
     * ``intrusion = -max(0, r_p - (c + body_radius)) / r_p`` (1): ``c`` = the World's
       ``min_clearance`` (m, hull to the nearest obstacle / wall surface), so ``c + body_radius``
       is the distance from M, the sensor origin; the protected shell of radius ``r_p`` is centred
@@ -159,7 +158,7 @@ class FormationEnv(ParallelEnv):
     metadata = {
         "name": "formation_v0",
         "render_modes": ["human", "rgb_array"],
-        "render_fps": 20,
+        "render_fps": 50,  # real time at the default control period of 0.02 s
         "is_parallelizable": True,
     }
 
@@ -179,12 +178,12 @@ class FormationEnv(ParallelEnv):
         self.agents: list[str] = []
         self._leader_name = probe.names[0]  # the root leader, "leader"
         self.dt = float(cfg.control_dt)
-        self.reward_weights = MappingProxyType(_reward_weights(cfg))
+        self.reward_weights = _reward_weights(cfg)  # name -> weight (read, do not modify)
         self._w = tuple(self.reward_weights[k] for k in REWARD_TERMS)
 
         F = len(self.possible_agents)
         n_rays = len(probe.ray_angles)
-        self.obs_slices = _layout(n_rays, F)
+        self.obs_slices = ObsSlices(_layout(n_rays, F))
         self._obs_size = self.obs_slices["neighbours"].stop
         self._specs = {name: self._build_spec(name, i, probe) for i, name in
                        enumerate(self.possible_agents)}
@@ -218,7 +217,7 @@ class FormationEnv(ParallelEnv):
             body_radius=float(cfg.robot.body_radius),
             obstacle_radius=_obstacle_radius_hint(cfg),
             neighbours=tuple(a for a in self.possible_agents if a != name),
-            obs_slices=MappingProxyType(dict(self.obs_slices)),
+            obs_slices=self.obs_slices,
             obs_size=self._obs_size,
         )
 
@@ -376,7 +375,7 @@ class FormationEnv(ParallelEnv):
             raise RuntimeError("formation_v0: call reset() before render()")
         if self._renderer is None:
             from formation_marl.envs.rendering import Renderer
-            self._renderer = Renderer(self.scenario, self.render_mode, self.metadata["render_fps"])
+            self._renderer = Renderer(self.scenario, self.render_mode, round(1.0 / self.dt))
         return self._renderer.draw(self.world, self._render_info())
 
     def close(self) -> None:
@@ -506,6 +505,10 @@ class FormationEnv(ParallelEnv):
             nb *= present[..., None]
             buf[:, self._s_nb] = nb[self._rows, self._nb_idx].reshape(F, -1)
         np.clip(buf, self._lo, self._hi, out=buf)
+        if not np.isfinite(buf).all():  # the World raises on a non-finite state; belt and braces
+            bad = self.possible_agents[int(np.flatnonzero(~np.isfinite(buf).all(axis=1))[0])]
+            raise FloatingPointError(f"formation_v0: non-finite observation for {bad!r} at "
+                                     f"t = {self.world.t:.3f} s")
         obs32 = buf.astype(np.float32)
         self._obs32 = obs32
         return dict(zip(names, obs32, strict=True))

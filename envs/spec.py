@@ -12,7 +12,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_marl.core.formation import FormationLink
 from formation_marl.core.robot import RobotParams
+
+
+class ObsSlices(Mapping):
+    """Read-only, picklable mapping ``block name -> slice`` (layout order)."""
+
+    __slots__ = ("_d",)
+
+    def __init__(self, slices: Mapping[str, slice]):
+        object.__setattr__(self, "_d", dict(slices))
+
+    def __getitem__(self, key: str) -> slice:
+        try:
+            return self._d[key]
+        except KeyError:
+            raise KeyError(f"unknown observation block {key!r}; blocks: {list(self._d)}") from None
+
+    def __iter__(self):
+        return iter(self._d)
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+    def __setattr__(self, name, value):
+        raise AttributeError("ObsSlices is read-only")
+
+    def __reduce__(self):
+        return (ObsSlices, (self._d,))
+
+    def __repr__(self) -> str:
+        return f"ObsSlices({self._d!r})"
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +108,11 @@ class AgentSpec:
         arr = np.asarray(self.ray_angles, dtype=float)
         arr.flags.writeable = False
         return arr
+
+    @property
+    def link(self) -> FormationLink:
+        """This follower's eq. (8) formation link ``(leader, l, beta)``."""
+        return FormationLink(leader=self.leader, l=self.l, beta=self.beta)
 
     def neighbour_slice(self, other: str) -> slice:
         """Slice of ``(dx, dy, dtheta, present)`` of follower ``other`` in the observation."""

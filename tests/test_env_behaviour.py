@@ -5,6 +5,7 @@ is known exactly."""
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -227,6 +228,9 @@ def test_obs_slices_consistent_with_agent_spec():
         assert spec.obstacle_radius == 0.25
         with pytest.raises(TypeError):
             spec.obs_slices["ranges"] = slice(0, 1)
+        assert spec.link.leader == spec.leader and spec.link.l == spec.l
+        clone = pickle.loads(pickle.dumps(spec))
+        assert clone.obs_slices == spec.obs_slices and clone.ray_angles == spec.ray_angles
 
 
 # ---------------------------------------------------------------------- infos and rewards

@@ -10,11 +10,15 @@ since its rejection sampler cannot place 200 obstacles on the followers' paths).
   rewards and infos built);
 * ``world``: the same :class:`~formation_marl.sim.world.World` calls with no env around them
   (``World.step`` + one ``scan`` per follower);
+* ``world+q``: ``world`` plus every World query the env makes per step (poses, velocities,
+  comms, torques, clearance, contacts): the env's cost minus its own adapter code;
 * ``pymunk``: the bare floor, the same pymunk substeps (``space.step(h)`` x ``substeps``) and the
   same ray queries (``segment_query_first`` per ray per follower) with no Python physics around.
 
 It prints env-steps/s, agent-steps/s (= env-steps/s x followers) and the ratios
-``env / world`` and ``env / pymunk`` of the time per step. ``--quick`` runs a small grid briefly.
+``env / world+q`` (the adapter's own overhead), ``env / world`` and ``env / pymunk`` of the time
+per step. Timing interleaves the four loops and keeps the fastest round of each. ``--quick``
+runs a small grid briefly.
 """
 
 from __future__ import annotations
@@ -141,6 +145,24 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
             world.scan(n)
 
 
+    qworld = World(cfg, np.random.default_rng(seed))
+    robots = qworld.names
+
+    def world_queries_step():
+        qworld.step(ztau)
+        for n in robots:
+            qworld.pose(n)
+        qworld.leader_velocity()
+        for n in names:
+            qworld.scan(n)
+            qworld.body_velocity(n)
+            qworld.comms_up(n)
+            qworld.applied_torque(n)
+            qworld.min_clearance(n)
+            qworld.nearest_obstacle(n)
+            qworld.collisions_this_step(n)
+            qworld.collision_count(n)
+
     floor_world = World(cfg, np.random.default_rng(seed))
     space = floor_world.space
     h = cfg.control_dt / cfg.substeps
@@ -161,11 +183,13 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
             for i in range(len(angles)):
                 query((x, y), (float(ex[i]), float(ey[i])), 0.0, filt)
 
-    t = _time_interleaved({"env": lambda: env.step(zero), "world": world_step,
-                           "pymunk": pymunk_step}, steps)
+    t = _time_interleaved({"env": lambda: env.step(zero), "world+queries": world_queries_step,
+                           "world": world_step, "pymunk": pymunk_step}, steps)
     t_env, t_world, t_pymunk = t["env"], t["world"], t["pymunk"]
+    t_query = t["world+queries"]
     return {"followers": n_followers, "obstacles": n_obs_actual, "rays": n_rays,
-            "env_s": t_env, "world_s": t_world, "pymunk_s": t_pymunk,
+            "env_s": t_env, "world_queries_s": t_query, "world_s": t_world,
+            "pymunk_s": t_pymunk, "env_over_world_queries": t_env / t_query,
             "env_steps_per_s": 1.0 / t_env, "agent_steps_per_s": n_followers / t_env,
             "env_over_world": t_env / t_world, "env_over_pymunk": t_env / t_pymunk}
 
@@ -183,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"formation_v0 bench: {args.rays} rays, {steps} timed steps per cell, zero torques, "
           f"random_clutter(seed={args.seed})")
     header = (f"{'foll':>4} {'obst':>4} {'env step/s':>11} {'agent step/s':>13} "
-              f"{'world step/s':>13} {'pymunk step/s':>14} {'env/world':>9} {'env/pymunk':>10}")
+              f"{'world+q step/s':>15} {'world step/s':>13} {'pymunk step/s':>14} "
+              f"{'env/world+q':>11} {'env/world':>9} {'env/pymunk':>10}")
     print(header)
     print("-" * len(header))
     rows = []
@@ -192,7 +217,8 @@ def run(args: argparse.Namespace) -> int:
             r = bench_cell(f, o, args.rays, steps, args.seed)
             rows.append(r)
             print(f"{r['followers']:>4} {r['obstacles']:>4} {r['env_steps_per_s']:>11.0f} "
-                  f"{r['agent_steps_per_s']:>13.0f} {1 / r['world_s']:>13.0f} "
-                  f"{1 / r['pymunk_s']:>14.0f} {r['env_over_world']:>9.2f} "
+                  f"{r['agent_steps_per_s']:>13.0f} {1 / r['world_queries_s']:>15.0f} "
+                  f"{1 / r['world_s']:>13.0f} {1 / r['pymunk_s']:>14.0f} "
+                  f"{r['env_over_world_queries']:>11.2f} {r['env_over_world']:>9.2f} "
                   f"{r['env_over_pymunk']:>10.2f}", flush=True)
     return 0
