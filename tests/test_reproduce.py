@@ -229,3 +229,18 @@ def test_full_default_run(tmp_path):
         assert ci["n"] == 3 and ci["mean"] > 0, (r["follower"], r["column"])
     assert "Shortened episodes" not in text
     json.dumps(res.data, allow_nan=False, default=str)
+
+
+def test_worker_processes_give_the_same_numbers(tmp_path):
+    kw = {"episodes": 1, "table_episodes": 1, "max_cycles": 120, "quiet": True,
+          "save_timeseries": False}
+    one = reproduce(["paper_shared_obstacle"], out_dir=tmp_path / "o1",
+                    report_dir=tmp_path / "d1", jobs=1, **kw)
+    two = reproduce(["paper_shared_obstacle"], out_dir=tmp_path / "o2",
+                    report_dir=tmp_path / "d2", jobs=2, **kw)
+    assert one.data["summaries"] == two.data["summaries"]
+    assert (tmp_path / "d1" / "reproduction.md").read_text() == \
+        (tmp_path / "d2" / "reproduction.md").read_text()
+    assert sorted(p.name for p in (tmp_path / "d2" / "figures").iterdir()) == \
+        sorted(p.name for p in (tmp_path / "d1" / "figures").iterdir())
+    assert not list((tmp_path / "o2" / "runs").rglob("*.npz"))

@@ -470,9 +470,12 @@ def claims(summaries, records, table_rows) -> list[dict[str, Any]]:
         col = s["team"]["collisions"]["mean"]
         reg = [m.get("regained_frac") for m in s["agents"].values()]
         reg = [x for x in reg if x is not None]
+        nseg = sum((m.get("n_avoidance_segments") or {}).get("mean") or 0.0
+                   for m in s["agents"].values())
         add(scen, "GOACM avoids every obstacle without contact and the formation re-forms",
             f"Sec. {PAPER_FIGURES[scen].section}" if scen in PAPER_FIGURES else "",
-            f"collisions {format_value(col, 2)} per episode, regained fraction "
+            f"{format_value(float(nseg), 1)} avoidance segments and "
+            f"{format_value(col, 2)} collisions per episode; lowest regained fraction "
             f"{format_value(min(reg) if reg else None, 2)}",
             None if col is None else (col == 0 and (not reg or min(reg) == 1.0)))
     return out
@@ -558,20 +561,23 @@ def differences(summaries, records, table_rows, claim_rows, scenarios_cfg,
                 max_cycles: int | None) -> list[str]:
     """Bullet items of "Differences from the paper": data-driven ones first, then fixed ones."""
     items: list[str] = []
+    ratios, missing = [], []
     for r in table_rows or []:
         for pol in ("expert", "apfm"):
             ours = _mean(r["ours"].get(pol, {}).get("path_length_m"))
             paper = r["paper"].get(pol)
+            cell = f"{r['follower']} / {r['column']} / {POLICY_LABELS[pol]}"
             if ours is None:
-                items.append(f"Table 1, {r['follower']} / {r['column']}: the "
-                             f"{POLICY_LABELS[pol]} run never switched to avoidance for this "
-                             f"obstacle, so there is no path length to compare (paper "
-                             f"{paper:.4f} m).")
-            elif paper and abs(ours / paper - 1.0) > 0.25:
-                items.append(f"Table 1, {r['follower']} / {r['column']}, {POLICY_LABELS[pol]}: "
-                             f"ours {ours:.3f} m is {ours / paper:.2f} x the paper's "
-                             f"{paper:.4f} m (obstacle placement and the segment definition "
-                             f"differ, see below).")
+                missing.append(f"{cell} (paper {paper:.4f} m)")
+            elif paper:
+                ratios.append(f"{cell} {ours / paper:.2f}")
+    if ratios:
+        items.append("Table 1 magnitudes, ours / paper: " + "; ".join(ratios) + ". Obstacle "
+                     "placement, the segment definition and the controller settings below all "
+                     "differ, so only the ordering of GOACM and APFM is a like-for-like check.")
+    if missing:
+        items.append("Table 1 cells without a value (the run never switched to avoidance for "
+                     "that obstacle): " + "; ".join(missing) + ".")
     failed = [c for c in claim_rows if c["holds"] is False]
     for c in failed:
         items.append(f"Not reproduced ({c['source']}, {c['scenario']}): {c['claim']} -- ours: "
@@ -590,13 +596,19 @@ def differences(summaries, records, table_rows, claim_rows, scenarios_cfg,
                                  f"also avoided obstacle(s) {other} meant for the other "
                                  "follower (not counted in Table 1).")
     for scen, by_pol in summaries.items():
+        bad = []
         for pol, doc in by_pol.items():
-            s = doc["summary"]
-            for agent, m in s["agents"].items():
-                if m.get("regained_frac") is not None and m["regained_frac"] < 1.0:
-                    items.append(f"{scen}, {POLICY_LABELS.get(pol, pol)}: {agent} had not "
-                                 f"regained the formation at the end of "
-                                 f"{1.0 - m['regained_frac']:.0%} of the episodes.")
+            for agent, m in doc["summary"]["agents"].items():
+                frac = m.get("regained_frac")
+                if frac is None or frac >= 1.0:
+                    continue
+                fin = _final_errors(records.get(scen, {}).get(pol, []), agent)
+                bad.append(f"{POLICY_LABELS.get(pol, pol)} {agent} in "
+                           f"{1.0 - frac:.0%} of the episodes{fin}")
+        if bad:
+            items.append(f"{scen}: formation not regained (|distance error| < 5 % of l and "
+                         f"|bearing error| < 0.1 rad for 1 s, docs/metrics.md) after the last "
+                         f"avoidance by the end of the episode: " + "; ".join(bad) + ".")
     dts = sorted({float(c.control_dt) for c in scenarios_cfg.values()})
     if dts and dts != [PAPER_CONTROL_DT_S]:
         items.append(f"**Control period {', '.join(f'{d:g}' for d in dts)} s instead of the "
@@ -611,6 +623,18 @@ def differences(summaries, records, table_rows, claim_rows, scenarios_cfg,
                      "comparable with the paper's.")
     items += list(FIXED_DIFFERENCES)
     return items
+
+
+def _final_errors(records: Sequence[EpisodeRecord], agent: str) -> str:
+    """`` (final |distance error| x m, |bearing error| y rad)`` averaged over episodes."""
+    d = [abs(float(r.agents[agent].distance_error[-1])) for r in records
+         if agent in r.agents and len(r.agents[agent])]
+    b = [abs(float(wrap_angle(r.agents[agent].bearing_error[-1]))) for r in records
+         if agent in r.agents and len(r.agents[agent])]
+    if not d:
+        return ""
+    return (f" (at the end |distance error| {np.mean(d):.3f} m, |bearing error| "
+            f"{np.mean(b):.3f} rad)")
 
 
 def scenario_assumptions(name: str) -> str | None:
@@ -734,11 +758,16 @@ def _run_job(job: Job):
     """Worker entry point (top level so it pickles under ``spawn``)."""
     from formation_marl.evaluation.runner import evaluate
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = evaluate(job.scenario, job.policy, episodes=job.episodes, seed=job.seed,
                    out_dir=job.out_dir, max_cycles=job.max_cycles,
                    save_timeseries=job.save_timeseries, make_plots=False, quiet=True)
-    return job, res, time.perf_counter() - t0
+    return job, res, time.perf_counter() - t0, time.process_time() - c0
+
+
+def _figure_job(scenario: str, records_by_policy, fig_dir: str):
+    """Worker entry point: the figures of one scenario."""
+    return scenario, make_figures(scenario, records_by_policy, fig_dir)
 
 
 @dataclasses.dataclass
@@ -869,33 +898,55 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     bar = _progress(sum(j.steps for j in order), quiet)
     results: dict[tuple[str, str], Any] = {}
     job_times: dict[str, float] = {}
+    cpu_times: dict[str, float] = {}
+    figures: dict[str, list[FigureEntry]] = {}
+
+    def sim_done(job, res, wall, cpu):
+        results[(job.scenario, job.policy)] = res
+        job_times[f"{job.scenario}/{job.policy}"] = wall
+        cpu_times[f"{job.scenario}/{job.policy}"] = cpu
+        if bar is not None:
+            bar.update(job.steps)
+        else:
+            say(f"  done {job.scenario}/{job.policy} ({wall:.0f} s)")
+        if all((job.scenario, p) in results for p in policies):
+            return job.scenario, {p: list(results[(job.scenario, p)].records)
+                                  for p in policies}
+        return None
+
+    t_sim = 0.0
     try:
         if n_workers <= 1:
             for job in order:
-                job, res, dt = _run_job(job)
-                results[(job.scenario, job.policy)] = res
-                job_times[f"{job.scenario}/{job.policy}"] = dt
-                if bar is not None:
-                    bar.update(job.steps)
+                ready = sim_done(*_run_job(job))
+                if ready is not None:
+                    figures[ready[0]] = make_figures(ready[0], ready[1], fig_dir)
+            t_sim = time.perf_counter() - t_start
         else:
             import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor, as_completed
+            from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
             ctx = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
-                futures = [pool.submit(_run_job, j) for j in order]
-                for fut in as_completed(futures):
-                    job, res, dt = fut.result()
-                    results[(job.scenario, job.policy)] = res
-                    job_times[f"{job.scenario}/{job.policy}"] = dt
-                    if bar is not None:
-                        bar.update(job.steps)
-                    else:
-                        say(f"  done {job.scenario}/{job.policy} ({dt:.0f} s)")
+                pending = {pool.submit(_run_job, j): "sim" for j in order}
+                while pending:
+                    done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        kind = pending.pop(fut)
+                        if kind == "fig":
+                            scen, figs = fut.result()
+                            figures[scen] = figs
+                            continue
+                        ready = sim_done(*fut.result())
+                        if len(results) == len(order):
+                            t_sim = time.perf_counter() - t_start
+                        if ready is not None:
+                            pending[pool.submit(_figure_job, ready[0], ready[1],
+                                                str(fig_dir))] = "fig"
     finally:
         if bar is not None:
             bar.close()
-    t_sim = time.perf_counter() - t_start
+    figures = {scen: figures[scen] for scen in scenarios}
 
     summaries = {s: {p: results[(s, p)].summary for p in policies} for s in scenarios}
     records = {s: {p: list(results[(s, p)].records) for p in policies} for s in scenarios}
@@ -906,9 +957,6 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
         table_rows = table1(records[TABLE1_SCENARIO], groups, seed=seed)
     claim_rows = claims(summaries, records, table_rows)
     diff_items = differences(summaries, records, table_rows, claim_rows, cfgs, max_cycles)
-    figures = {}
-    for scen in scenarios:
-        figures[scen] = make_figures(scen, records[scen], fig_dir)
     data = {
         "kind": "formation_marl.reproduction",
         "package": {"name": "formation-marl", "version": __version__},
@@ -930,7 +978,8 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     run_doc = {"command": command, "version": __version__, "python": platform.python_version(),
                "platform": platform.platform(), "cpu_count": os.cpu_count(),
                "workers": n_workers, "simulation_wall_time_s": t_sim, "wall_time_s": wall,
-               "job_wall_time_s": job_times, "report": str(report),
+               "job_wall_time_s": job_times, "job_cpu_time_s": cpu_times,
+               "cpu_time_s": sum(cpu_times.values()), "report": str(report),
                "figures_dir": str(fig_dir)}
     (out / "run.json").write_text(json.dumps(_jsonable(run_doc), indent=2) + "\n",
                                   encoding="utf-8")
