@@ -7,6 +7,7 @@ import pytest
 
 from formation_marl.configio import ConfigError, from_mapping
 from formation_marl.core.controllers import (
+    ADAPTIVE_KINEMATIC_GAINS,
     DEFAULT_CONTROL_DT,
     AdaptiveKinematicController,
     AdaptiveTorqueController,
@@ -105,7 +106,9 @@ def test_gains_validation_names_field():
     paper = TorqueGains.paper()
     assert (paper.boundary_layer, paper.leakage, paper.c0_max, paper.P_rel_bound) == (
         0.0, 0.0, None, None)
-    assert KinematicGains.paper().gamma1 == 0.001
+    assert KinematicGains.paper().gamma1 == 0.001 and KinematicGains().gamma1 == 0.001
+    assert KinematicGains.paper().a_rel_bound is None
+    assert ADAPTIVE_KINEMATIC_GAINS.gamma1 == 1.0
 
 
 def _inputs():
@@ -243,7 +246,7 @@ def test_v1_non_increasing_kinematic_loop_alone():
     The command is held over dt = 5 ms (sampled controller), so each step may raise V1 by a
     discretisation error O(dt^2); tolerance 2e-6 per step, against a total decrease > 0.1.
     """
-    g = KinematicGains()                                     # gamma1 = gamma2 = 1
+    g = ADAPTIVE_KINEMATIC_GAINS                             # gamma1 = gamma2 = 1
     a_true = np.array([P.a1, P.a2])
     kc = AdaptiveKinematicController(a_true * [1.2, 0.8], g)
     ref = paper_leader_reference()

@@ -20,7 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from formation_marl.configio import bounds, dump_yaml, validate
-from formation_marl.core.controllers import DEFAULT_CONTROL_DT, KinematicGains, TorqueGains
+from formation_marl.core.controllers import (
+    ADAPTIVE_KINEMATIC_GAINS,
+    DEFAULT_CONTROL_DT,
+    KinematicGains,
+    TorqueGains,
+)
 from formation_marl.core.robot import PAPER_SIM_ROBOT, RobotParams
 from formation_marl.core.tracking import DEFAULT_Q0, DISTURBANCE_KINDS
 
@@ -40,7 +45,7 @@ class TrackSettings:
     v_max: float = field(default=1.1, metadata=bounds(0.0, None, lo_open=True))
     w_max: float = field(default=math.pi / 2, metadata=bounds(0.0, None, lo_open=True))
     robot: RobotParams = PAPER_SIM_ROBOT
-    kinematic_gains: KinematicGains = KinematicGains()
+    kinematic_gains: KinematicGains = ADAPTIVE_KINEMATIC_GAINS
     torque_gains: TorqueGains = TorqueGains()
 
     def __post_init__(self) -> None:
@@ -86,7 +91,7 @@ def _settings_from_args(args: argparse.Namespace) -> TrackSettings:
         duration_s=args.duration, control_dt=args.dt, disturbance_max=args.disturbance,
         disturbance=args.disturbance_kind, initial_estimate_error=args.estimate_error,
         seed=args.seed, paper_law=args.paper_law,
-        kinematic_gains=KinematicGains.paper() if args.paper_law else KinematicGains(),
+        kinematic_gains=KinematicGains.paper() if args.paper_law else ADAPTIVE_KINEMATIC_GAINS,
         torque_gains=TorqueGains.paper() if args.paper_law else TorqueGains(),
     )
 

@@ -49,19 +49,18 @@ class KinematicGains:
 
     ``K1`` (1/s), ``K2`` (1/m^2; missing from section 5, section 6 uses 0.2, which also makes the
     eq. (42) tracking converge, see docs/controllers.md), ``K3`` (1/s), adaptation rates
-    ``gamma1``, ``gamma2``: default 1.0 instead of the paper's 0.001, with which 20 % wrong
-    estimates of ``1/r, b/r`` leave a ~0.6 m steady error for hours (``paper()`` gives the
-    paper's values). ``a_rel_bound``: projection of ``a_hat`` onto
-    ``a_hat0 (1 +- a_rel_bound)``; it stops the drift of ``a2_hat`` under the torque noise
-    (to 2-3x its true value in 60 s with ``gamma2 = 1`` unprojected). ``None`` = the paper (only a
-    positivity floor ``1e-3 a_hat0`` is kept, never active in practice).
+    ``gamma1``, ``gamma2`` (the paper's 0.001 by default; with them 20 % wrong estimates of
+    ``1/r, b/r`` leave a ~0.6 m error for hours, see :data:`ADAPTIVE_KINEMATIC_GAINS`).
+    ``a_rel_bound``: projection of ``a_hat`` onto ``a_hat0 (1 +- a_rel_bound)``; it stops the
+    drift of ``a2_hat`` under torque noise (to 2-3x its true value in 100 s with ``gamma2 = 1``
+    unprojected). ``None`` = the paper (only a positivity floor ``1e-3 a_hat0`` is kept).
     """
 
     K1: float = field(default=0.1, metadata=_POS)
     K2: float = field(default=0.2, metadata=_POS)
     K3: float = field(default=0.28, metadata=_POS)
-    gamma1: float = field(default=1.0, metadata=_NONNEG)
-    gamma2: float = field(default=1.0, metadata=_NONNEG)
+    gamma1: float = field(default=0.001, metadata=_NONNEG)
+    gamma2: float = field(default=0.001, metadata=_NONNEG)
     a_rel_bound: float | None = field(default=0.5, metadata=bounds(0.0, 1.0, hi_open=True))
 
     def __post_init__(self) -> None:
@@ -69,10 +68,16 @@ class KinematicGains:
 
     @classmethod
     def paper(cls, **overrides) -> KinematicGains:
-        """Section 5/6 values: ``K1=0.1, K2=0.2, K3=0.28, gamma1=gamma2=0.001``."""
+        """Section 5/6 values ``K1=0.1, K2=0.2, K3=0.28, gamma1=gamma2=0.001``, no projection."""
         base = dict(K1=0.1, K2=0.2, K3=0.28, gamma1=0.001, gamma2=0.001, a_rel_bound=None)
         base.update(overrides)
         return cls(**base)
+
+
+#: Kinematic gains with adaptation rates that actually learn 20 % wrong ``1/r, b/r`` on the
+#: eq. (42) path within ~60-90 s (``gamma1 = gamma2 = 1``, projection +-50 %); used by
+#: :func:`formation_marl.core.tracking.simulate_tracking` and ``formation-marl track``.
+ADAPTIVE_KINEMATIC_GAINS = KinematicGains(gamma1=1.0, gamma2=1.0)
 
 
 @dataclass(frozen=True)
@@ -387,7 +392,7 @@ def lyapunov_v2(E_q, a_tilde, E_c, P_tilde, c0_tilde: float, c1_tilde: float,
 
 
 __all__ = [
-    "DEFAULT_CONTROL_DT", "KinematicGains", "TorqueGains",
+    "ADAPTIVE_KINEMATIC_GAINS", "DEFAULT_CONTROL_DT", "KinematicGains", "TorqueGains",
     "AdaptiveKinematicController", "AdaptiveTorqueController", "AdaptiveTrackingController",
     "kinematic_error", "kinematic_law", "lyapunov_v1", "lyapunov_v2",
     "max_stable_control_period",

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_marl.core.controllers import (
+    ADAPTIVE_KINEMATIC_GAINS,
     DEFAULT_CONTROL_DT,
     AdaptiveTrackingController,
     KinematicGains,
@@ -139,6 +140,8 @@ def simulate_tracking(
         reference: trajectory with ``pose(t)``, ``unicycle(t)``; default
             :func:`paper_leader_reference` (eq. 42).
         q0: initial pose of M (m, m, rad); ``wheel_vel0``: initial wheel speeds (rad/s).
+        kinematic_gains: default :data:`ADAPTIVE_KINEMATIC_GAINS` (gamma1 = gamma2 = 1).
+        torque_gains: default ``TorqueGains()`` (robust fixes on).
         v_max, w_max: saturation of ``(v_f, w_f)`` (m/s, rad/s); section 5 follower 1.
         tau_max: optional torque limit (N m).
         disturbance: ``"uniform"`` (i.i.d. per control period) or ``"smooth"`` (sum of slow
@@ -154,7 +157,7 @@ def simulate_tracking(
         raise ValueError(f"control_dt: {control_dt} s is longer than duration_s {duration_s} s")
     if disturbance not in DISTURBANCE_KINDS:
         raise ValueError(f"disturbance: {disturbance!r} is not one of {list(DISTURBANCE_KINDS)}")
-    kin_g = kinematic_gains if kinematic_gains is not None else KinematicGains()
+    kin_g = kinematic_gains if kinematic_gains is not None else ADAPTIVE_KINEMATIC_GAINS
     tq_g = torque_gains if torque_gains is not None else TorqueGains()
     ref = reference if reference is not None else paper_leader_reference()
     rng = np.random.default_rng(seed)
