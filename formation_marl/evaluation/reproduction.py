@@ -551,6 +551,13 @@ FIXED_DIFFERENCES: tuple[str, ...] = (
     "average over the episodes (bootstrap 95 % CIs of the mean). Hull radius, tau_max, the "
     "range finder (32 rays, 360 deg, 1.5 m) and the leader's initial heading (the reference "
     "tangent) are our choices where the paper gives none.",
+    "**The disturbance dominates the formation errors.** |tau_d| <= 3 N m is about 30 times "
+    "the nominal control torque of the Section 5 robot; drawn independently every control "
+    "period it leaves decimetre position errors and 0.1-0.3 rad of heading noise even with "
+    "exact model estimates (docs/controllers.md, \"The disturbance and the noise floor\"). "
+    "Our formation-regained test (5 % of l, 0.1 rad, held 1 s) is therefore often not met in "
+    "the paper_* scenarios (see the \"time in formation\" column); the paper's figures of "
+    "these errors are not in our copy, so their noise level cannot be compared.",
     "**The experiments of Section 6 are simulated.** experiment_static and experiment_dynamic "
     "run the Section 6.1 robot model in our physics world, not on the real robots with the "
     "camera and ultrasonic sensors.",
@@ -612,10 +619,12 @@ def differences(summaries, records, table_rows, claim_rows, scenarios_cfg,
     dts = sorted({float(c.control_dt) for c in scenarios_cfg.values()})
     if dts and dts != [PAPER_CONTROL_DT_S]:
         items.append(f"**Control period {', '.join(f'{d:g}' for d in dts)} s instead of the "
-                     f"paper's {PAPER_CONTROL_DT_S:g} s.** At 0.2 s the adaptive torque loop "
-                     "(37), (40) with the Section 5 gains and robot is unstable in our "
-                     "simulation (docs/controllers.md, \"Safe control period\"); the paper's "
-                     "plots at 0.2 s cannot be matched sample for sample.")
+                     f"paper's {PAPER_CONTROL_DT_S:g} s.** With the Section 5 robot and K_d the "
+                     "sampled torque loop (37) is unstable at 0.2 s (dt K_d / M_t = 4.1 > 2; "
+                     "the paper's exact law with sgn diverges even at 0.02 s); 0.02 s is the "
+                     "longest period inside the worst-case bound of the robust law. We read the "
+                     "paper's 0.2 s as its plotting step (docs/controllers.md, \"Safe control "
+                     "period\").")
     items += _gains_text()
     if max_cycles is not None:
         items.append(f"**Shortened episodes:** this run used --max-cycles {max_cycles}, so "
