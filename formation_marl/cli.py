@@ -24,6 +24,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
                  "evaluate policies on a scenario: per-episode JSON, summary, plots"),
     "train": ("formation_marl.commands.train",
               "train PPO followers (shared policy, seeded, checkpoints, resume)"),
+    "bench": ("formation_marl.commands.bench",
+              "env throughput (env-steps/s, agent-steps/s) against the bare pymunk floor"),
+    "render": ("formation_marl.commands.render",
+               "roll out a policy and save the episode as a GIF or PNG frames"),
 }
 
 
