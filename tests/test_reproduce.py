@@ -20,6 +20,7 @@ from formation_marl.evaluation.reproduction import (
     PAPER_SCENARIOS,
     PAPER_TABLE1,
     _side_at_closest,
+    git_state,
     group_episode_metrics,
     obstacle_groups,
     reproduce,
@@ -241,8 +242,15 @@ def test_worker_processes_give_the_same_numbers(tmp_path):
     two = reproduce(["paper_shared_obstacle"], out_dir=tmp_path / "o2",
                     report_dir=tmp_path / "d2", jobs=2, **kw)
     assert one.data["summaries"] == two.data["summaries"]
-    assert (tmp_path / "d1" / "reproduction.md").read_text() == \
-        (tmp_path / "d2" / "reproduction.md").read_text()
+    def body(d):  # without the commit line (others may commit between the two runs)
+        text = (tmp_path / d / "reproduction.md").read_text()
+        return [ln for ln in text.splitlines() if not ln.startswith("- code: commit")]
+
+    assert body("d1") == body("d2")
     assert sorted(p.name for p in (tmp_path / "d2" / "figures").iterdir()) == \
         sorted(p.name for p in (tmp_path / "d1" / "figures").iterdir())
     assert not list((tmp_path / "o2" / "runs").rglob("*.npz"))
+
+
+def test_git_state_outside_a_checkout_is_none(tmp_path):
+    assert git_state(tmp_path) is None

@@ -73,6 +73,7 @@ __all__ = [
     "scenario_assumptions",
     "render_report",
     "reproduce",
+    "git_state",
 ]
 
 #: the scenarios of the paper's sections 5.1-5.3 and 6.2, in the paper's order
@@ -800,6 +801,32 @@ class ReproductionResult:
     job_times_s: dict[str, float]
 
 
+#: source folders whose uncommitted changes the report lists (they change the numbers)
+_SOURCE_DIRS = ("formation_marl", "baselines", "envs", "train")
+
+
+def git_state(root: str | Path | None = None) -> dict[str, Any] | None:
+    """``{"commit": short hash, "dirty": [changed source files]}`` of the checkout holding this
+    package, or None when it is not a git checkout (e.g. an installed wheel) or git is missing.
+    """
+    import subprocess
+
+    root = Path(root) if root is not None else Path(__file__).resolve().parents[2]
+    if not (root / ".git").exists():
+        return None
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root,
+                                capture_output=True, text=True, timeout=10, check=True)
+        status = subprocess.run(["git", "status", "--porcelain", "--", *_SOURCE_DIRS],
+                                cwd=root, capture_output=True, text=True, timeout=10,
+                                check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    dirty = sorted(line[3:].strip() for line in status.stdout.splitlines()
+                   if line.strip() and line[3:].strip().endswith((".py", ".yaml", ".json")))
+    return {"commit": commit.stdout.strip(), "dirty": dirty}
+
+
 def _progress(total: int, quiet: bool):
     if quiet or not sys.stderr.isatty():
         return None
@@ -859,6 +886,7 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     from formation_marl.sim.scenarios import list_scenarios, load_scenario
 
     t_start = time.perf_counter()
+    git = git_state()
     scenarios = list(PAPER_SCENARIOS if scenarios is None else scenarios)
     if not scenarios:
         raise ValueError("scenarios: need at least one scenario")
@@ -972,7 +1000,7 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
         "seed": seed, "episodes": episodes, "table_episodes": table_episodes,
         "max_cycles": max_cycles, "scenarios": scenarios, "policies": list(policies),
         "table1": table_rows, "table1_groups": groups,
-        "claims": claim_rows, "differences": diff_items,
+        "claims": claim_rows, "differences": diff_items, "git": git,
         "summaries": {s: {p: summaries[s][p]["summary"] for p in policies} for s in scenarios},
     }
     command = command or (f"reproduce(scenarios={scenarios!r}, episodes={episodes}, "
@@ -1007,6 +1035,16 @@ def _rel(path: Path, base: Path) -> str:
         return Path(path).as_posix()
 
 
+def _git_lines(git: Mapping[str, Any] | None) -> list[str]:
+    if not git:
+        return []
+    line = f"- code: commit `{git['commit']}`"
+    if git.get("dirty"):
+        line += (" with uncommitted changes in " + ", ".join(f"`{f}`" for f in git["dirty"])
+                 + " (these numbers are not reproducible from the commit alone)")
+    return [line]
+
+
 def render_report(data: Mapping[str, Any], figures: Mapping[str, Sequence[FigureEntry]],
                   summaries, cfgs, report_dir: Path, command: str) -> str:
     """The markdown of ``reproduction.md`` (deterministic given the data: no timings)."""
@@ -1017,6 +1055,7 @@ def render_report(data: Mapping[str, Any], figures: Mapping[str, Sequence[Figure
         "by hand: rerun the command. Raw per-episode JSON, time series and the resolved "
         "scenario configs are written under the command's `--out` directory.",
         "",
+        *_git_lines(data.get("git")),
         f"- scenarios: {', '.join(f'`{s}`' for s in data['scenarios'])}",
         "- policies: " + ", ".join(f"`{p}` ({POLICY_LABELS.get(p, p)})"
                                     for p in data["policies"]),
