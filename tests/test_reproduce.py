@@ -254,3 +254,13 @@ def test_worker_processes_give_the_same_numbers(tmp_path):
 
 def test_git_state_outside_a_checkout_is_none(tmp_path):
     assert git_state(tmp_path) is None
+
+
+def test_randomness_sources_follow_the_config():
+    from formation_marl.evaluation.reproduction import _randomness_sources
+
+    assert _randomness_sources(load_scenario("experiment_static")) == []
+    src = _randomness_sources(load_scenario("paper_static"))
+    assert src == ["uniform input disturbance |tau_d| <= 3 N m"]
+    noisy = load_scenario("experiment_static", **{"sensor.noise_std": 0.01})
+    assert _randomness_sources(noisy) == ["range noise 0.01 m"]

@@ -1035,6 +1035,32 @@ def _rel(path: Path, base: Path) -> str:
         return Path(path).as_posix()
 
 
+def _randomness_sources(cfg) -> list[str]:
+    """The seeded random inputs of a scenario config (empty: deterministic)."""
+    out = []
+    dist = getattr(cfg, "disturbance", None)
+    if dist is not None and float(getattr(dist, "max_torque", 0.0)) > 0.0:
+        out.append(f"{getattr(dist, 'kind', '')} input disturbance |tau_d| <= "
+                   f"{float(dist.max_torque):g} N m".strip())
+    sensor = getattr(cfg, "sensor", None)
+    if sensor is not None and float(getattr(sensor, "noise_std", 0.0)) > 0.0:
+        out.append(f"range noise {float(sensor.noise_std):g} m")
+    if sensor is not None and float(getattr(sensor, "dropout_prob", 0.0)) > 0.0:
+        out.append(f"ray dropout {float(sensor.dropout_prob):g}")
+    if float(getattr(cfg, "seed_jitter", 0.0)) > 0.0 or float(
+            getattr(cfg, "seed_jitter_theta", 0.0)) > 0.0:
+        out.append("initial-pose jitter")
+    return out
+
+
+def _randomness_text(cfgs: Mapping[str, Any]) -> str:
+    by_text: dict[str, list[str]] = {}
+    for scen, cfg in cfgs.items():
+        text = ", ".join(_randomness_sources(cfg)) or "none (deterministic)"
+        by_text.setdefault(text, []).append(f"`{scen}`")
+    return "; ".join(f"{', '.join(v)}: {k}" for k, v in by_text.items())
+
+
 def _git_lines(git: Mapping[str, Any] | None) -> list[str]:
     if not git:
         return []
@@ -1061,7 +1087,8 @@ def render_report(data: Mapping[str, Any], figures: Mapping[str, Sequence[Figure
                                     for p in data["policies"]),
         f"- episodes per run: {data['episodes']} ({TABLE1_SCENARIO}: "
         f"{max(data['episodes'], data['table_episodes'])}); episode k uses seed "
-        f"{data['seed']} + k; the only randomness is the input disturbance tau_d",
+        f"{data['seed']} + k",
+        f"- randomness (what the seed changes): {_randomness_text(cfgs)}",
         "- cells: mean over episodes [95 % bootstrap CI of the mean] when there is more than one "
         "episode; – = not available. Metric definitions: [metrics.md](metrics.md).",
         "",
