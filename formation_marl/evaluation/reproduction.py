@@ -827,6 +827,14 @@ def git_state(root: str | Path | None = None) -> dict[str, Any] | None:
     return {"commit": commit.stdout.strip(), "dirty": dirty}
 
 
+def _usable_cpus() -> int:
+    """CPUs this process may run on (affinity / container limits), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def _progress(total: int, quiet: bool):
     if quiet or not sys.stderr.isatty():
         return None
@@ -872,7 +880,7 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
         out_dir: raw outputs (runs, configs, ``reproduction.json``, ``run.json``).
         report_dir: where ``reproduction.md`` and ``figures/`` go.
         max_cycles: override every scenario's episode length (steps; None = scenario's).
-        jobs: worker processes (None: ``os.cpu_count()``; 1 runs in this process).
+        jobs: worker processes (None: the usable CPUs; 1 runs in this process).
         save_timeseries: write the ``.npz`` time series of every episode.
         quiet: no progress bar and no log lines.
         command: the command line shown in the report (default: the function call).
@@ -929,7 +937,7 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
             job_list.append(Job(scen, pol, n_ep, seed, str(out / "runs" / scen / pol),
                                 max_cycles, save_timeseries, n_ep * int(cfg.max_cycles)))
     order = sorted(job_list, key=lambda j: -j.steps)  # longest first balances the workers
-    n_workers = min(len(order), jobs if jobs is not None else (os.cpu_count() or 1))
+    n_workers = min(len(order), jobs if jobs is not None else _usable_cpus())
     say(f"reproduce: {len(order)} runs ({', '.join(scenarios)} x {', '.join(policies)}), "
         f"{sum(j.steps for j in order)} steps, {n_workers} worker(s)")
     bar = _progress(sum(j.steps for j in order), quiet)
