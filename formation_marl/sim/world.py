@@ -183,6 +183,11 @@ class World:
         self.ray_angles = self.range_finder.angles
         self._scan_cache: dict[str, tuple[int, np.ndarray]] = {}
         self._clear_cache: dict[str, tuple[int, float, int]] = {}
+        # nearest-obstacle queries (min_clearance): spatial index, obstacle shapes only
+        self._obstacle_filter = pymunk.ShapeFilter(mask=CAT_OBSTACLE)
+        self._obstacle_index = {shape: i for i, shape in enumerate(self._obstacle_shapes)}
+        #: first search radius (m) of the nearest-obstacle query (any value is exact)
+        self._near_radius = max(1.0, self.range_finder.max_range)
         self.state_size = 1 + 6 * len(self.names) + 5 * len(self.obstacles)
 
     # ------------------------------------------------------------------ construction
@@ -537,17 +542,30 @@ class World:
         """Contacts begun since reset per kind: ``{"obstacle", "robot", "wall"}``."""
         return dict(self._robot(name).counts)
 
+    def _nearest_obstacle_at(self, x: float, y: float) -> tuple[float, int]:
+        """``(distance, index)`` of the obstacle surface nearest to ``(x, y)`` (m; negative
+        inside), ``(inf, -1)`` without obstacles.
+
+        Uses pymunk's spatial index (``point_query_nearest``) within :attr:`_near_radius`
+        first and, only when nothing is that close, an unbounded query: both evaluate
+        ``cpShapePointQuery`` like a loop over every shape, so distances are bit-identical
+        to the brute-force minimum (on an exact tie the index may be another tied obstacle).
+        """
+        if not self._obstacle_shapes:
+            return math.inf, -1
+        query = self.space.point_query_nearest
+        hit = query((x, y), self._near_radius, self._obstacle_filter)
+        if hit is None:
+            hit = query((x, y), math.inf, self._obstacle_filter)
+        return hit.distance, self._obstacle_index[hit.shape]
+
     def _clearance(self, name: str) -> tuple[float, int]:
         cached = self._clear_cache.get(name)
         if cached is not None and cached[0] == self._step_index:
             return cached[1], cached[2]
         body = self._robot(name).body
         x, y = body.position
-        best, best_i = math.inf, -1
-        for i, shape in enumerate(self._obstacle_shapes):
-            dist = shape.point_query((x, y)).distance
-            if dist < best:
-                best, best_i = dist, i
+        best, best_i = self._nearest_obstacle_at(x, y)
         if self._bounds is not None:
             xmin, xmax, ymin, ymax = self._bounds
             best = min(best, x - xmin, xmax - x, y - ymin, ymax - y)
