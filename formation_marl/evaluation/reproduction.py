@@ -802,7 +802,7 @@ class ReproductionResult:
 
 
 #: source folders whose uncommitted changes the report lists (they change the numbers)
-_SOURCE_DIRS = ("formation_marl", "baselines", "envs", "train")
+_SOURCE_DIRS = ("formation_marl", "baselines", "envs", "train", "configs")
 
 
 def git_state(root: str | Path | None = None) -> dict[str, Any] | None:
