@@ -120,16 +120,18 @@ class APFMPolicy(BasePolicy):
             force = apfm.apfm_force(E_form[:2], terms, params)
             if repelled:
                 wp = apfm.apfm_waypoint(E_form[:2], terms, params)
+                v = cruise_speed(E_form, ob.v_w, ob.w_w, c.tracking.kinematic,
+                                 c.cruise_speed_min, spec.v_max)
                 if float(np.hypot(wp[0], wp[1])) < 1e-9:  # local minimum: stop and wait
-                    E_q, v_w, w_w = np.zeros(3), 0.0, 0.0
+                    E_q, v_w, w_w, v = np.zeros(3), 0.0, 0.0, 0.0
                 else:
                     E_q = wp.copy()
-                    v = cruise_speed(E_form, ob.v_w, ob.w_w, c.tracking.kinematic,
-                                     c.cruise_speed_min, spec.v_max)
                     v_w, w_w = pursuit_inputs(wp, v, spec.w_max)
+                out[a] = st.step(E_q, v_w, w_w, ob.wheel_vel, v_limit=v, adapt=False)
             else:
-                E_q, v_w, w_w = E_form, ob.v_w, ob.w_w
-            out[a] = st.step(E_q, v_w, w_w, ob.wheel_vel)
+                E_q = E_form
+                out[a] = st.track_formation(E_form, ob.v_w, ob.w_w, spec.l, spec.beta,
+                                            ob.wheel_vel, regain_allowed=not terms)
             self._diag[a] = {
                 "avoiding": bool(repelled), "mode": "apfm" if repelled else "formation",
                 "goacm_waypoint": E_q.copy() if repelled else None,

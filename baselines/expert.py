@@ -106,6 +106,16 @@ class ExpertConfig:
         smooth_s: time constant (s) of the exponential smoothing of successive GOACM waypoints
             in the odometry frame (a coarse scan makes ``A_1``/``A_n`` jump between rays from
             one period to the next); 0 = use each scan's waypoint as is.
+        ignore_leader: while the leader link is up, range hits within ``2 body_radius`` of the
+            formation leader's position (known from the eq. (8) waypoint of the observation:
+            ``P_L = P_w + l (cos, sin)(beta + theta_L)``) are not obstacles. The leader keeps
+            its own distance ``l`` through the formation; without this, a follower whose shell
+            reaches its leader (``r_p + margin`` close to ``l``, e.g. Section 5.2's 0.7 m shell
+            with ``l = 1.2`` m) would run GOACM around the leader. Other followers stay
+            obstacles.
+        clearance_speed: cap the GOACM cruise speed (static obstacles) at this factor times
+            ``w_max`` times the clearance ``r_m - body_radius`` (m/s), see ``_cruise_speed``;
+            None = no cap.
     """
 
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
@@ -127,6 +137,8 @@ class ExpertConfig:
     min_step: float | None = field(default=None, metadata=_POS)
     shell_margin: float | None = field(default=None, metadata=_NONNEG)
     smooth_s: float = field(default=0.15, metadata=_NONNEG)
+    ignore_leader: bool = True
+    clearance_speed: float | None = field(default=2.0, metadata=_POS)
 
     def __post_init__(self) -> None:
         validate(self, "ExpertConfig")
@@ -306,7 +318,10 @@ class ExpertPolicy(BasePolicy):
         ob = parse_observation(obs, spec)
         odo = mem.stack.observe(ob.wheel_vel)
         v_robot = body_velocity(ob.wheel_vel, spec.robot)[0]
-        groups = group_hits(ob.ranges, spec.ray_angles, spec.r_d)
+        ranges = ob.ranges
+        if c.ignore_leader and ob.comms:
+            ranges = self._mask_leader(spec, ob)
+        groups = group_hits(ranges, spec.ray_angles, spec.r_d)
         r_m = min((float(np.min(g.ranges)) for g in groups), default=float(spec.r_d))
         E_form = (mem.predictor.predict(ob.E_q, ob.v_w, ob.w_w, ob.comms)
                   if c.predict_on_comms_loss else ob.E_q.copy())
@@ -331,6 +346,19 @@ class ExpertPolicy(BasePolicy):
                     velocities[k] = np.array([cth * v[0] + sth * v[1], -sth * v[0] + cth * v[1]])
         return _Percept(ob=ob, groups=groups, r_m=r_m, E_form=E_form, centres=centres,
                         velocities=velocities, v_robot=v_robot)
+
+    @staticmethod
+    def _mask_leader(spec, ob: ParsedObservation) -> np.ndarray:
+        """Ranges with the hits on the formation leader's hull replaced by ``r_d`` (no hit)."""
+        E = ob.E_q
+        a = spec.beta + float(E[2])
+        leader = E[:2] + spec.l * np.array([math.cos(a), math.sin(a)])
+        ang = spec.ray_angles_array
+        pts = ob.ranges[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+        near = np.hypot(*(pts - leader).T) < 2.0 * spec.body_radius
+        out = ob.ranges.copy()
+        out[near & (ob.ranges < spec.r_d)] = spec.r_d
+        return out
 
     def _candidate(self, agent: str, p: _Percept) -> None:
         """Fill the GOACM problem of this step (variant, intersections, own 3.1.1/3.1.2 rule)
@@ -448,7 +476,8 @@ class ExpertPolicy(BasePolicy):
         line or a circle: the tangent at ``A`` on the side of the +- of (14)/(20)) until it is
         ``min_step`` away; if it is then still behind the robot (the robot is closer than
         ``r_s`` to the surface), the waypoint is ``min_step`` along that surface direction from
-        the robot itself. Its heading is the direction of ``OS`` as in (14)/(20).
+        the robot itself, shifted by ``r_s - r_m`` away from the nearest sensed point. Its
+        heading is the direction of ``OS`` as in (14)/(20).
         """
         spec = self.specs[agent]
         eps = self.config.epsilon
@@ -478,13 +507,30 @@ class ExpertPolicy(BasePolicy):
             S = S + max(t, 0.0) * u
             if S[0] < 0.0:  # still behind: the robot is inside r_s, move along the surface
                 S = L * u
+                if p.r_m < r_s:  # ... and back out to r_s from the nearest sensed point
+                    near = p.inter.points[int(np.argmin(p.inter.ranges))]
+                    nn = float(np.hypot(*near))
+                    if nn > 1e-9:
+                        S = S - (r_s - p.r_m) * near / nn
             return np.array([S[0], S[1], math.atan2(S[1], S[0])])
         return sol.waypoint.copy()
 
     def _cruise_speed(self, agent: str, p: _Percept) -> float:
+        """GOACM waypoint speed (m/s). Static obstacle: the formation controller's (26) speed
+        demand, clipped to ``[cruise_speed_min, v_cap]``, ``v_cap = min(v_max,
+        cruise_speed_max, k w_max c)`` with ``c = r_m - body_radius`` the clearance and
+        ``k = clearance_speed``: with ``k = 1`` a turn at ``w_max`` has a radius no larger than
+        the clearance. Moving obstacle (15)-(20):
+        ``min(v_max, cruise_speed_max)``: slowing down next to an obstacle that approaches
+        gets the robot hit (the paper moves ``r_wp`` per 0.2 s step, i.e. at its limit)."""
         spec = self.specs[agent]
         c = self.config
         hi = spec.v_max if c.cruise_speed_max is None else min(spec.v_max, c.cruise_speed_max)
+        if p.kind == "goacm_dynamic":
+            return hi  # a moving obstacle: get out of its way at full speed (see docs)
+        if c.clearance_speed is not None:
+            clear = p.r_m - spec.body_radius
+            hi = min(hi, max(c.clearance_speed * spec.w_max * clear, c.cruise_speed_min))
         return cruise_speed(p.E_form, p.ob.v_w, p.ob.w_w, c.tracking.kinematic,
                             c.cruise_speed_min, hi)
 
@@ -520,10 +566,11 @@ class ExpertPolicy(BasePolicy):
             E_q = np.array([body[0], body[1], math.atan2(body[1], body[0])])
             v_cruise = self._cruise_speed(agent, p)
             v_w, w_w = pursuit_inputs(body, v_cruise, spec.w_max)
-            action = st.step(E_q, v_w, w_w, p.ob.wheel_vel, v_limit=v_cruise)
+            action = st.step(E_q, v_w, w_w, p.ob.wheel_vel, v_limit=v_cruise, adapt=False)
             wp_body = E_q.copy()
         else:
-            action = st.step(p.E_form, p.ob.v_w, p.ob.w_w, p.ob.wheel_vel)
+            action = st.track_formation(p.E_form, p.ob.v_w, p.ob.w_w, spec.l, spec.beta,
+                                        p.ob.wheel_vel)
             wp_body = None
         obstacle_velocity = None
         if p.kind == "goacm_dynamic" and p.rel_velocity is not None:

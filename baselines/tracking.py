@@ -20,6 +20,7 @@ simulator state: inputs are the observation's ``E_q``, waypoint velocity and whe
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -36,18 +37,26 @@ from formation_marl.core.controllers import (
     TorqueGains,
     kinematic_law,
 )
-from formation_marl.core.robot import RobotParams, body_velocity, parameter_vector
+from formation_marl.core.robot import (
+    PAPER_SIM_ROBOT,
+    RobotParams,
+    body_velocity,
+    parameter_vector,
+)
 
 __all__ = ["POLICY_KINEMATIC_GAINS", "FormationOnlyPolicy", "Odometry", "ParsedObservation",
            "TrackingConfig", "TrackingStack", "WaypointPredictor", "cruise_speed",
-           "formation_reference", "odometry_step", "parse_observation", "pursuit_inputs"]
+           "formation_reference", "odometry_step", "parse_observation", "pursuit_inputs",
+           "scaled_torque_gains", "translational_inertia"]
 
 
-#: Kinematic gains of (26) used by the classical policies (K1 1/s, K2 1/m^2, K3 1/s). The
-#: paper's section 5/6 values (``KinematicGains()``: K1 = 0.1, K2 = 0.2, K3 = 0.28) leave the
-#: followers 0.2-0.3 m off the eq. (8) waypoint for more than 30 s on the eq. (42) path;
-#: these regain the formation (5% of l, 0.1 rad) in 3-6 s there (docs/expert.md, "Gains").
-POLICY_KINEMATIC_GAINS = KinematicGains(K1=1.0, K2=6.0, K3=2.0)
+#: Kinematic gains of (26), (32) used by the classical policies (K1 1/s, K2 1/m^2, K3 1/s). The
+#: paper's section 5/6 values (``KinematicGains.paper()``: K1 = 0.1, K2 = 0.2, K3 = 0.28) leave
+#: the followers 0.2-0.3 m off the eq. (8) waypoint for more than 30 s on the eq. (42) path;
+#: these regain the formation (5% of l, 0.1 rad) in 3-6 s there (docs/expert.md, "Gains"). The
+#: adaptation rates are the paper's 0.001: the AgentSpec gives the nominal robot, so the
+#: estimates start right, and faster rates let them drift under the torque noise.
+POLICY_KINEMATIC_GAINS = KinematicGains(K1=1.0, K2=6.0, K3=2.0, gamma1=0.001, gamma2=0.001)
 
 
 def _policy_gains() -> KinematicGains:
@@ -80,6 +89,21 @@ class TrackingConfig:
             (formation <-> GOACM, a new GOACM waypoint from the next scan) makes ``v_c`` jump;
             without the limit the regressor feed-forward ``Y_c P_hat`` of (37) with
             ``dv_c = jump / dt`` saturates the torques in alternating directions.
+        scale_torque_gains: the torque-side gains (``K_d``, ``Gamma``, ``gamma3``, ``gamma4``,
+            ``c0_max``, ``c1_max``) are given for the Section 5 robot; True multiplies them by
+            ``rho = m_t(robot) / m_t(paper robot)``, ``m_t = r^2 m / 2 + I_w`` the translational
+            eigenvalue of ``Mbar`` (kg m^2), so every robot gets the same closed-loop wheel-speed
+            bandwidth ``K_d / m_t`` (~21 1/s). Without it the Section 6 robot (``rho ~ 0.004``)
+            has ``K_d dt / m_t ~ 100`` at ``dt = 0.02`` s: the discrete loop is unstable and
+            the torques chatter at their limits. ``rho = 1`` for the Section 5 robot.
+        regain_enter, regain_exit: formation REGAIN mode, as fractions of the link distance
+            ``l``. (26) corrects a lateral offset only through ``K2 v_w y_E``, i.e. slowly when
+            the waypoint is slow (the Section 6 leader drives at 0.02 m/s: a 0.1 m offset left
+            by an avoidance manoeuvre stays for minutes). When the follower is farther than
+            ``regain_enter * l`` from its formation waypoint it drives TO the waypoint position
+            (pure pursuit, :func:`pursuit_inputs`, at ``|v_w| + K1 d``, ``d`` the distance,
+            clipped to ``v_max``) until it is closer than ``regain_exit * l``; then (26) tracks
+            it again. None disables the mode.
     """
 
     kinematic: KinematicGains = field(default_factory=_policy_gains)
@@ -88,9 +112,28 @@ class TrackingConfig:
     dv_c_max: float = field(default=200.0, metadata=bounds(0.0, None, lo_open=True))
     formation_heading: Literal["velocity", "leader"] = "velocity"
     accel_max: float | None = field(default=3.0, metadata=bounds(0.0, None, lo_open=True))
+    scale_torque_gains: bool = True
+    regain_enter: float | None = field(default=0.2, metadata=bounds(0.0, None, lo_open=True))
+    regain_exit: float = field(default=0.1, metadata=bounds(0.0, None, lo_open=True))
 
     def __post_init__(self) -> None:
         validate(self, "TrackingConfig")
+
+
+def translational_inertia(params: RobotParams) -> float:
+    """``m_t = r^2 m / 2 + I_w`` (kg m^2): eigenvalue of ``Mbar`` (7) for equal wheel speeds."""
+    return params.r ** 2 * params.m / 2.0 + params.I_w
+
+
+def scaled_torque_gains(gains: TorqueGains, params: RobotParams) -> TorqueGains:
+    """``gains`` (given for the Section 5 robot) rescaled to ``params`` by
+    ``rho = m_t(params) / m_t(PAPER_SIM_ROBOT)`` (see ``TrackingConfig.scale_torque_gains``)."""
+    rho = translational_inertia(params) / translational_inertia(PAPER_SIM_ROBOT)
+    return dataclasses.replace(
+        gains, K_d=tuple(rho * k for k in gains.K_d), Gamma=tuple(rho * g for g in gains.Gamma),
+        gamma3=rho * gains.gamma3, gamma4=rho * gains.gamma4,
+        c0_max=None if gains.c0_max is None else rho * gains.c0_max,
+        c1_max=None if gains.c1_max is None else rho * gains.c1_max)
 
 
 def odometry_step(pose, wheel_vel, dt: float, params: RobotParams) -> np.ndarray:
@@ -180,7 +223,9 @@ class TrackingStack:
         a0 = np.array([params.a1, params.a2]) * (1.0 + e * np.array([1.0, -1.0]))
         P0 = parameter_vector(params) * (1.0 + e * np.array([1.0, -1.0, 1.0]))
         self.kinematic = AdaptiveKinematicController(a0, self.config.kinematic)
-        self.torque = AdaptiveTorqueController(P0, self.config.torque)
+        self._frozen = dataclasses.replace(self.config.kinematic, gamma1=0.0, gamma2=0.0)
+        self.torque = AdaptiveTorqueController(P0, scaled_torque_gains(
+            self.config.torque, params) if self.config.scale_torque_gains else self.config.torque)
         self.odometry = Odometry(params, dt)
         self.reset()
 
@@ -201,13 +246,36 @@ class TrackingStack:
         self.tau = np.zeros(2)
         self.v_f = 0.0
         self.w_f = 0.0
+        self.regaining = False
+
+    def track_formation(self, E_form, v_w: float, w_w: float, l: float, beta: float,
+                        wheel_vel, regain_allowed: bool = True) -> np.ndarray:
+        """Track the eq. (8) formation waypoint: (26) on :func:`formation_reference`, or the
+        regain pursuit of ``TrackingConfig.regain_enter`` when the follower is far from it
+        (and ``regain_allowed``: the straight pursuit line is only used in free space)."""
+        c = self.config
+        E_form = np.asarray(E_form, dtype=float)
+        d = float(np.hypot(E_form[0], E_form[1]))
+        if c.regain_enter is None or not regain_allowed:
+            self.regaining = False
+        elif d > c.regain_enter * l:
+            self.regaining = True
+        elif d < c.regain_exit * l:
+            self.regaining = False
+        if self.regaining:
+            v = min(self.v_max, abs(v_w) + c.kinematic.K1 * d)
+            E_q = np.array([E_form[0], E_form[1], math.atan2(E_form[1], E_form[0])])
+            vp, wp = pursuit_inputs(E_q, v, self.w_max)
+            return self.step(E_q, vp, wp, wheel_vel, v_limit=v, adapt=False)
+        E_q, vr, wr = formation_reference(E_form, v_w, w_w, l, beta, c.formation_heading)
+        return self.step(E_q, vr, wr, wheel_vel)
 
     def observe(self, wheel_vel) -> np.ndarray:
         """Update the odometry with this period's measured wheel speeds; returns the pose."""
         return self.odometry.update(wheel_vel)
 
-    def step(self, E_q, v_w: float, w_w: float, wheel_vel, v_limit: float | None = None
-             ) -> np.ndarray:
+    def step(self, E_q, v_w: float, w_w: float, wheel_vel, v_limit: float | None = None,
+             adapt: bool = True) -> np.ndarray:
         """One control period: waypoint error ``E_q`` (24) (m, m, rad), waypoint inputs
         ``(v_w, w_w)`` (m/s, rad/s), measured wheel speeds (rad/s) -> action (2,) float32 in
         ``[-1, 1]`` (normalised torques, right then left).
@@ -215,6 +283,9 @@ class TrackingStack:
         ``v_limit`` (m/s), if given, tightens the linear-velocity constraint of this period to
         ``min(v_max, v_limit)`` (a local waypoint is a carrot ahead of the robot: the ``K1 x_E``
         term of (26) must not push the robot faster than the intended cruise speed).
+        ``adapt=False`` freezes the kinematic adaptation (32) for this period: (32) assumes
+        ``E_q`` is the error to a reference trajectory, while a local avoidance waypoint is a
+        carrot kept ahead of the robot (its ``x_E > 0`` would drive ``a1_hat`` up steadily).
         Non-finite inputs are replaced by zeros (a defensive guard: NaN never reaches the
         adaptive estimates or the action).
         """
@@ -227,7 +298,13 @@ class TrackingStack:
         v_lim = self.v_max
         if v_limit is not None and math.isfinite(v_limit):
             v_lim = min(v_lim, max(float(v_limit), 0.0))
-        v_c = self.kinematic.step(E_q, v_w, w_w, self.dt, v_lim, self.w_max)
+        gains = self.kinematic.gains
+        if not adapt:
+            self.kinematic.gains = self._frozen
+        try:
+            v_c = self.kinematic.step(E_q, v_w, w_w, self.dt, v_lim, self.w_max)
+        finally:
+            self.kinematic.gains = gains
         if self._v_c_prev is None:
             dv_c = np.zeros(2)
         else:
@@ -377,9 +454,7 @@ class FormationOnlyPolicy(BasePolicy):
             st.observe(ob.wheel_vel)
             E_q = self.predictors[a].predict(ob.E_q, ob.v_w, ob.w_w, ob.comms)
             spec = self.specs[a]
-            E_q, v_w, w_w = formation_reference(E_q, ob.v_w, ob.w_w, spec.l, spec.beta,
-                                                self.config.formation_heading)
-            out[a] = st.step(E_q, v_w, w_w, ob.wheel_vel)
+            out[a] = st.track_formation(E_q, ob.v_w, ob.w_w, spec.l, spec.beta, ob.wheel_vel)
             self._diag[a] = {"avoiding": False, "mode": "formation", "goacm_waypoint": None,
                              "tracking_error": st.E_q.copy(), "velocity_error": st.E_c.copy(),
                              "intersection": None, "comms": ob.comms}

@@ -11,8 +11,9 @@
 # follower must leave its path; every obstacle surface is >= 0.5 m from the leader's path
 # (checked by tests/test_scenarios.py). Follower 1 (follower_0, left/upper, beta = -pi/3) meets a
 # rectangle at t ~ 9 s and a cluster of two circles at t ~ 26 s; follower 2 (follower_1,
-# right/lower) a rectangle at t ~ 14 s and a circle at t ~ 30 s. Rectangles are 0.6 m along the
-# path by 0.4 m across, aligned with the leader's heading at that time. The leader's initial
+# right/lower) a rectangle at t ~ 14 s and a circle at t ~ 26 s (moved from t ~ 30 s so that the
+# slower follower 2, v_max = 0.7 m/s, has time to regain the formation before the episode
+# ends). Rectangles are 0.6 m along the path by 0.4 m across, aligned with the leader's heading at that time. The leader's initial
 # heading is eq. (42)'s tangent (0.618 rad), not the listed 0 (the kinematic leader tracks the
 # reference exactly). Episode 40 s (the sinusoid's period is 34.9 s). Hull radius 0.2 m and
 # tau_max = 10 N m are our choices (the paper gives neither).
@@ -38,8 +39,8 @@ obstacles:
   - {shape: circle, position: [9.514, -0.451], radius: 0.2, label: "cluster B (follower 1)"}
   # follower_1, t ~ 14 s: nominal waypoint (4.281, 0.274), leader heading -0.524 rad
   - {shape: box, position: [4.281, 0.274], size: [0.6, 0.4], angle: -0.524, label: "rectangle (follower 2)"}
-  # follower_1, t ~ 30 s: nominal waypoint (11.28, -2.353)
-  - {shape: circle, position: [11.28, -2.353], radius: 0.3, label: "circle (follower 2)"}
+  # follower_1, t ~ 26 s: nominal waypoint (9.256, -2.524)
+  - {shape: circle, position: [9.256, -2.524], radius: 0.3, label: "circle (follower 2)"}
 arena: {bounds: null, walls: false}
 disturbance: {kind: uniform, max_torque: 3.0}
 comms: {range_m: 100.0}
