@@ -46,8 +46,9 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
-from formation_marl.core.angles import wrap_angle
+from formation_marl.core.angles import TWO_PI
 from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
+from formation_marl.core.trajectories import Linear, Piecewise, Sinusoid, Stationary
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
 from formation_marl.sim.sensors import RangeFinder
 
@@ -94,6 +95,86 @@ class ObstacleState:
                          s * v[:, 0] + c * v[:, 1] + self.position[1]], axis=1)
 
 
+def _wrap(angle_rad: float) -> float:
+    """Scalar :func:`formation_marl.core.angles.wrap_angle` on a Python float, ``[-pi, pi)``
+    (same operations, bit-identical; ~20x faster than the numpy version on one value)."""
+    wrapped = (angle_rad + math.pi) % TWO_PI - math.pi
+    return wrapped - TWO_PI if wrapped >= math.pi else wrapped
+
+
+def scalar_motion(traj):
+    """``(position(t), velocity(t))`` of a :mod:`formation_marl.core.trajectories` object as
+    closures returning Python float pairs (m, m/s).
+
+    For the core classes (:class:`Linear`, :class:`Sinusoid` of eq. (42), :class:`Piecewise`,
+    :class:`Stationary`) they repeat the numpy methods' floating-point operations in the same
+    order on Python floats (bit-identical results, ~10x cheaper per call: the World evaluates
+    every kinematic body twice per substep); any other trajectory uses its own methods.
+    """
+    kind = type(traj)
+    if kind is Stationary:
+        x0, y0 = float(traj.x0), float(traj.y0)
+        return (lambda t: (x0, y0)), (lambda t: (0.0, 0.0))
+    if kind is Linear:
+        x0, y0, vx, vy = float(traj.x0), float(traj.y0), float(traj.vx), float(traj.vy)
+        return (lambda t: (x0 + vx * t, y0 + vy * t)), (lambda t: (vx, vy))
+    if kind is Sinusoid:
+        vx, amp, om, ph = float(traj.vx), float(traj.amplitude), float(traj.omega), \
+            float(traj.phase)
+        x0, y0 = float(traj.x0), float(traj.y0)
+        c, s = float(np.cos(traj.heading)), float(np.sin(traj.heading))
+        amp_om = amp * om
+
+        def sin_pos(t):
+            lx, ly = vx * t, amp * math.sin(om * t + ph)
+            return c * lx - s * ly + x0, s * lx + c * ly + y0
+
+        def sin_vel(t):
+            ly = amp_om * math.cos(om * t + ph)
+            return c * vx - s * ly, s * vx + c * ly
+
+        return sin_pos, sin_vel
+    if kind is Piecewise and traj.segments:
+        # (duration, speed, accel, cos, sin, start x, start y) per segment
+        segs, sx, sy = [], float(traj.x0), float(traj.y0)
+        for seg in traj.segments:
+            ch, sh = float(np.cos(seg.heading)), float(np.sin(seg.heading))
+            segs.append((seg.duration, seg.speed, seg.accel, ch, sh, sx, sy))
+            d = seg.speed * seg.duration + 0.5 * seg.accel * seg.duration ** 2
+            sx, sy = sx + d * ch, sy + d * sh
+        last = len(segs) - 1
+
+        def locate(t):
+            t = max(float(t), 0.0)
+            for i, sg in enumerate(segs):
+                if t <= sg[0] or i == last:
+                    return sg, t
+                t -= sg[0]
+            raise AssertionError  # unreachable: the last segment always matches
+
+        def pw_pos(t):
+            (_, speed, accel, ch, sh, x, y), tau = locate(t)
+            d = speed * tau + 0.5 * accel * tau ** 2
+            return x + d * ch, y + d * sh
+
+        def pw_vel(t):
+            (_, speed, accel, ch, sh, _, _), tau = locate(t)
+            v = speed + accel * tau
+            return v * ch, v * sh
+
+        return pw_pos, pw_vel
+
+    def generic_pos(t):
+        p = traj.position(t)
+        return float(p[0]), float(p[1])
+
+    def generic_vel(t):
+        v = traj.velocity(t)
+        return float(v[0]), float(v[1])
+
+    return generic_pos, generic_vel
+
+
 class _Robot:
     """Internal per-robot bookkeeping."""
 
@@ -112,6 +193,10 @@ class _Robot:
         self.touching = 0
         self.touched_this_step = False
         self.theta = 0.0  # continuous (unwrapped) heading for kinematic bodies
+        self.u = (0.0, 0.0)  # tau - tau_d of the current step (N m)
+        # body state (x, y, angle, cos, sin, vx, vy, w) at the end of step ``snap_step``
+        self.snap: tuple[float, ...] = ()
+        self.snap_step = -1
 
 
 class World:
@@ -166,6 +251,10 @@ class World:
         self._robots: dict[str, _Robot] = {}
         self._shape_robot: dict[pymunk.Shape, _Robot] = {}
         self._leader_traj = scenario.leader.trajectory.build()
+        self._leader_pos, self._leader_vel = scalar_motion(self._leader_traj)
+        self._leader_uni: tuple[int, tuple[float, float]] = (-1, (0.0, 0.0))
+        self._b, self._r = float(p.b), float(p.r)
+        self._limits = bool(scenario.enforce_velocity_limits)
 
         self._build_walls()
         self._build_obstacles()
@@ -209,6 +298,7 @@ class World:
         states = []
         self._obstacle_shapes: list[pymunk.Shape] = []
         self._moving: list[tuple[ObstacleState, pymunk.Body, object]] = []
+        self._moving_fast: list[tuple[ObstacleState, pymunk.Body, object, object]] = []
         for i, oc in enumerate(self.scenario.obstacles):
             centre = oc.centre(0.0)
             local = oc.local_vertices()
@@ -236,6 +326,7 @@ class World:
             self._obstacle_shapes.append(shape)
             if oc.is_moving:
                 self._moving.append((st, body, traj))
+                self._moving_fast.append((st, body, *scalar_motion(traj)))
         self.obstacles: tuple[ObstacleState, ...] = tuple(states)
 
     @staticmethod
@@ -358,25 +449,36 @@ class World:
 
         h = self._h
         t0 = self.t
+        robots = self._follower_list
+        for rb in robots:
+            rb.u = (float(rb.tau[0] - rb.tau_d[0]), float(rb.tau[1] - rb.tau_d[1]))
+        # (angle, cos, sin, vx, vy, w) of each follower, read from pymunk once per step and then
+        # carried from each no-slip projection (which sets the velocities) to the next substep
+        states = [self._read_state(rb) for rb in robots]
+        place, apply, project = self._place_kinematic, self._apply_wheel_forces, \
+            self._project_no_slip
+        space_step = self.space.step
         for k in range(self._substeps):
             tk = t0 + k * h
-            self._place_kinematic(tk, h)
-            for rb in self._follower_list:
-                self._apply_wheel_forces(rb)
-            self.space.step(h)
-            for rb in self._follower_list:
-                self._project_no_slip(rb, h)
+            place(tk, h)
+            for rb, st in zip(robots, states, strict=True):
+                apply(rb, st)
+            space_step(h)
+            states = [project(rb, h) for rb in robots]
         self._step_index += 1
         t1 = self.t
-        for st, _body, traj in self._moving:
-            st.position[:] = traj.position(t1)
-            st.velocity[:] = traj.velocity(t1)
-        for rb in self._follower_list:
-            b = rb.body
-            if not (math.isfinite(b.position.x) and math.isfinite(b.position.y)
-                    and math.isfinite(b.angle) and math.isfinite(b.velocity.x)
-                    and math.isfinite(b.velocity.y) and math.isfinite(b.angular_velocity)):
+        for st, _body, pos, vel in self._moving_fast:
+            st.position[:] = pos(t1)
+            st.velocity[:] = vel(t1)
+        isfinite = math.isfinite
+        step_index = self._step_index
+        for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=True):
+            x, y = rb.body.position
+            if not (isfinite(x) and isfinite(y) and isfinite(a) and isfinite(vx)
+                    and isfinite(vy) and isfinite(w)):
                 raise FloatingPointError(f"{rb.name}: non-finite state at t = {t1:.3f} s")
+            rb.snap = (x, y, a, c, s, vx, vy, w)
+            rb.snap_step = step_index
 
     def _draw_disturbances(self) -> None:
         dist = self.scenario.disturbance
@@ -395,73 +497,77 @@ class World:
         """Put the leader and moving obstacles on their trajectories at ``tk`` with the chord
         velocity that brings them to their ``tk + h`` position during the next pymunk step."""
         lead = self._leader
-        traj = self._leader_traj
-        p0 = traj.position(tk)
-        p1 = traj.position(tk + h)
-        vel = traj.velocity(tk + h)
-        if vel[0] * vel[0] + vel[1] * vel[1] > 1e-18:
-            th1 = math.atan2(vel[1], vel[0])
+        pos = self._leader_pos
+        p0x, p0y = pos(tk)
+        p1x, p1y = pos(tk + h)
+        vx, vy = self._leader_vel(tk + h)
+        if vx * vx + vy * vy > 1e-18:
+            th1 = math.atan2(vy, vx)
         else:
-            th1 = float(traj.pose(tk + h)[2])
+            th1 = float(self._leader_traj.pose(tk + h)[2])
         body = lead.body
-        body.position = (float(p0[0]), float(p0[1]))
+        body.position = (p0x, p0y)
         body.angle = lead.theta
-        body.velocity = (float(p1[0] - p0[0]) / h, float(p1[1] - p0[1]) / h)
+        body.velocity = ((p1x - p0x) / h, (p1y - p0y) / h)
         dth = (th1 - lead.theta + math.pi) % (2.0 * math.pi) - math.pi
         body.angular_velocity = dth / h
         lead.theta += dth
-        for st, body, otraj in self._moving:
-            q0 = otraj.position(tk)
-            q1 = otraj.position(tk + h)
-            body.position = (float(q0[0]), float(q0[1]))
-            body.angle = st.angle
-            body.velocity = (float(q1[0] - q0[0]) / h, float(q1[1] - q0[1]) / h)
+        for _st, body, opos, _ in self._moving_fast:
+            q0x, q0y = opos(tk)
+            q1x, q1y = opos(tk + h)
+            # the angle is never changed (w = 0, kinematic bodies ignore contacts)
+            body.position = (q0x, q0y)
+            body.velocity = ((q1x - q0x) / h, (q1y - q0y) / h)
 
-    def _m_velocity(self, rb: _Robot) -> tuple[float, float, float, float, float]:
-        """(vMx, vMy, w, cos a, sin a): world velocity of M, yaw rate and heading trig."""
+    def _read_state(self, rb: _Robot) -> tuple[float, float, float, float, float, float]:
+        """``(angle, cos angle, sin angle, vx, vy, w)`` of a body from pymunk (COG velocity)."""
+        body = rb.body
+        a = body.angle
+        vx, vy = body.velocity
+        return a, math.cos(a), math.sin(a), vx, vy, body.angular_velocity
+
+    def _apply_wheel_forces(self, rb: _Robot, state) -> None:
+        """Wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` (module doc);
+        ``state`` is :meth:`_read_state` of the body now."""
+        a, c, s, vx, vy, w = state
+        d = self._d_cog
+        vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
+        am = a + 0.5 * w * self._h
+        v = vmx * math.cos(am) + vmy * math.sin(am)
+        b, r = self._b, self._r
+        v1, v2 = (v + b * w) / r, (v - b * w) / r  # eq. (2)
+        u1, u2 = rb.u
+        cw = self._coupling * w  # Vbar = [[0, c w], [-c w, 0]]
+        g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
+        k11, k12, k21, k22 = self._K
+        f1 = (u1 - (k11 * g1 + k12 * g2)) / r
+        f2 = (u2 - (k21 * g1 + k22 * g2)) / r
+        apply = rb.body.apply_force_at_local_point
+        apply((f1, 0.0), (0.0, -b))
+        apply((f2, 0.0), (0.0, b))
+
+    def _project_no_slip(self, rb: _Robot, h: float):
+        """Constraint (3): remove M's lateral velocity by an impulse at M (see module doc).
+
+        Returns the new :meth:`_read_state` of the body (velocities as set here)."""
         body = rb.body
         a = body.angle
         c, s = math.cos(a), math.sin(a)
         w = body.angular_velocity
         vx, vy = body.velocity
-        # v_M = v_cog + w x (M - COG), M - COG = -d (c, s).
         d = self._d_cog
-        return vx + d * w * s, vy - d * w * c, w, c, s
-
-    def _apply_wheel_forces(self, rb: _Robot) -> None:
-        """Wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` (module doc)."""
-        vmx, vmy, w, _, _ = self._m_velocity(rb)
-        am = rb.body.angle + 0.5 * w * self._h
-        v = vmx * math.cos(am) + vmy * math.sin(am)
-        p = self.params
-        v1, v2 = (v + p.b * w) / p.r, (v - p.b * w) / p.r  # eq. (2)
-        u1 = rb.tau[0] - rb.tau_d[0]
-        u2 = rb.tau[1] - rb.tau_d[1]
-        cw = self._coupling * w  # Vbar = [[0, c w], [-c w, 0]]
-        g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
-        k11, k12, k21, k22 = self._K
-        f1 = (u1 - (k11 * g1 + k12 * g2)) / p.r
-        f2 = (u2 - (k21 * g1 + k22 * g2)) / p.r
-        rb.body.apply_force_at_local_point((f1, 0.0), (0.0, -p.b))
-        rb.body.apply_force_at_local_point((f2, 0.0), (0.0, p.b))
-
-    def _project_no_slip(self, rb: _Robot, h: float) -> None:
-        """Constraint (3): remove M's lateral velocity by an impulse at M (see module doc)."""
-        body = rb.body
-        vmx, vmy, w, c, s = self._m_velocity(rb)
-        am = body.angle + 0.5 * w * h
+        vmx, vmy = vx + d * w * s, vy - d * w * c
+        am = a + 0.5 * w * h
         ex, ey = math.cos(am), math.sin(am)
         nx, ny = -ey, ex
-        d = self._d_cog
         rx, ry = -d * c, -d * s  # M - COG
         rxn = rx * ny - ry * nx
         v_lat = vmx * nx + vmy * ny
         j = -v_lat / (self._inv_m + rxn * rxn * self._inv_i)
-        vx, vy = body.velocity
         vx += j * nx * self._inv_m
         vy += j * ny * self._inv_m
         w += rxn * j * self._inv_i
-        if self.scenario.enforce_velocity_limits:
+        if self._limits:
             vmx, vmy = vx - w * ry, vy + w * rx
             v = vmx * ex + vmy * ey
             f = rb.cfg
@@ -471,6 +577,16 @@ class World:
                 vx, vy = v * ex + w * ry, v * ey - w * rx
         body.velocity = (vx, vy)
         body.angular_velocity = w
+        return a, c, s, vx, vy, w
+
+    def _snapshot(self, rb: _Robot) -> tuple[float, ...]:
+        """``(x, y, angle, cos, sin, vx, vy, w)`` of a robot's body now (COG velocity), cached
+        per step (the World owns its bodies: nothing else moves them between steps)."""
+        if rb.snap_step != self._step_index:
+            x, y = rb.body.position
+            rb.snap = (x, y, *self._read_state(rb))
+            rb.snap_step = self._step_index
+        return rb.snap
 
     # ------------------------------------------------------------------ queries
     def _robot(self, name: str) -> _Robot:
@@ -479,20 +595,26 @@ class World:
         except KeyError:
             raise KeyError(f"unknown robot {name!r}; robots: {list(self.names)}") from None
 
+    def _forward_speed(self, snap: tuple[float, ...]) -> float:
+        """Forward speed of M (m/s) along the mid-substep heading (module doc, no-slip)."""
+        _, _, a, c, s, vx, vy, w = snap
+        d = self._d_cog
+        vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
+        am = a + 0.5 * w * self._h
+        return vmx * math.cos(am) + vmy * math.sin(am)
+
     def pose(self, name: str) -> np.ndarray:
         """``(x, y, theta)`` of robot ``name``'s axle midpoint M (m, m, rad in [-pi, pi))."""
-        body = self._robot(name).body
-        x, y = body.position
-        return np.array([x, y, wrap_angle(body.angle)])
+        x, y, a = self._snapshot(self._robot(name))[:3]
+        return np.array([x, y, _wrap(a)])
 
     def body_velocity(self, name: str) -> np.ndarray:
         """``(v, w)``: forward speed of M (m/s) and yaw rate (rad/s)."""
         rb = self._robot(name)
         if rb.is_leader:
-            return np.array(self._leader_traj.unicycle(self.t))
-        vmx, vmy, w, _, _ = self._m_velocity(rb)
-        am = rb.body.angle + 0.5 * w * self._h
-        return np.array([vmx * math.cos(am) + vmy * math.sin(am), w])
+            return np.array(self.leader_velocity())
+        snap = self._snapshot(rb)
+        return np.array([self._forward_speed(snap), snap[7]])
 
     def wheel_velocity(self, name: str) -> np.ndarray:
         """``(right, left)`` wheel angular speeds (rad/s), eq. (2)."""
@@ -513,7 +635,11 @@ class World:
 
     def leader_velocity(self) -> tuple[float, float]:
         """Leader's reference ``(v, w)`` (m/s, rad/s) at the current time."""
-        return self._leader_traj.unicycle(self.t)
+        step, vw = self._leader_uni
+        if step != self._step_index:
+            vw = self._leader_traj.unicycle(self.t)
+            self._leader_uni = (self._step_index, vw)
+        return vw
 
     def scan(self, name: str) -> np.ndarray:
         """Range-finder reading of robot ``name``: ``(n_rays,)`` float64 in ``[0, max_range]``
