@@ -116,3 +116,54 @@ def test_wrap_is_bit_identical_to_core_wrap_angle():
     for x in xs:
         assert _wrap(float(x)) == wrap_angle(float(x))
         assert -math.pi <= _wrap(float(x)) < math.pi
+
+
+def ray_test_world() -> World:
+    """Walls, static circles / boxes / an off-centre triangle, a moving box, 3 followers."""
+    sc = from_mapping(ScenarioConfig, {
+        "leader": {"v_max": 0.6},
+        "followers": [{"l": 0.6, "beta": -1.0, "initial_pose": [1.0, 0.5, 0.3]},
+                      {"l": 0.6, "beta": 1.0, "initial_pose": [1.2, 0.9, 2.0], "leader":
+                       "follower_0"},
+                      {"l": 0.6, "beta": 2.0, "initial_pose": [0.7, 1.3, -1.0]}],
+        "arena": {"bounds": [-2.0, 4.0, -2.0, 3.0], "walls": True},
+        "sensor": {"n_rays": 64, "max_range": 1.5},
+        "obstacles": [
+            {"shape": "circle", "position": [2.0, 1.0], "radius": 0.2},
+            {"shape": "box", "position": [0.0, -1.0], "size": [0.8, 0.2], "angle": 0.6},
+            {"shape": "polygon", "position": [2.5, -1.0],
+             "vertices": [[0.3, 0.1], [0.9, 0.2], [0.5, 0.7]]},
+            {"shape": "box", "size": [0.3, 0.5], "angle": 0.2,
+             "motion": {"kind": "linear", "x0": -1.0, "y0": 1.5, "vx": 0.2, "vy": -0.1}},
+        ]})
+    w = World(sc, np.random.default_rng(0))
+    for _ in range(30):
+        w.step({n: np.array([0.2, 0.3]) for n in w.followers})
+    return w
+
+
+def test_ray_prefilter_gives_the_same_ranges_as_casting_every_ray():
+    w = ray_test_world()
+    rf = w.range_finder
+    xmin, xmax, ymin, ymax = w.scenario.arena.bounds
+    rng = np.random.default_rng(7)
+    n_hit = n_skipped = 0
+    for name in w.names:
+        rb = w._robots[name]  # noqa: SLF001 - own hull excluded through the robot's filter
+        circles = w._current_ray_circles()[w._ray_rows[name]]  # noqa: SLF001
+        for x, y, a in rng.uniform((xmin - 0.5, ymin - 0.5, -4.0), (xmax + 0.5, ymax + 0.5, 4.0),
+                                   size=(150, 3)):
+            full = rf.cast(w.space, float(x), float(y), float(a), rb.ray_filter)
+            fast = rf.cast(w.space, float(x), float(y), float(a), rb.ray_filter,
+                           circles=circles, bounds=w.scenario.arena.bounds)
+            np.testing.assert_array_equal(fast, full)
+            n_hit += int((full < rf.max_range).sum())
+            n_skipped += int(len(full) - len(rf._candidate_rays(  # noqa: SLF001
+                float(x), float(y), float(a), circles, w.scenario.arena.bounds)))
+    assert n_hit > 1000 and n_skipped > 1000  # both hits and skipped rays really happened
+    # the world's own scans (snapshot poses) agree with casting every ray as well
+    for name in w.followers:
+        body = w._robots[name].body  # noqa: SLF001 - rays use the raw (unwrapped) heading
+        x, y = body.position
+        np.testing.assert_array_equal(
+            w.scan(name), rf.cast(w.space, x, y, body.angle, w._robots[name].ray_filter))  # noqa: SLF001

@@ -10,6 +10,11 @@ The paper's sensor is noiseless; optional Gaussian noise (std ``noise_std`` m, a
 clipped to ``[0, max_range]``) and dropout (each ray independently reads ``max_range`` with
 probability ``dropout_prob``) are drawn from the generator passed in (the env's), fixed-size
 draws so the random stream does not depend on what was hit.
+
+Speed: given bounding circles of everything the rays may hit (``circles``) and the wall box
+(``bounds``), :meth:`RangeFinder.cast` skips the rays that cannot touch any of them (a cheap
+numpy test, conservative by :data:`PREFILTER_MARGIN_M`); the rays it does cast are the same
+``segment_query_first`` calls with the same end points, so every range is bit-identical.
 """
 
 from __future__ import annotations
@@ -20,6 +25,10 @@ import numpy as np
 import pymunk
 
 from formation_marl.sim.config import SensorConfig
+
+#: Safety margin (m) of the ray prefilter: a ray is cast if it passes within a bounding circle
+#: grown by this much (or this close to a wall), so rounding can never skip a real hit.
+PREFILTER_MARGIN_M = 1e-6
 
 
 class RangeFinder:
@@ -43,23 +52,71 @@ class RangeFinder:
         return len(self.angles)
 
     def cast(self, space: pymunk.Space, x: float, y: float, heading: float,
-             shape_filter: pymunk.ShapeFilter) -> np.ndarray:
-        """Noiseless ranges (m) from ``(x, y)`` with body heading ``heading`` (rad)."""
+             shape_filter: pymunk.ShapeFilter, *, circles: np.ndarray | None = None,
+             bounds: tuple[float, float, float, float] | None = None) -> np.ndarray:
+        """Noiseless ranges (m) from ``(x, y)`` with body heading ``heading`` (rad).
+
+        ``circles`` (optional, ``(M, 3)``: centre x, y and radius, m) must enclose every shape
+        the filter lets a ray hit except the walls, whose box ``(xmin, xmax, ymin, ymax)`` is
+        ``bounds`` (``None``: no walls). With them only the rays that pass within a circle or
+        reach a wall are queried; the result is the same as without."""
         R = self.max_range
-        ranges = np.full(self.n_rays, R)
-        # Cheap early out: nothing (other than filtered shapes) within R of the origin.
-        if not space.point_query((x, y), R, shape_filter):
-            return ranges
+        n = self.n_rays
+        ranges = np.full(n, R)
+        if circles is None:
+            # Cheap early out: nothing (other than filtered shapes) within R of the origin.
+            if space.point_query_nearest((x, y), R, shape_filter) is None:
+                return ranges
+            rays = range(n)
+        else:
+            rays = self._candidate_rays(x, y, heading, circles, bounds)
+            if not rays:
+                return ranges
         c, s = math.cos(heading), math.sin(heading)
         ex = x + R * (c * self._cos - s * self._sin)
         ey = y + R * (s * self._cos + c * self._sin)
         query = space.segment_query_first
         start = (x, y)
-        for i in range(self.n_rays):
+        for i in rays:
             hit = query(start, (float(ex[i]), float(ey[i])), 0.0, shape_filter)
             if hit is not None:
                 ranges[i] = hit.alpha * R
         return ranges
+
+    def _candidate_rays(self, x: float, y: float, heading: float, circles: np.ndarray,
+                        bounds: tuple[float, float, float, float] | None) -> list[int]:
+        """Indices of the rays that may hit a circle of ``circles`` or a wall (conservative)."""
+        R, eps = self.max_range, PREFILTER_MARGIN_M
+        need = None
+        if bounds is not None:
+            xmin, xmax, ymin, ymax = bounds
+            if not (xmin + R + eps < x < xmax - R - eps and ymin + R + eps < y < ymax - R - eps):
+                # a segment whose bounding box stays strictly inside the box misses the walls
+                c, s = math.cos(heading), math.sin(heading)
+                ex = x + R * (c * self._cos - s * self._sin)
+                ey = y + R * (s * self._cos + c * self._sin)
+                lo, hi = xmin + eps, xmax - eps
+                need = (np.minimum(ex, x) <= lo) | (np.maximum(ex, x) >= hi)
+                lo, hi = ymin + eps, ymax - eps
+                need |= (np.minimum(ey, y) <= lo) | (np.maximum(ey, y) >= hi)
+        if len(circles):
+            rx = circles[:, 0] - x
+            ry = circles[:, 1] - y
+            reach = circles[:, 2] + eps
+            d2 = rx * rx + ry * ry
+            near = d2 < (R + reach) ** 2
+            if near.any():
+                rx, ry, reach, d2 = rx[near], ry[near], reach[near], d2[near]
+                c, s = math.cos(heading), math.sin(heading)
+                ux = (c * self._cos - s * self._sin)[:, None]
+                uy = (s * self._cos + c * self._sin)[:, None]
+                proj = ux * rx + uy * ry  # (rays, circles): centre along the ray
+                t = np.clip(proj, 0.0, R)  # closest point of the segment
+                hit = ((d2 - 2.0 * t * proj + t * t) <= reach * reach).any(axis=1)
+                need = hit if need is None else need | hit
+        if need is None:
+            return []
+        return np.flatnonzero(need).tolist()
 
     def corrupt(self, ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Apply the configured noise and dropout in place (no draws when both are off)."""
@@ -75,6 +132,9 @@ class RangeFinder:
         return ranges
 
     def scan(self, space: pymunk.Space, x: float, y: float, heading: float,
-             shape_filter: pymunk.ShapeFilter, rng: np.random.Generator) -> np.ndarray:
+             shape_filter: pymunk.ShapeFilter, rng: np.random.Generator, *,
+             circles: np.ndarray | None = None,
+             bounds: tuple[float, float, float, float] | None = None) -> np.ndarray:
         """:meth:`cast` followed by :meth:`corrupt`: ``(n_rays,)`` float64 in ``[0, max_range]``."""
-        return self.corrupt(self.cast(space, x, y, heading, shape_filter), rng)
+        return self.corrupt(self.cast(space, x, y, heading, shape_filter, circles=circles,
+                                      bounds=bounds), rng)

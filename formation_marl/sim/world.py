@@ -277,9 +277,45 @@ class World:
         self._obstacle_index = {shape: i for i, shape in enumerate(self._obstacle_shapes)}
         #: first search radius (m) of the nearest-obstacle query (any value is exact)
         self._near_radius = max(1.0, self.range_finder.max_range)
+        self._build_ray_circles()
         self.state_size = 1 + 6 * len(self.names) + 5 * len(self.obstacles)
 
     # ------------------------------------------------------------------ construction
+    def _build_ray_circles(self) -> None:
+        """Bounding circles of every shape a ray can hit but the walls (the range finder's
+        prefilter): obstacles (from their pymunk geometry), then every robot's hull."""
+        n_obs = len(self.obstacles)
+        circles = np.empty((n_obs + len(self.names), 3))
+        for i, (st, shape) in enumerate(zip(self.obstacles, self._obstacle_shapes, strict=True)):
+            # body-frame geometry: static shapes live in the world frame (body at the origin)
+            centre = (0.0, 0.0) if st.moving else (float(st.position[0]), float(st.position[1]))
+            if isinstance(shape, pymunk.Circle):
+                ox, oy = shape.offset
+                rho = math.hypot(ox - centre[0], oy - centre[1]) + shape.radius
+            else:
+                rho = max(math.hypot(v.x - centre[0], v.y - centre[1])
+                          for v in shape.get_vertices()) + shape.radius
+            circles[i] = (st.position[0], st.position[1], max(rho, st.bounding_radius))
+        circles[n_obs:, 2] = self._radius
+        self._ray_circles = circles
+        self._ray_circles_step = -1
+        self._ray_moving = [i for i, st in enumerate(self.obstacles) if st.moving]
+        self._ray_robots = [(n_obs + k, self._robots[name]) for k, name in enumerate(self.names)]
+        rows = np.arange(len(circles))
+        # rows of the circles each robot's rays can hit: all but its own hull
+        self._ray_rows = {name: rows[rows != n_obs + k] for k, name in enumerate(self.names)}
+
+    def _current_ray_circles(self) -> np.ndarray:
+        """:attr:`_ray_circles` with moving obstacles and robots at their current positions."""
+        if self._ray_circles_step != self._step_index:
+            circles = self._ray_circles
+            for i in self._ray_moving:
+                circles[i, :2] = self.obstacles[i].position
+            for row, rb in self._ray_robots:
+                circles[row, :2] = self._snapshot(rb)[:2]
+            self._ray_circles_step = self._step_index
+        return self._ray_circles
+
     def _build_walls(self) -> None:
         arena = self.scenario.arena
         self._bounds = arena.bounds if arena.walls else None
@@ -650,9 +686,10 @@ class World:
         if cached is not None and cached[0] == self._step_index:
             return cached[1].copy()
         rb = self._robot(name)
-        body = rb.body
-        x, y = body.position
-        ranges = self.range_finder.scan(self.space, x, y, body.angle, rb.ray_filter, self.rng)
+        x, y, a = self._snapshot(rb)[:3]
+        circles = self._current_ray_circles()[self._ray_rows[name]]
+        ranges = self.range_finder.scan(self.space, x, y, a, rb.ray_filter, self.rng,
+                                        circles=circles, bounds=self._bounds)
         self._scan_cache[name] = (self._step_index, ranges)
         return ranges.copy()
 
