@@ -116,13 +116,17 @@ class ExpertConfig:
         clearance_speed: cap the GOACM cruise speed (static obstacles) at this factor times
             ``w_max`` times the clearance ``r_m - body_radius`` (m/s), see ``_cruise_speed``;
             None = no cap.
+        phi_hysteresis: Case 1 of block (A) with hysteresis (rad): a robot that is not
+            avoiding starts GOACM only if ``|phi_wd| < pi/2 - phi_hysteresis``; once avoiding,
+            the paper's ``|phi_wd| < pi/2`` keeps it going. Without it, a robot that passes
+            an obstacle (``|phi_wd|`` crossing ``pi/2``) toggles GOACM on and off every step.
     """
 
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     epsilon: float = field(default=goacm.DEFAULT_EPSILON, metadata=bounds(0.0, 1.5, lo_open=True))
     cruise_speed_min: float = field(default=0.15, metadata=_NONNEG)
     cruise_speed_max: float | None = field(default=None, metadata=_POS)
-    hold_max_s: float = field(default=1.5, metadata=_NONNEG)
+    hold_max_s: float = field(default=0.0, metadata=_NONNEG)
     reach_tol: float = field(default=0.05, metadata=_POS)
     cluster_gap: float | None = field(default=None, metadata=_POS)
     dynamic_speed: float = field(default=0.05, metadata=_NONNEG)
@@ -139,6 +143,7 @@ class ExpertConfig:
     smooth_s: float = field(default=0.15, metadata=_NONNEG)
     ignore_leader: bool = True
     clearance_speed: float | None = field(default=2.0, metadata=_POS)
+    phi_hysteresis: float = field(default=0.3, metadata=bounds(0.0, 1.5))
 
     def __post_init__(self) -> None:
         validate(self, "ExpertConfig")
@@ -398,6 +403,12 @@ class ExpertPolicy(BasePolicy):
         r_p, _ = self._shells(spec)
         p.decision = goacm.block_a(p.r_m, spec.r_d, min(r_p, spec.r_d), phi, p.ob.comms)
         p.start = bool(p.decision.start and p.inter is not None)
+        if (p.start and not mem.avoiding and p.decision.reason == "in_shell"
+                and abs(phi) > math.pi / 2 - c.phi_hysteresis):
+            # Case 1 with hysteresis: a robot that just stopped avoiding because the
+            # obstacle fell behind (|phi_wd| ~ pi/2) does not restart on every flicker
+            p.start = False
+            p.decision = goacm.BlockADecision(False, False, "moving_away")
         p.use = p.own_use
 
     def _lookahead(self, p: _Percept) -> np.ndarray:

@@ -113,7 +113,7 @@ class TrackingConfig:
     formation_heading: Literal["velocity", "leader"] = "velocity"
     accel_max: float | None = field(default=3.0, metadata=bounds(0.0, None, lo_open=True))
     scale_torque_gains: bool = True
-    regain_enter: float | None = field(default=0.2, metadata=bounds(0.0, None, lo_open=True))
+    regain_enter: float | None = field(default=0.4, metadata=bounds(0.0, None, lo_open=True))
     regain_exit: float = field(default=0.1, metadata=bounds(0.0, None, lo_open=True))
 
     def __post_init__(self) -> None:
