@@ -264,3 +264,16 @@ def test_randomness_sources_follow_the_config():
     assert src == ["uniform input disturbance |tau_d| <= 3 N m"]
     noisy = load_scenario("experiment_static", **{"sensor.noise_std": 0.01})
     assert _randomness_sources(noisy) == ["range noise 0.01 m"]
+
+
+def test_merged_segments_flag_one_segment_over_two_columns():
+    from formation_marl.evaluation.reproduction import merged_segments
+
+    groups = {"follower_0": {"rectangle": (0,), "circles": (1,)}}
+    # avoiding 10..29 without regaining: nearest obstacle 0 (clearance 0.2 < r_p) then 1
+    tr = _trace(n=60, avoid=(10, 30), obstacle=0)
+    tr.nearest_obstacle[20:30] = 1
+    merged = EpisodeRecord(agents={"follower_0": tr}, dt=DT)
+    single = _record(n=60)
+    out = merged_segments({"expert": [merged, single], "apfm": [single]}, groups)
+    assert out == {("expert", "follower_0"): (1, 2, ["circles", "rectangle"])}

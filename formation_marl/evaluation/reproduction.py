@@ -63,6 +63,7 @@ __all__ = [
     "Job",
     "ReproductionResult",
     "obstacle_groups",
+    "merged_segments",
     "group_episode_metrics",
     "table1",
     "table1_markdown",
@@ -586,6 +587,15 @@ def differences(summaries, records, table_rows, claim_rows, scenarios_cfg,
     if missing:
         items.append("Table 1 cells without a value (the run never switched to avoidance for "
                      "that obstacle): " + "; ".join(missing) + ".")
+    if TABLE1_SCENARIO in records and TABLE1_SCENARIO in scenarios_cfg:
+        merged = merged_segments(records[TABLE1_SCENARIO],
+                                 obstacle_groups(scenarios_cfg[TABLE1_SCENARIO]))
+        for (pol, agent), (count, total, cols) in sorted(merged.items()):
+            items.append(f"{TABLE1_SCENARIO}, {POLICY_LABELS.get(pol, pol)}: in {count} of "
+                         f"{total} episodes one avoidance segment of {agent} spans its "
+                         f"{' and '.join(cols)} (the formation was not regained in between), "
+                         "so Table 1 counts the whole segment for the obstacle of closest "
+                         "approach and shows no value for the other.")
     failed = [c for c in claim_rows if c["holds"] is False]
     for c in failed:
         items.append(f"Not reproduced ({c['source']}, {c['scenario']}): {c['claim']} -- ours: "
@@ -633,6 +643,36 @@ def differences(summaries, records, table_rows, claim_rows, scenarios_cfg,
                      "comparable with the paper's.")
     items += list(FIXED_DIFFERENCES)
     return items
+
+
+def merged_segments(records_by_policy: Mapping[str, Sequence[EpisodeRecord]],
+                    groups: Mapping[str, Mapping[str, Sequence[int]]]
+                    ) -> dict[tuple[str, str], tuple[int, int, list[str]]]:
+    """Avoidance segments that come within ``r_p`` of obstacles of more than one Table 1
+    column of the same follower: ``(policy, agent) -> (episodes with one, episodes, columns)``.
+    """
+    out: dict[tuple[str, str], tuple[int, int, list[str]]] = {}
+    for pol, recs in records_by_policy.items():
+        for agent, cols in groups.items():
+            col_of = {int(i): c for c, ids in cols.items() for i in ids}
+            hit, seen_cols = 0, set()
+            for rec in recs:
+                tr = rec.agents.get(agent)
+                if tr is None or tr.r_p is None:
+                    continue
+                found = False
+                for seg in avoidance_segments(tr, rec.dt):
+                    k = np.arange(seg.start, seg.end + 1)
+                    near = k[tr.min_clearance[k] < tr.r_p]
+                    c = {col_of[int(i)] for i in tr.nearest_obstacle[near] if int(i) in col_of}
+                    if len(c) > 1:
+                        found = True
+                        seen_cols |= c
+                if found:
+                    hit += 1
+            if hit:
+                out[(pol, agent)] = (hit, len(recs), sorted(seen_cols))
+    return out
 
 
 def _final_errors(records: Sequence[EpisodeRecord], agent: str) -> str:
