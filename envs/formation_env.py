@@ -428,11 +428,9 @@ class FormationEnv(ParallelEnv):
         """
         world = self.world
         names = self.possible_agents
-        pose = world.pose
-        Q = [pose(n) for n in self._robot_names]  # fresh arrays: reused in the infos
-        q = [p.tolist() for p in Q]
-        body_velocity = world.body_velocity
-        vw = [world.leader_velocity()] + [body_velocity(n).tolist() for n in names]
+        Q = world.poses(self._robot_names)  # a fresh array each step: rows reused in the infos
+        q = Q.tolist()
+        vw = world.body_velocities(self._robot_names).tolist()
         if first:
             comms = [True] * len(names)
         else:
@@ -466,9 +464,9 @@ class FormationEnv(ParallelEnv):
         self._Q, self._q, self._mid = Q, q, mid
         self._comms = comms
         self._wp_true, self._e_d, self._e_b = wp_true, e_d, e_b
-        applied_torque, min_clearance = world.applied_torque, world.min_clearance
+        applied_torque = world.applied_torque
         self._torque = [applied_torque(n) for n in names]
-        self._clear = [min_clearance(n) for n in names]
+        self._clear = world.min_clearances(names).tolist()
         prev = self._prev_q
         if prev is not None:
             path = self._path
@@ -483,9 +481,7 @@ class FormationEnv(ParallelEnv):
         names = self.possible_agents
         F = len(names)
         buf = self._obs
-        scan = world.scan
-        for i, name in enumerate(names):
-            buf[i, self._s_ranges] = scan(name)
+        buf[:, self._s_ranges] = world.scans(names)
         buf[:, self._s_ranges] *= self._inv_rd[:, None]
         buf[:, self._s_mid] = self._mid
         if F > 1:

@@ -167,3 +167,19 @@ def test_ray_prefilter_gives_the_same_ranges_as_casting_every_ray():
         x, y = body.position
         np.testing.assert_array_equal(
             w.scan(name), rf.cast(w.space, x, y, body.angle, w._robots[name].ray_filter))  # noqa: SLF001
+
+
+def test_batched_accessors_equal_the_per_robot_ones():
+    w = ray_test_world()
+    w2 = ray_test_world()  # same seed and steps: identical state and random stream
+    scans = w.scans()
+    assert scans.shape == (len(w.followers), w.range_finder.n_rays)
+    for i, n in enumerate(w.followers):
+        np.testing.assert_array_equal(scans[i], w2.scan(n))
+    np.testing.assert_array_equal(w.poses(), np.array([w.pose(n) for n in w.names]))
+    np.testing.assert_array_equal(w.body_velocities(),
+                                  np.array([w.body_velocity(n) for n in w.names]))
+    np.testing.assert_array_equal(w.min_clearances(), [w.min_clearance(n) for n in w.followers])
+    assert w.poses(["follower_1"]).shape == (1, 3)
+    with pytest.raises(KeyError, match="unknown robot"):
+        w.poses(["nobody"])

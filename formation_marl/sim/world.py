@@ -50,7 +50,7 @@ from formation_marl.core.angles import TWO_PI
 from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
 from formation_marl.core.trajectories import Linear, Piecewise, Sinusoid, Stationary
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
-from formation_marl.sim.sensors import RangeFinder
+from formation_marl.sim.sensors import PREFILTER_MARGIN_M, RangeFinder
 
 #: pymunk collision slop (m): allowed overlap before contact correction, metre-scale worlds.
 COLLISION_SLOP = 0.005
@@ -304,17 +304,31 @@ class World:
         rows = np.arange(len(circles))
         # rows of the circles each robot's rays can hit: all but its own hull
         self._ray_rows = {name: rows[rows != n_obs + k] for k, name in enumerate(self.names)}
+        self._name_index = {name: k for k, name in enumerate(self.names)}
 
     def _current_ray_circles(self) -> np.ndarray:
-        """:attr:`_ray_circles` with moving obstacles and robots at their current positions."""
+        """:attr:`_ray_circles` with moving obstacles and robots at their current positions;
+        also refreshes :attr:`_ray_near` (robot x circle: centre within reach of a ray)."""
         if self._ray_circles_step != self._step_index:
             circles = self._ray_circles
             for i in self._ray_moving:
                 circles[i, :2] = self.obstacles[i].position
             for row, rb in self._ray_robots:
                 circles[row, :2] = self._snapshot(rb)[:2]
+            n_obs = len(self.obstacles)
+            pos = circles[n_obs:, None, :2]  # robots (same order as names)
+            reach = self.range_finder.max_range + circles[:, 2] + 2.0 * PREFILTER_MARGIN_M
+            d2 = ((circles[None, :, :2] - pos) ** 2).sum(axis=2)
+            near = d2 < reach * reach
+            near[np.arange(len(self.names)), n_obs + np.arange(len(self.names))] = False
+            self._ray_near = near
             self._ray_circles_step = self._step_index
         return self._ray_circles
+
+    def _ray_candidates(self, name: str) -> np.ndarray:
+        """Bounding circles (``(M, 3)``) that the rays of robot ``name`` may reach now."""
+        circles = self._current_ray_circles()
+        return circles[self._ray_near[self._name_index[name]]]
 
     def _build_walls(self) -> None:
         arena = self.scenario.arena
@@ -652,6 +666,43 @@ class World:
         snap = self._snapshot(rb)
         return np.array([self._forward_speed(snap), snap[7]])
 
+    def poses(self, names=None) -> np.ndarray:
+        """:meth:`pose` of every robot in ``names`` (default :attr:`names`): ``(len, 3)``."""
+        robot = self._robot
+        out = []
+        for name in self.names if names is None else names:
+            x, y, a = self._snapshot(robot(name))[:3]
+            out.append((x, y, _wrap(a)))
+        return np.array(out, dtype=float).reshape(-1, 3)
+
+    def body_velocities(self, names=None) -> np.ndarray:
+        """:meth:`body_velocity` of every robot in ``names`` (default :attr:`names`):
+        ``(len, 2)`` (m/s, rad/s)."""
+        robot = self._robot
+        out = []
+        for name in self.names if names is None else names:
+            rb = robot(name)
+            if rb.is_leader:
+                out.append(self.leader_velocity())
+            else:
+                snap = self._snapshot(rb)
+                out.append((self._forward_speed(snap), snap[7]))
+        return np.array(out, dtype=float).reshape(-1, 2)
+
+    def scans(self, names=None) -> np.ndarray:
+        """:meth:`scan` of every robot in ``names`` (default :attr:`followers`), in that order
+        (the same noise draws as calling :meth:`scan` one by one): ``(len, n_rays)``."""
+        names = self.followers if names is None else names
+        out = np.empty((len(names), self.range_finder.n_rays))
+        for i, name in enumerate(names):
+            out[i] = self._scan_ref(name)
+        return out
+
+    def min_clearances(self, names=None) -> np.ndarray:
+        """:meth:`min_clearance` of every robot in ``names`` (default :attr:`followers`) (m)."""
+        names = self.followers if names is None else names
+        return np.array([self._clearance(n)[0] for n in names], dtype=float)
+
     def wheel_velocity(self, name: str) -> np.ndarray:
         """``(right, left)`` wheel angular speeds (rad/s), eq. (2)."""
         v, w = self.body_velocity(name)
@@ -682,16 +733,20 @@ class World:
         (``max_range`` = no hit), rays from M at body angles :attr:`ray_angles`.
 
         Cached per step, so repeated calls in one step return the same (noisy) scan."""
+        return self._scan_ref(name).copy()
+
+    def _scan_ref(self, name: str) -> np.ndarray:
+        """The cached scan array itself (callers must not modify it)."""
         cached = self._scan_cache.get(name)
         if cached is not None and cached[0] == self._step_index:
-            return cached[1].copy()
+            return cached[1]
         rb = self._robot(name)
         x, y, a = self._snapshot(rb)[:3]
-        circles = self._current_ray_circles()[self._ray_rows[name]]
+        circles = self._ray_candidates(name)
         ranges = self.range_finder.scan(self.space, x, y, a, rb.ray_filter, self.rng,
                                         circles=circles, bounds=self._bounds)
         self._scan_cache[name] = (self._step_index, ranges)
-        return ranges.copy()
+        return ranges
 
     def collisions_this_step(self, name: str) -> bool:
         """Whether robot ``name`` touched anything (obstacle, robot, wall) during the last step."""
