@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from formation_marl.baselines.base import BasePolicy
 
 __all__ = ["PPOPolicy"]

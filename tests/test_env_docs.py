@@ -13,10 +13,10 @@ import re
 
 import numpy as np
 import pytest
-from formation_marl.envs import formation_v0
-from formation_marl.envs.formation_env import OBS_BLOCKS, FormationEnv
 
 from formation_marl.configio import from_mapping
+from formation_marl.envs import formation_v0
+from formation_marl.envs.formation_env import OBS_BLOCKS, FormationEnv
 from formation_marl.sim.config import ScenarioConfig
 
 

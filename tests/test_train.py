@@ -8,15 +8,15 @@ import json
 import numpy as np
 import pytest
 import yaml
+from test_vec_env import HAVE_FORMATION, ToyParallelEnv
+
+from formation_marl.configio import ConfigError
 from formation_marl.train.config import (
     TrainConfig,
     default_config_path,
     load_train_config,
     with_overrides,
 )
-from test_vec_env import HAVE_FORMATION, ToyParallelEnv
-
-from formation_marl.configio import ConfigError
 
 torch = pytest.importorskip("torch")
 needs_formation = pytest.mark.skipif(not HAVE_FORMATION, reason="formation_v0 not available")

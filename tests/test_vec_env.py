@@ -6,9 +6,10 @@ import importlib.util
 
 import numpy as np
 import pytest
-from formation_marl.train.vec_env import AgentEndError, FunctionPolicy, ParallelEnvVecEnv
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
+
+from formation_marl.train.vec_env import AgentEndError, FunctionPolicy, ParallelEnvVecEnv
 
 
 class ToyParallelEnv(ParallelEnv):

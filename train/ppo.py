@@ -32,9 +32,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from formation_marl.train.config import TrainConfig
 
 from formation_marl import configio
+from formation_marl.train.config import TrainConfig
 
 __all__ = ["evaluate", "make_env_fn", "make_vec_env", "train"]
 
@@ -57,8 +57,9 @@ def make_env_fn(config: TrainConfig) -> EnvFn:
 
 def make_vec_env(config: TrainConfig, env_fn: EnvFn | None = None):
     """``VecMonitor(ParallelEnvVecEnv(env_fn, config.n_envs))`` (episode stats per slot)."""
-    from formation_marl.train.vec_env import ParallelEnvVecEnv
     from stable_baselines3.common.vec_env import VecMonitor
+
+    from formation_marl.train.vec_env import ParallelEnvVecEnv
 
     return VecMonitor(ParallelEnvVecEnv(env_fn or make_env_fn(config), config.n_envs))
 
