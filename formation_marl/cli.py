@@ -18,6 +18,8 @@ from formation_marl.configio import ConfigError
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
+    "reproduce": ("formation_marl.commands.reproduce",
+                  "run every paper scenario with the expert and APFM; write docs/reproduction.md"),
     "track": ("formation_marl.commands.track",
               "closed-loop tracking of the eq. (42) reference with the adaptive controllers"),
     "evaluate": ("formation_marl.commands.evaluate",
