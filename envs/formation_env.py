@@ -142,6 +142,12 @@ class FormationEnv(ParallelEnv):
       default ``"paper_static"``.
     * ``max_cycles``: steps before truncation; default the scenario's ``max_cycles``.
     * ``render_mode``: ``None``, ``"human"`` (pygame window) or ``"rgb_array"``.
+    * ``resample_world``: ``False`` (default) keeps one world; ``True`` (generator scenarios
+      such as ``random_clutter`` only) draws a new world every ``reset`` from the generator
+      with a world seed taken from the env's Generator, so ``reset(seed=s)`` selects the
+      world and training sees a different one every episode. Agents and spaces never change;
+      ``agent_spec`` (e.g. its ``obstacle_radius`` hint) and ``scenario`` follow the current
+      world.
     * any other keyword: a scenario override passed to ``load_scenario`` (e.g.
       ``terminate_on_collision=True``).
 
@@ -163,11 +169,26 @@ class FormationEnv(ParallelEnv):
     }
 
     def __init__(self, scenario: Any = "paper_static", max_cycles: int | None = None,
-                 render_mode: str | None = None, **overrides: Any) -> None:
+                 render_mode: str | None = None, resample_world: bool = False,
+                 **overrides: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: {render_mode!r} is not one of "
                              f"{[None, *self.metadata['render_modes']]}")
+        if not isinstance(resample_world, bool):
+            raise ValueError(f"resample_world: expected True or False, got {resample_world!r}")
         self.render_mode = render_mode
+        self._sampler = None
+        self._max_cycles_arg = max_cycles
+        if resample_world:
+            from formation_marl.sim.scenarios import scenario_sampler
+
+            if not isinstance(scenario, (str, os.PathLike)):
+                raise ValueError("resample_world: needs a generator scenario given by name or "
+                                 f"path (e.g. 'random_clutter'), got {type(scenario).__name__}")
+            self._sampler = scenario_sampler(scenario, **overrides)
+            if self._sampler is None:
+                raise ValueError(f"resample_world: scenario {scenario!r} is a fixed world, not "
+                                 "a generator (e.g. 'random_clutter')")
         self.scenario = _resolve_scenario(scenario, overrides, max_cycles)
         cfg = self.scenario
         self.max_cycles = int(cfg.max_cycles)
@@ -286,6 +307,25 @@ class FormationEnv(ParallelEnv):
         except KeyError:
             raise KeyError(f"unknown agent {agent!r}; agents: {self.possible_agents}") from None
 
+    def _resample_scenario(self, world_seed: int) -> None:
+        """``resample_world``: a new generator world; spaces stay, specs are rebuilt."""
+        cfg = _resolve_scenario(self._sampler(world_seed), {}, self._max_cycles_arg)
+        old_specs = self._specs
+        self.scenario = cfg
+        probe = _make_world(cfg, np.random.default_rng(0))
+        if list(probe.followers) != self.possible_agents or len(probe.ray_angles) != len(
+                old_specs[self.possible_agents[0]].ray_angles):
+            raise RuntimeError("resample_world: the generator changed the agents or the sensor")
+        self._specs = {name: self._build_spec(name, i, probe) for i, name in
+                       enumerate(self.possible_agents)}
+        lo, hi = _obs_bounds([self._specs[a] for a in self.possible_agents],
+                             len(self.possible_agents))
+        space = self._obs_spaces[self.possible_agents[0]]
+        if not (np.array_equal(lo, space.low) and np.array_equal(hi, space.high)):
+            raise RuntimeError("resample_world: the generator changed the observation bounds")
+        self.max_cycles = int(cfg.max_cycles)
+        self._build_arrays()
+
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
@@ -294,6 +334,8 @@ class FormationEnv(ParallelEnv):
         else:
             # deterministic continuation of this env's stream, independent of the global RNG
             self._rng = np.random.default_rng(self._rng.integers(0, 2 ** 63))
+        if self._sampler is not None:
+            self._resample_scenario(int(self._rng.integers(0, 2 ** 31 - 1)))
         self.world = _make_world(self.scenario, self._rng)
         self.agents = list(self.possible_agents)
         F = len(self.possible_agents)

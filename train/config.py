@@ -29,6 +29,7 @@ class TrainConfig:
 
     scenario: str = "paper_static"                     # scenario name or YAML path for the env
     max_cycles: int | None = field(default=None, metadata=bounds(1, None))  # env steps/episode
+    resample_world: bool = False  # generator scenarios (random_clutter): a new world per episode
     n_envs: int = field(default=2, metadata=bounds(1, 256))          # env copies
     total_timesteps: int = field(default=100_000, metadata=bounds(1, None))
     seed: int = field(default=0, metadata=bounds(0, 2**31 - 1))

@@ -50,6 +50,8 @@ def make_env_fn(config: TrainConfig) -> EnvFn:
         kwargs: dict[str, Any] = {"scenario": config.scenario}
         if config.max_cycles is not None:
             kwargs["max_cycles"] = config.max_cycles
+        if config.resample_world:
+            kwargs["resample_world"] = True
         return formation_v0.parallel_env(**kwargs)
 
     return env_fn

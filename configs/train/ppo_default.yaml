@@ -2,6 +2,7 @@
 # Step counts are agent steps (one VecEnv step = n_envs * n_followers agent steps).
 scenario: paper_static
 max_cycles: null          # env default episode length
+resample_world: false     # true with random_clutter: a new seeded world every episode
 n_envs: 4
 total_timesteps: 200000
 seed: 0

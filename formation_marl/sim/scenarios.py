@@ -122,6 +122,33 @@ def load_scenario(name_or_path: str | Path, **overrides: Any) -> ScenarioConfig:
     return scenario.with_overrides(**overrides) if overrides else scenario
 
 
+def scenario_sampler(name_or_path: str | Path, **overrides: Any):
+    """For a generator scenario (``random_clutter``): a function ``seed -> ScenarioConfig``.
+
+    Every sample uses the file's generator parameters and ``overrides`` except the generator
+    seed, which the caller supplies (e.g. the env draws one per episode from its own
+    Generator, so training sees a new world every episode and evaluation seeds select worlds).
+    Returns ``None`` for a fixed (non-generator) scenario.
+    """
+    if _is_path(name_or_path):
+        data = read_yaml(Path(name_or_path))
+    else:
+        available = list_scenarios()
+        if name_or_path not in available:
+            raise ConfigError(f"scenario {name_or_path!r} is unknown; available: {available}")
+        with importlib.resources.as_file(_resource_dir() / f"{name_or_path}.yaml") as path:
+            data = read_yaml(path)
+    if not (isinstance(data, dict) and "generator" in data):
+        return None
+    overrides = {k: v for k, v in overrides.items() if k != "seed"}
+    _from_generator(data, overrides)  # validate once, with the file's own seed
+
+    def sample(seed: int) -> ScenarioConfig:
+        return _from_generator(data, {**overrides, "seed": int(seed)})
+
+    return sample
+
+
 def _from_generator(data: dict, overrides: dict[str, Any]) -> ScenarioConfig:
     extra = sorted(set(data) - {"generator", "params"})
     if extra:
