@@ -29,12 +29,6 @@ from formation_marl.configio import ConfigError, bounds, validate
 from formation_marl.core.angles import wrap_angle
 
 
-def _wrap(angle_rad: float) -> float:
-    """``wrap_angle`` guarded against its float edge case (inputs just below -pi map to +pi)."""
-    w = float(wrap_angle(angle_rad))
-    return -math.pi if w >= math.pi else w
-
-
 @dataclass(frozen=True)
 class FormationLink:
     """One leader-follower link of eq. (8).
@@ -73,7 +67,7 @@ def formation_waypoint(leader_pose, l: float, beta: float) -> np.ndarray:
     """
     x, y, th = _pose(leader_pose, "leader_pose")
     a = beta + th
-    return np.array([x - l * math.cos(a), y - l * math.sin(a), _wrap(th)])
+    return np.array([x - l * math.cos(a), y - l * math.sin(a), wrap_angle(th)])
 
 
 def waypoint_xy_velocity(leader_pose, leader_v: float, leader_w: float, l: float,
@@ -125,8 +119,8 @@ def formation_errors(leader_pose, follower_pose, l: float, beta: float) -> tuple
     xf, yf, _ = _pose(follower_pose, "follower_pose")
     dx, dy = xl - xf, yl - yf
     dist = math.hypot(dx, dy)
-    measured = _wrap(math.atan2(dy, dx) - thl)
-    return float(dist - l), float(_wrap(measured - beta))
+    measured = wrap_angle(math.atan2(dy, dx) - thl)
+    return float(dist - l), float(wrap_angle(measured - beta))
 
 
 def resolve_formation(links: Mapping[str, FormationLink], root: str = "leader",

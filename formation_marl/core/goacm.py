@@ -47,12 +47,6 @@ DEFAULT_ALPHA_TOL = 1e-6
 _TINY = 1e-12
 
 
-def _wrap(angle_rad: float) -> float:
-    """``wrap_angle`` guarded against its float edge case (inputs just below -pi map to +pi)."""
-    w = float(wrap_angle(angle_rad))
-    return -math.pi if w >= math.pi else w
-
-
 # ---------------------------------------------------------------------------------------------
 # small helpers
 
@@ -91,7 +85,7 @@ def waypoint_to_world(waypoint_body, pose) -> np.ndarray:
     """Body-frame waypoint ``(x, y, theta)`` of robot ``pose = (x, y, theta)`` -> world frame."""
     wp = np.asarray(waypoint_body, dtype=float)
     xy = body_to_world(wp[:2], pose)
-    return np.array([xy[0], xy[1], _wrap(wp[2] + float(pose[2]))])
+    return np.array([xy[0], xy[1], wrap_angle(wp[2] + float(pose[2]))])
 
 
 def _neighbour(inter: Intersections, a: int, step: int) -> int | None:
@@ -223,7 +217,7 @@ def static_solution(inter: Intersections, use: Use, r_s: float,
     # (14), with x_i(t-1) = y_i(t-1) = 0 in the body frame
     heading = phi1 + sign * alpha3
     waypoint = np.array([r_wp * math.cos(heading), r_wp * math.sin(heading),
-                         _wrap(heading)])
+                         wrap_angle(heading)])
     return StaticSolution(
         waypoint=waypoint, use=use, anchor=a, neighbour=nb, phi_1=phi1, r_OA1=r1, r_OA2=r2,
         r_A1A2=r12, alpha_1=alpha1, alpha_2=alpha2, alpha_3=alpha3, r_wp=r_wp, sign=sign,
@@ -381,7 +375,7 @@ def dynamic_solution(inter: Intersections, center_B, use: Use, r_s: float,
     alpha2 = _acos((rn - r_s * math.cos(alpha1)) / r_wp) if r_wp > _TINY else 0.0  # (19)
     heading = phin + sign * alpha2
     waypoint = np.array([r_wp * math.cos(heading), r_wp * math.sin(heading),
-                         _wrap(heading)])  # (20)
+                         wrap_angle(heading)])  # (20)
     return DynamicSolution(
         waypoint=waypoint, use=use, anchor=a, center=B.copy(), gamma=gamma, r_OB=r_ob,
         phi_n=phin, r_OAn=rn, r_AnB=r_anb, alpha_1=alpha1, alpha_2=alpha2, r_wp=r_wp,
@@ -406,8 +400,8 @@ def choose_dynamic(inter: Intersections, rel_velocity) -> Use:
     if float(np.hypot(v[0], v[1])) < 1e-9:
         return choose_static(inter)
     psi = math.atan2(v[1], v[0])
-    d1 = abs(_wrap(inter.angles[0] - psi))
-    dn = abs(_wrap(inter.angles[-1] - psi))
+    d1 = abs(wrap_angle(inter.angles[0] - psi))
+    dn = abs(wrap_angle(inter.angles[-1] - psi))
     return "first" if d1 <= dn else "last"
 
 
@@ -519,7 +513,7 @@ def phi_wd(anchor_angle: float, formation_waypoint_body) -> float:
         raise ValueError("phi_wd: anchor_angle and formation_waypoint_body must be finite")
     if float(np.hypot(wp[0], wp[1])) < 1e-12:
         return 0.0
-    return float(_wrap(math.atan2(wp[1], wp[0]) - anchor_angle))
+    return float(wrap_angle(math.atan2(wp[1], wp[0]) - anchor_angle))
 
 
 @dataclass(frozen=True)
@@ -579,7 +573,7 @@ def block_a(r_m: float, r_d: float, r_p: float, phi_wd: float | None,
     if phi_wd is None or not math.isfinite(phi_wd):
         raise ValueError("phi_wd: a finite angle (rad) is needed when the obstacle is inside "
                          "the protected shell and the leader link is up")
-    if abs(_wrap(phi_wd)) < math.pi / 2:
+    if abs(wrap_angle(phi_wd)) < math.pi / 2:
         return BlockADecision(True, False, "in_shell")
     return BlockADecision(False, False, "moving_away")
 

@@ -42,11 +42,8 @@ NO_HIT_RTOL = 1e-9
 
 
 def _wrap_array(angles_rad) -> np.ndarray:
-    """``wrap_angle`` on an array, guarded against its float edge case (just below -pi -> +pi)."""
-    a = np.atleast_1d(np.asarray(wrap_angle(np.asarray(angles_rad, dtype=float)), dtype=float))
-    a = a.copy()
-    a[a >= math.pi] = -math.pi
-    return a
+    """``wrap_angle`` on an array (always a fresh 1-D float array)."""
+    return np.atleast_1d(np.array(wrap_angle(np.asarray(angles_rad, dtype=float)), dtype=float))
 
 
 def clockwise_order(angles_rad, start_angle: float | None = None) -> np.ndarray:
