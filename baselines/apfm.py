@@ -49,12 +49,21 @@ class APFMConfig:
         rho_0_factor: influence distance as a multiple of the robot's ``r_p`` (the paper
             gives no APFM parameters; 2 reproduces ``rho_0 = 0.7`` m at ``r_p = 0.35`` m).
         cruise_speed_min: lowest speed (m/s) while repelled (as ``ExpertConfig``).
+        hull_relative: measure the repulsion distance ``rho`` of (Khatib) from the robot's HULL
+            (``range - body_radius``), not from the axle midpoint the ranges are measured
+            from. Ref. [19]'s robot is a point: its ``rho -> 0`` is contact, where the
+            repulsion diverges. Measured from the centre of a robot with a 0.2 m hull, ``rho``
+            never drops below 0.2 m, the repulsion stays bounded (0.9 at contact with the
+            default gains) and a far formation waypoint (attraction ``k_att |g|``, up to
+            ~1-2 m) pushes the robot into the obstacle. ``rho_0`` is then measured from the
+            hull too. False = the point-robot reading.
     """
 
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     potential: apfm.APFMParams = field(default_factory=apfm.APFMParams)
     rho_0_factor: float | None = field(default=2.0, metadata=bounds(1.0, 100.0))
     cruise_speed_min: float = field(default=0.15, metadata=bounds(0.0, None))
+    hull_relative: bool = True
 
     def __post_init__(self) -> None:
         validate(self, "APFMConfig")
@@ -101,6 +110,15 @@ class APFMPolicy(BasePolicy):
         frame, m), ``comms``."""
         return {a: dict(d) for a, d in self._diag.items()}
 
+    @staticmethod
+    def _to_hull(near: np.ndarray, body_radius: float, rho_min: float) -> np.ndarray:
+        """The nearest sensed point moved toward the robot by ``body_radius`` (m): its norm is
+        the hull clearance (at least ``rho_min``), its direction unchanged."""
+        n = float(np.hypot(near[0], near[1]))
+        if n <= 1e-12:
+            return near
+        return near * (max(n - body_radius, rho_min) / n)
+
     def act(self, observations, infos=None) -> dict[str, np.ndarray]:
         out = {}
         c = self.config
@@ -115,6 +133,9 @@ class APFMPolicy(BasePolicy):
             groups = group_hits(ob.ranges, spec.ray_angles, spec.r_d)
             terms = apfm.obstacle_terms(groups, spec.obstacle_radius) if groups else []
             params = self.params[a]
+            if c.hull_relative:
+                terms = [(self._to_hull(near, spec.body_radius, params.rho_min), centre)
+                         for near, centre in terms]
             repelled = any(apfm.repulsive_magnitude(float(np.hypot(*near)), params) > 0.0
                            for near, _ in terms)
             force = apfm.apfm_force(E_form[:2], terms, params)
@@ -131,7 +152,7 @@ class APFMPolicy(BasePolicy):
             else:
                 E_q = E_form
                 out[a] = st.track_formation(E_form, ob.v_w, ob.w_w, spec.l, spec.beta,
-                                            ob.wheel_vel, regain_allowed=not terms)
+                                            ob.wheel_vel)
             self._diag[a] = {
                 "avoiding": bool(repelled), "mode": "apfm" if repelled else "formation",
                 "goacm_waypoint": E_q.copy() if repelled else None,

@@ -103,6 +103,12 @@ class ExpertConfig:
             ``body_radius`` and ranges are measured from the axle midpoint, so ``r_p = 0.35``
             m leaves only 0.15 m of free space around a 0.2 m hull. None = ``body_radius``
             (shells measured from the hull); 0 = the paper's numbers from the centre.
+        static_safe_factor: for a static obstacle (9)-(14) both shells use
+            ``static_safe_factor * shell_margin`` (a moving obstacle (15)-(20) the full margin).
+            A static obstacle does not come toward the robot, so its shells can be tighter:
+            0.75 leaves 0.30 m of free space around a 0.2 m hull at ``r_p = r_s = 0.35`` m (full
+            margin: 0.35 m; the paper's point robot: 0.15 m): shorter detours and smaller
+            formation errors while passing (docs/expert.md).
         smooth_s: time constant (s) of the exponential smoothing of successive GOACM waypoints
             in the odometry frame (a coarse scan makes ``A_1``/``A_n`` jump between rays from
             one period to the next); 0 = use each scan's waypoint as is.
@@ -120,6 +126,13 @@ class ExpertConfig:
             avoiding starts GOACM only if ``|phi_wd| < pi/2 - phi_hysteresis``; once avoiding,
             the paper's ``|phi_wd| < pi/2`` keeps it going. Without it, a robot that passes
             an obstacle (``|phi_wd|`` crossing ``pi/2``) toggles GOACM on and off every step.
+        side_tie: static obstacles (3.1.1): when ``|angle(OA_1)|`` and ``|angle(OA_n)|`` from
+            the heading differ by less than this (rad) the paper's rule has no real preference
+            (a 32-ray scan quantises angles to 0.2 rad); the intersection closer in angle to
+            where the formation waypoint will be ``side_horizon_s`` ahead is chosen instead.
+            0 = the paper's rule only.
+        side_horizon_s: prediction time (s) of that tie-break: the formation waypoint moved
+            along (21)-(23) with the received ``(v_w, w_w)`` (an arc).
     """
 
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
@@ -140,10 +153,13 @@ class ExpertConfig:
     lookahead_s: float = field(default=1.0, metadata=_NONNEG)
     min_step: float | None = field(default=None, metadata=_POS)
     shell_margin: float | None = field(default=None, metadata=_NONNEG)
+    static_safe_factor: float = field(default=0.75, metadata=bounds(0.0, 1.0))
     smooth_s: float = field(default=0.15, metadata=_NONNEG)
     ignore_leader: bool = True
     clearance_speed: float | None = field(default=2.0, metadata=_POS)
     phi_hysteresis: float = field(default=0.3, metadata=bounds(0.0, 1.5))
+    side_tie: float = field(default=0.35, metadata=bounds(0.0, math.pi))
+    side_horizon_s: float = field(default=3.0, metadata=_POS)
 
     def __post_init__(self) -> None:
         validate(self, "ExpertConfig")
@@ -306,10 +322,13 @@ class ExpertPolicy(BasePolicy):
         return {a: dict(d) for a, d in self._diag.items()}
 
     # ----------------------------------------------------------------------- perception
-    def _shells(self, spec) -> tuple[float, float]:
-        """Effective ``(r_p, r_s)`` (m): the spec's shells plus ``shell_margin``."""
+    def _shells(self, spec, kind: str | None = None) -> tuple[float, float]:
+        """Effective ``(r_p, r_s)`` (m): the spec's shells plus ``shell_margin`` (times
+        ``static_safe_factor`` for a static GOACM problem, ``kind == "goacm_static"``)."""
         m = self.config.shell_margin
         m = spec.body_radius if m is None else m
+        if kind == "goacm_static":
+            m = m * self.config.static_safe_factor
         return spec.r_p + m, spec.r_s + m
 
     def _cluster_gap(self, spec) -> float:
@@ -325,7 +344,7 @@ class ExpertPolicy(BasePolicy):
         v_robot = body_velocity(ob.wheel_vel, spec.robot)[0]
         ranges = ob.ranges
         if c.ignore_leader and ob.comms:
-            ranges = self._mask_leader(spec, ob)
+            ranges = self._mask_leader(spec, ob, self._shells(spec)[0])
         groups = group_hits(ranges, spec.ray_angles, spec.r_d)
         r_m = min((float(np.min(g.ranges)) for g in groups), default=float(spec.r_d))
         E_form = (mem.predictor.predict(ob.E_q, ob.v_w, ob.w_w, ob.comms)
@@ -353,8 +372,10 @@ class ExpertPolicy(BasePolicy):
                         velocities=velocities, v_robot=v_robot)
 
     @staticmethod
-    def _mask_leader(spec, ob: ParsedObservation) -> np.ndarray:
-        """Ranges with the hits on the formation leader's hull replaced by ``r_d`` (no hit)."""
+    def _mask_leader(spec, ob: ParsedObservation, keep_within: float = 0.0) -> np.ndarray:
+        """Ranges with the hits on the formation leader's hull replaced by ``r_d`` (no hit),
+        except hits closer than ``keep_within`` (m, the protected shell): a leader that close
+        is an obstacle like any other (e.g. while the follower avoids something else)."""
         E = ob.E_q
         a = spec.beta + float(E[2])
         leader = E[:2] + spec.l * np.array([math.cos(a), math.sin(a)])
@@ -362,7 +383,7 @@ class ExpertPolicy(BasePolicy):
         pts = ob.ranges[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
         near = np.hypot(*(pts - leader).T) < 2.0 * spec.body_radius
         out = ob.ranges.copy()
-        out[near & (ob.ranges < spec.r_d)] = spec.r_d
+        out[near & (ob.ranges < spec.r_d) & (ob.ranges >= keep_within)] = spec.r_d
         return out
 
     def _candidate(self, agent: str, p: _Percept) -> None:
@@ -394,13 +415,20 @@ class ExpertPolicy(BasePolicy):
                 p.kind = "goacm_static"
                 p.inter = goacm.merge_intersections([p.groups[k] for k in cluster])
                 p.own_use = goacm.choose_static(p.inter)
+                ang = p.inter.angles
+                if abs(abs(float(ang[0])) - abs(float(ang[-1]))) < c.side_tie:
+                    fut = self._future_waypoint(p, c.side_horizon_s)
+                    psi = math.atan2(fut[1], fut[0])
+                    d_first = abs(wrap_angle(float(ang[0]) - psi))
+                    d_last = abs(wrap_angle(float(ang[-1]) - psi))
+                    p.own_use = "first" if d_first <= d_last else "last"
                 if mem.avoiding and mem.mode == "goacm_static" and mem.use is not None:
                     p.own_use = mem.use  # latched for the whole manoeuvre
             anchor = p.inter.angles[p.inter.index(p.own_use)]
             phi = goacm.phi_wd(float(anchor), self._lookahead(p))
         else:
             phi = None
-        r_p, _ = self._shells(spec)
+        r_p, _ = self._shells(spec, p.kind)
         p.decision = goacm.block_a(p.r_m, spec.r_d, min(r_p, spec.r_d), phi, p.ob.comms)
         p.start = bool(p.decision.start and p.inter is not None)
         if (p.start and not mem.avoiding and p.decision.reason == "in_shell"
@@ -416,6 +444,18 @@ class ExpertPolicy(BasePolicy):
         T = self.config.lookahead_s
         th = float(p.E_form[2])
         return p.E_form[:2] + T * p.ob.v_w * np.array([math.cos(th), math.sin(th)])
+
+    @staticmethod
+    def _future_waypoint(p: _Percept, T: float) -> np.ndarray:
+        """Body-frame formation waypoint ``T`` (s) ahead along (21)-(23): an arc of speed
+        ``v_w`` and turn rate ``w_w`` from the current waypoint pose ``E_form``."""
+        th, v, w = float(p.E_form[2]), float(p.ob.v_w), float(p.ob.w_w)
+        if abs(w) < 1e-6:
+            step = v * T * np.array([math.cos(th), math.sin(th)])
+        else:
+            step = (v / w) * np.array([math.sin(th + w * T) - math.sin(th),
+                                       -math.cos(th + w * T) + math.cos(th)])
+        return p.E_form[:2] + step
 
     @staticmethod
     def _cluster(groups: list[Intersections], seed: int, gap: float) -> list[int]:
@@ -492,7 +532,7 @@ class ExpertPolicy(BasePolicy):
         """
         spec = self.specs[agent]
         eps = self.config.epsilon
-        _, r_s = self._shells(spec)
+        _, r_s = self._shells(spec, p.kind)
         if p.kind == "goacm_dynamic":
             sol = goacm.dynamic_solution(p.inter, p.centre, p.use, r_s, eps)
             A = p.inter.points[sol.anchor]

@@ -35,7 +35,6 @@ from formation_marl.core.controllers import (
     AdaptiveTorqueController,
     KinematicGains,
     TorqueGains,
-    kinematic_law,
 )
 from formation_marl.core.robot import (
     PAPER_SIM_ROBOT,
@@ -479,11 +478,21 @@ def pursuit_inputs(waypoint_body, v_cruise: float, w_max: float) -> tuple[float,
 
 def cruise_speed(E_form, v_w: float, w_w: float, gains: KinematicGains, v_min: float,
                  v_max: float) -> float:
-    """Speed (m/s) for tracking a local avoidance waypoint: the linear velocity that (26) would
-    command for the FORMATION waypoint (``v_w cos theta_E + K1 x_E``), clipped to
-    ``[min(v_min, v_max), v_max]``; the robot keeps the pace the formation asks for."""
-    v_form, _ = kinematic_law(E_form, v_w, w_w, gains)
-    return float(np.clip(v_form, min(v_min, v_max), v_max))
+    """Speed (m/s) for tracking a local avoidance waypoint (GOACM (14)/(20) or an APFM step).
+
+    The pace the FORMATION asks for, whatever the robot's heading: ``|v_w| + K1 d`` with ``d``
+    the distance (m) to the eq. (8) formation waypoint ``E_form`` when that waypoint is ahead of
+    the robot along its own direction of travel (the robot lags behind: it must catch up, as
+    in the regain pursuit of :meth:`TrackingStack.track_formation`), else ``|v_w|``; clipped to
+    ``[min(v_min, v_max), v_max]``. (The speed demand ``v_w cos theta_E + K1 x_E`` of (26) for
+    the formation waypoint is not used: while the robot heads around an obstacle, across the
+    formation's direction, ``cos theta_E ~ 0`` and ``x_E < 0`` make it crawl at ``v_min`` while
+    the leader moves on.) ``w_w`` is unused (kept for the signature)."""
+    E = np.asarray(E_form, dtype=float)
+    d = float(np.hypot(E[0], E[1]))
+    along = float(E[0] * math.cos(E[2]) + E[1] * math.sin(E[2]))
+    v = abs(float(v_w)) + (gains.K1 * d if along > 0.0 else 0.0)
+    return float(np.clip(v, min(v_min, v_max), v_max))
 
 
 def formation_reference(E_q, v_w: float, w_w: float, l: float, beta: float,

@@ -237,7 +237,9 @@ def test_expert_reset_clears_memory_and_is_deterministic():
 
 def test_expert_team_rule_case_3_gives_opposite_intersections():
     """Two followers start avoiding one obstacle; by their own rule both would take A_n, the
-    3.1.4 rule makes the left robot take A_1 and the right one A_n."""
+    3.1.4 rule makes the left robot take A_1 and the right one A_n. (Shells measured from the
+    hull with the full margin: 0.55 m from the centre, so both robots start.)"""
+    cfg = ExpertConfig(shell_margin=0.2, static_safe_factor=1.0)
     specs = {"a": make_spec("a", neighbours=("b",)), "b": make_spec("b", neighbours=("a",))}
     obstacle = (1.0, 0.3, 0.15)
     pa, pb = (0.6, 0.25, 0.0), (0.6, -0.25, 0.0)
@@ -249,12 +251,12 @@ def test_expert_team_rule_case_3_gives_opposite_intersections():
     }
     alone = {}
     for name in ("a", "b"):
-        single = ExpertPolicy({name: specs[name]})
+        single = ExpertPolicy({name: specs[name]}, cfg)
         single.act({name: obs[name]})
         alone[name] = single.diagnostics()[name]
         assert alone[name]["avoiding"]
     assert alone["a"]["intersection"] == alone["b"]["intersection"] == "last"
-    team = ExpertPolicy(specs)
+    team = ExpertPolicy(specs, cfg)
     team.act(obs)
     d = team.diagnostics()
     assert d["a"]["intersection"] == "first" and d["b"]["intersection"] == "last"

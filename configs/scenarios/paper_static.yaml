@@ -39,8 +39,8 @@ obstacles:
   - {shape: circle, position: [9.514, -0.451], radius: 0.2, label: "cluster B (follower 1)"}
   # follower_1, t ~ 14 s: nominal waypoint (4.281, 0.274), leader heading -0.524 rad
   - {shape: box, position: [4.281, 0.274], size: [0.6, 0.4], angle: -0.524, label: "rectangle (follower 2)"}
-  # follower_1, t ~ 26 s: nominal waypoint (9.256, -2.524)
-  - {shape: circle, position: [9.256, -2.524], radius: 0.3, label: "circle (follower 2)"}
+  # follower_1, t ~ 28 s: nominal waypoint (10.287, -2.567)
+  - {shape: circle, position: [10.287, -2.567], radius: 0.3, label: "circle (follower 2)"}
 arena: {bounds: null, walls: false}
 disturbance: {kind: uniform, max_torque: 3.0}
 comms: {range_m: 100.0}
