@@ -9,8 +9,16 @@ known, else the centroid of the sensed points), as the paper describes ref. [19]
 
 Everything else is shared with the expert (:mod:`formation_marl.baselines.tracking`): the
 observation decoding, the comms-loss waypoint prediction, the waypoint-reaching rule (the APFM
-step is tracked with (26) at the formation controller's speed demand and the pure-pursuit turn
-rate) and the adaptive kinematic + torque cascade (26)-(40). With no obstacle within the
+step is tracked with (26) at the formation's catch-up pace ``tracking.cruise_speed`` and the
+pure-pursuit turn rate) and the adaptive kinematic + torque cascade (26)-(40).
+
+Gains (the paper gives none; :class:`formation_marl.core.apfm.APFMParams` defaults):
+``k_att = 1``, ``k_rep = 0.02 m^4``, ``rho_0 = 2 r_p`` (0.7 m), ``step = 0.2 m``,
+``rho_min = 1e-3 m``, with ``rho`` and ``rho_0`` measured from the robot's HULL
+(``APFMConfig.hull_relative``): at 0.1 m from the surface the repulsion is 17 m-equivalents,
+far above any attraction ``k_att |g|`` of a lagging waypoint, so the robot cannot be pushed into
+a static obstacle (measured from the axle midpoint it could: 14 contacts of follower_1 in
+``paper_static``). With no obstacle within the
 influence distance ``rho_0`` the repulsion is zero and the policy tracks the formation waypoint
 exactly like ``formation_only``.
 """

@@ -20,10 +20,10 @@ built for, acting ONLY on ``formation_v0`` observations (decoded through
    starts GOACM next to a team-mate avoiding (case 2) or starting to avoid (case 3) the SAME
    obstacle takes the intersection given by their left/right relation.
 4. **Waypoint reaching**: the GOACM waypoint (14)/(20) is stored in the odometry frame and
-   tracked with (26) using ``v_w`` = the formation controller's own speed demand (clipped to
-   ``[cruise_speed_min, v_max]``), the heading ``theta_w = phi +- alpha`` of (14)/(20), and
-   ``w_w`` = the turn rate of the circular arc tangent to the robot's heading through the
-   waypoint (pure pursuit). A new scan with the obstacle inside the shell replaces the
+   tracked with (26) using ``v_w`` = the formation's catch-up pace (``tracking.cruise_speed``,
+   clipped to ``[cruise_speed_min, v_cap]``), the heading ``theta_w = phi +- alpha`` of
+   (14)/(20), and ``w_w`` = the turn rate of the circular arc tangent to the robot's heading
+   through the waypoint (pure pursuit). A new scan with the obstacle inside the shell replaces the
    waypoint; after the obstacle leaves the shell the last waypoint is kept until reached
    (at most ``hold_max_s``). Otherwise the robot tracks the eq. (8) formation waypoint.
 5. **Tracking stack** (:mod:`formation_marl.baselines.tracking`): (26) -> (28)/(32) ->

@@ -11,9 +11,11 @@
 # follower must leave its path; every obstacle surface is >= 0.5 m from the leader's path
 # (checked by tests/test_scenarios.py). Follower 1 (follower_0, left/upper, beta = -pi/3) meets a
 # rectangle at t ~ 9 s and a cluster of two circles at t ~ 26 s; follower 2 (follower_1,
-# right/lower) a rectangle at t ~ 14 s and a circle at t ~ 26 s (moved from t ~ 30 s so that the
-# slower follower 2, v_max = 0.7 m/s, has time to regain the formation before the episode
-# ends). Rectangles are 0.6 m along the path by 0.4 m across, aligned with the leader's heading at that time. The leader's initial
+# right/lower) a rectangle at t ~ 14 s and a circle at t ~ 28 s (first assumed at t ~ 30 s,
+# moved earlier so that the slower follower 2, v_max = 0.7 m/s, regains the formation before the
+# episode ends; at t ~ 26 s neither policy regained between its rectangle and circle -- APFM was
+# 0.06 m / 0.10 rad from regaining when the circle came -- so Table 1 could not separate the two
+# obstacles of follower 2: each follower needs room to regain between its obstacles). Rectangles are 0.6 m along the path by 0.4 m across, aligned with the leader's heading at that time. The leader's initial
 # heading is eq. (42)'s tangent (0.618 rad), not the listed 0 (the kinematic leader tracks the
 # reference exactly). Episode 40 s (the sinusoid's period is 34.9 s). Hull radius 0.2 m and
 # tau_max = 10 N m are our choices (the paper gives neither).
