@@ -494,7 +494,7 @@ def _gains_text() -> list[str]:
         from formation_marl.baselines.tracking import POLICY_KINEMATIC_GAINS
         from formation_marl.core.controllers import KinematicGains
 
-        paper = KinematicGains()
+        paper = KinematicGains.paper()
         ours = POLICY_KINEMATIC_GAINS
         diff = [f"{f.name} = {getattr(ours, f.name):g} (paper {getattr(paper, f.name):g})"
                 for f in dataclasses.fields(paper)
@@ -530,7 +530,12 @@ def _gains_text() -> list[str]:
                      f"APFMConfig defaults): {items}; influence distance rho_0 = "
                      f"{cfg.rho_0_factor!r} x r_p. The repulsion magnitude uses the nearest "
                      "sensed point and its direction the obstacle centre, as Section 5.1 "
-                     "describes ref. [19].")
+                     "describes ref. [19]. "
+                     + ("The distances rho and rho_0 are measured from the robot's hull "
+                        "(the paper's robots are points; measured from the centre, a 0.2 m "
+                        "hull keeps the repulsion bounded at contact and APFM collides)."
+                        if getattr(cfg, "hull_relative", False) else
+                        "The distances rho and rho_0 are measured from the robot's centre."))
     except (ImportError, AttributeError):
         pass
     return lines
