@@ -103,6 +103,20 @@ class TrackingConfig:
             (pure pursuit, :func:`pursuit_inputs`, at ``|v_w| + K1 d``, ``d`` the distance,
             clipped to ``v_max``) until it is closer than ``regain_exit * l``; then (26) tracks
             it again. None disables the mode.
+        lateral_omega_min: lower bound (rad/s) on the natural frequency ``sqrt(K2) |v_w|`` of
+            the linearised lateral mode of (26) while the eq. (8) waypoint is tracked
+            (``y_E, theta_E``: ``s^2 + K3 s + K2 v_w^2``). With a constant ``K2`` the lateral
+            error decays at ``~K2 v_w^2 / K3``: 0.2-1 /s at the Section 5 speeds (0.25-0.6
+            m/s) but ``0.0012 /s`` (an 800 s time constant) at the Section 6 leader's 0.02 m/s,
+            so a 3-4 cm lateral offset left after an avoidance manoeuvre (below the regain
+            pursuit's ``regain_enter``) stayed for the rest of the episode. The gain is
+            scheduled on the waypoint speed: ``K2_eff = max(K2, omega^2 / max(|v_w|, v_floor)^2)``
+            (1/m^2), ``v_floor = lateral_speed_floor * v_max`` (at a standing waypoint no
+            lateral correction by (26) is possible and the term must stay bounded). With the
+            default 0.7 rad/s the slow lateral pole is >= 0.29 /s at any speed above the floor
+            and the Section 5 robots are unaffected while ``|v_w| >= 0.29`` m/s (``K2 = 6``).
+            None = the constant ``K2`` of ``kinematic``.
+        lateral_speed_floor: ``v_floor / v_max`` of ``lateral_omega_min`` (dimensionless).
     """
 
     kinematic: KinematicGains = field(default_factory=_policy_gains)
@@ -114,6 +128,9 @@ class TrackingConfig:
     scale_torque_gains: bool = True
     regain_enter: float | None = field(default=0.4, metadata=bounds(0.0, None, lo_open=True))
     regain_exit: float = field(default=0.1, metadata=bounds(0.0, None, lo_open=True))
+    lateral_omega_min: float | None = field(default=0.7,
+                                            metadata=bounds(0.0, None, lo_open=True))
+    lateral_speed_floor: float = field(default=0.1, metadata=bounds(0.0, 1.0, lo_open=True))
 
     def __post_init__(self) -> None:
         validate(self, "TrackingConfig")
@@ -267,14 +284,25 @@ class TrackingStack:
             vp, wp = pursuit_inputs(E_q, v, self.w_max)
             return self.step(E_q, vp, wp, wheel_vel, v_limit=v, adapt=False)
         E_q, vr, wr = formation_reference(E_form, v_w, w_w, l, beta, c.formation_heading)
-        return self.step(E_q, vr, wr, wheel_vel)
+        return self.step(E_q, vr, wr, wheel_vel, K2=self.lateral_gain(vr))
+
+    def lateral_gain(self, v_w: float) -> float:
+        """``K2`` (1/m^2) of (26) for a reference moving at ``v_w`` (m/s): the configured
+        ``K2``, raised so that the lateral mode's natural frequency ``sqrt(K2) |v_w|`` is at
+        least ``TrackingConfig.lateral_omega_min`` (floor speed ``lateral_speed_floor v_max``)."""
+        c = self.config
+        K2 = c.kinematic.K2
+        if c.lateral_omega_min is None or not math.isfinite(v_w):
+            return K2
+        v = max(abs(float(v_w)), c.lateral_speed_floor * self.v_max)
+        return max(K2, (c.lateral_omega_min / v) ** 2)
 
     def observe(self, wheel_vel) -> np.ndarray:
         """Update the odometry with this period's measured wheel speeds; returns the pose."""
         return self.odometry.update(wheel_vel)
 
     def step(self, E_q, v_w: float, w_w: float, wheel_vel, v_limit: float | None = None,
-             adapt: bool = True) -> np.ndarray:
+             adapt: bool = True, K2: float | None = None) -> np.ndarray:
         """One control period: waypoint error ``E_q`` (24) (m, m, rad), waypoint inputs
         ``(v_w, w_w)`` (m/s, rad/s), measured wheel speeds (rad/s) -> action (2,) float32 in
         ``[-1, 1]`` (normalised torques, right then left).
@@ -285,6 +313,8 @@ class TrackingStack:
         ``adapt=False`` freezes the kinematic adaptation (32) for this period: (32) assumes
         ``E_q`` is the error to a reference trajectory, while a local avoidance waypoint is a
         carrot kept ahead of the robot (its ``x_E > 0`` would drive ``a1_hat`` up steadily).
+        ``K2`` (1/m^2), if given, replaces the lateral gain of (26) (and its ``1/K2`` in (32))
+        for this period (:meth:`lateral_gain`).
         Non-finite inputs are replaced by zeros (a defensive guard: NaN never reaches the
         adaptive estimates or the action).
         """
@@ -300,6 +330,8 @@ class TrackingStack:
         gains = self.kinematic.gains
         if not adapt:
             self.kinematic.gains = self._frozen
+        if K2 is not None and math.isfinite(K2) and K2 > 0.0 and K2 != gains.K2:
+            self.kinematic.gains = dataclasses.replace(self.kinematic.gains, K2=float(K2))
         try:
             v_c = self.kinematic.step(E_q, v_w, w_w, self.dt, v_lim, self.w_max)
         finally:

@@ -17,6 +17,7 @@ from formation_marl.baselines.base import available_policies
 from formation_marl.baselines.expert import ExpertConfig, ExpertPolicy, ObstacleTracker
 from formation_marl.baselines.tracking import (
     FormationOnlyPolicy,
+    TrackingConfig,
     TrackingStack,
     WaypointPredictor,
     formation_reference,
@@ -24,7 +25,7 @@ from formation_marl.baselines.tracking import (
     parse_observation,
     pursuit_inputs,
 )
-from formation_marl.core.robot import PAPER_SIM_ROBOT
+from formation_marl.core.robot import PAPER_EXPERIMENT_ROBOT, PAPER_SIM_ROBOT, body_velocity
 from formation_marl.envs.spec import AgentSpec
 
 N_RAYS = 32
@@ -142,6 +143,49 @@ def test_tracking_stack_drives_toward_waypoint_and_is_finite():
     assert a[0] > a[1]
     a = st.step([np.nan, 0.0, 0.0], np.inf, 0.0, [np.nan, 0.0])
     assert_valid_action(a)
+
+
+def test_lateral_gain_schedule_closed_form():
+    st = TrackingStack(PAPER_EXPERIMENT_ROBOT, 0.02, 0.05, 0.1, math.pi / 2,
+                       TrackingConfig(lateral_omega_min=0.7, lateral_speed_floor=0.1))
+    assert math.isclose(st.lateral_gain(0.02), (0.7 / 0.02) ** 2)    # 1225 1/m^2
+    assert math.isclose(st.lateral_gain(-0.02), (0.7 / 0.02) ** 2)   # |v_w|
+    assert math.isclose(st.lateral_gain(0.0), (0.7 / 0.01) ** 2)     # floor 0.1 v_max
+    assert st.lateral_gain(0.4) == st.config.kinematic.K2             # 6 * 0.4^2 > 0.7^2
+    off = TrackingStack(PAPER_EXPERIMENT_ROBOT, 0.02, 0.05, 0.1, math.pi / 2,
+                        TrackingConfig(lateral_omega_min=None))
+    assert off.lateral_gain(0.02) == off.config.kinematic.K2
+    with pytest.raises(ValueError, match="lateral_speed_floor"):
+        TrackingConfig(lateral_speed_floor=0.0)
+
+
+def _lateral_offset_after(config, t_end_s=15.0, v_w=0.02, y0=0.035):
+    """Formation tracking of a straight waypoint at ``v_w`` (m/s), the robot starting ``y0`` m
+    to its side with the same heading, ideal wheels (the wheel speeds equal ``v_c``): the
+    lateral error ``y_E`` (m) after ``t_end_s``."""
+    dt = 0.02
+    st = TrackingStack(PAPER_EXPERIMENT_ROBOT, dt, 0.05, 0.1, math.pi / 2, config)
+    q, wv = np.array([0.0, -y0, 0.0]), np.zeros(2)
+    for k in range(int(round(t_end_s / dt))):
+        qw = np.array([v_w * k * dt, 0.0, 0.0])
+        c, s = math.cos(q[2]), math.sin(q[2])
+        d = qw - q
+        E = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], -q[2]])  # eq. (24)
+        st.track_formation(E, v_w, 0.0, 0.3, math.pi / 2, wv)
+        wv = st.v_c.copy()
+        v, w = body_velocity(wv, PAPER_EXPERIMENT_ROBOT)
+        q = q + dt * np.array([v * math.cos(q[2]), v * math.sin(q[2]), w])
+    return float(st.E_q[1])
+
+
+def test_lateral_gain_schedule_removes_the_slow_lateral_offset():
+    # experiment_static: 3.5 cm beside a waypoint moving at 0.02 m/s (below regain_enter 0.4 l).
+    # Constant K2 = 6: decay rate K2 v_w^2 / K3 = 0.0012 /s, the offset stays; scheduled K2:
+    # slow pole of s^2 + 2 s + 0.49 at 0.29 /s.
+    stuck = _lateral_offset_after(TrackingConfig(lateral_omega_min=None))
+    fixed = _lateral_offset_after(TrackingConfig(lateral_omega_min=0.7))
+    assert abs(stuck) > 0.033
+    assert abs(fixed) < 0.005
 
 
 def test_parse_observation_rejects_wrong_length():

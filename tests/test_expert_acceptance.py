@@ -127,18 +127,7 @@ def test_expert_has_no_collision(runs, scenario):
                 f"(min clearance {m['min_clearance_m']:.3f} m)")
 
 
-_REGAIN_XFAIL = {
-    "experiment_static": (
-        "follower_1 never regains: after its last avoidance step (t = 26.9 s) it settles "
-        "-0.024..-0.039 m too close to the leader (5 % of l = 0.025 m) with |bearing error| "
-        "< 0.02 rad for the remaining 63 s; a steady along-track offset of the formation "
-        "tracking at v_w = 0.02 m/s (not of the avoidance)"),
-}
-
-
-@pytest.mark.parametrize("scenario", [
-    pytest.param(s, marks=pytest.mark.xfail(strict=True, reason=_REGAIN_XFAIL[s]))
-    if s in _REGAIN_XFAIL else s for s in PAPER + EXPERIMENT])
+@pytest.mark.parametrize("scenario", PAPER + EXPERIMENT)
 def test_expert_regains_formation_after_the_last_obstacle(runs, scenario):
     for rec in _expert_records(runs, scenario):
         for a, tr in rec.agents.items():
