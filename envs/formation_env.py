@@ -13,14 +13,14 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Mapping
-from math import atan2, cos, hypot, pi, sin
+from math import atan2, cos, hypot, sin
 from typing import Any
 
 import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from formation_marl.core.angles import TWO_PI
+from formation_marl.core.angles import TWO_PI, wrap_angle_scalar
 from formation_marl.envs.spec import AgentSpec, ObsSlices
 
 #: Observation clip of body-frame positions (waypoint error, neighbour offsets), m.
@@ -597,9 +597,7 @@ class FormationEnv(ParallelEnv):
 
 
 # ---------------------------------------------------------------------- helpers
-def _wrap(angle_rad: float) -> float:
-    """Scalar :func:`formation_marl.core.angles.wrap_angle` on a Python float: ``[-pi, pi)``."""
-    return (angle_rad + pi) % TWO_PI - pi
+_wrap = wrap_angle_scalar
 
 
 def _layout(n_rays: int, n_followers: int) -> dict[str, slice]:

@@ -4,7 +4,8 @@ Each subcommand lives in ``formation_marl.commands.<name>`` and exposes
 ``add_arguments(parser)`` and ``run(args) -> int``. They are imported lazily so a
 command's heavy dependencies (torch, matplotlib, pygame) load only when used.
 Errors from bad input (:class:`~formation_marl.configio.ConfigError`, ``ValueError``,
-``FileNotFoundError``) are printed as one clear line and exit with status 2.
+``FileNotFoundError`` and other ``OSError`` such as an ``--out`` that is an existing file) are
+printed as one clear line and exit with status 2.
 """
 
 from __future__ import annotations
@@ -58,6 +59,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except (ConfigError, ValueError, FileNotFoundError) as exc:
         print(f"formation-marl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. --out names an existing file, or a read-only folder
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"formation-marl {args.command}: error: cannot write or read{where}: "
+              f"{exc.strerror or exc} (check --out / input paths)", file=sys.stderr)
         return 2
 
 

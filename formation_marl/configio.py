@@ -25,8 +25,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
 
-import yaml
-
 T = TypeVar("T")
 
 
@@ -208,6 +206,8 @@ def read_yaml(path: str | Path) -> Any:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from None
+    import yaml  # here, not at module top: the pure-numpy core imports this module
+
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -225,4 +225,6 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
 
 def dump_yaml(obj: Any, path: str | Path) -> None:
     """Save a resolved config next to a run's results."""
+    import yaml
+
     Path(path).write_text(yaml.safe_dump(to_dict(obj), sort_keys=False), encoding="utf-8")

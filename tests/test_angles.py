@@ -26,3 +26,12 @@ def test_frames_round_trip():
     np.testing.assert_allclose(world_to_body(body_to_world(pts, pose), pose), pts, atol=1e-12)
     np.testing.assert_allclose(body_to_world([1.0, 0.0], (0, 0, np.pi / 2)), [0.0, 1.0],
                                atol=1e-12)
+
+
+def test_scalar_wrap_is_bit_identical_and_half_open():
+    from formation_marl.core.angles import wrap_angle_scalar
+
+    rng = np.random.default_rng(0)
+    for a in [*rng.uniform(-50, 50, 2000), np.pi, -np.pi, np.nextafter(-np.pi, -4), 0.0]:
+        w = wrap_angle_scalar(float(a))
+        assert w == wrap_angle(float(a)) and -np.pi <= w < np.pi

@@ -430,17 +430,12 @@ def test_cli_policy_for_syntax_and_unknown_policy():
 # Integration with the real formation_v0 (skipped until it can be built)
 
 def _real_env_or_skip():
-    try:
-        import importlib
+    """The real env (name kept for history: it no longer skips; a broken import fails)."""
+    from formation_marl.envs import formation_v0
+    from formation_marl.sim.scenarios import list_scenarios
 
-        formation_v0 = importlib.import_module("formation_marl.envs.formation_v0")
-        list_scenarios = importlib.import_module("formation_marl.sim.scenarios").list_scenarios
-        if "paper_static" not in list_scenarios():
-            raise ImportError("scenario paper_static is not packaged")
-        env = formation_v0.parallel_env(scenario="paper_static", max_cycles=100)
-    except (ImportError, AttributeError) as exc:  # pragma: no cover
-        pytest.skip(f"formation_v0 not available yet: {exc}")
-    return env, "paper_static"
+    assert "paper_static" in list_scenarios()
+    return formation_v0.parallel_env(scenario="paper_static", max_cycles=100), "paper_static"
 
 
 def test_real_env_zero_policy_100_steps():
@@ -507,3 +502,13 @@ def test_zero_step_episode_document_is_valid():
     schema.validate_episode(doc)
     schema.validate_episode(doc, use_jsonschema=False)
     assert doc["metrics"]["agents"]["follower_0"]["path_length_m"] == 0.0
+
+
+def test_episode_json_records_the_resolved_episode_length(tmp_path):
+    from formation_marl.evaluation.runner import evaluate
+
+    res = evaluate("paper_static", "zero", episodes=1, seed=0, out_dir=tmp_path, max_cycles=30,
+                   make_plots=False, save_timeseries=False, quiet=True, n_resamples=50)
+    doc = res.documents[0]
+    assert doc["scenario"]["config"]["max_cycles"] == 30
+    assert doc["max_cycles"] == 30 and res.summary["max_cycles"] == 30

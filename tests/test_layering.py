@@ -6,7 +6,8 @@ import sys
 
 import formation_marl.core
 
-FORBIDDEN = ("pymunk", "gymnasium", "pettingzoo", "torch", "stable_baselines3", "pygame")
+FORBIDDEN = ("pymunk", "gymnasium", "pettingzoo", "torch", "stable_baselines3", "pygame",
+             "yaml", "matplotlib")
 
 
 def core_modules() -> list[str]:

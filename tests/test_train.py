@@ -210,12 +210,7 @@ def test_cli_train_runs(tmp_path, capsys):
     from formation_marl import configio
     from formation_marl.cli import build_parser, main
 
-    try:
-        build_parser()
-    except ModuleNotFoundError as exc:  # another subcommand's module not written yet
-        if exc.name == "formation_marl.commands.train":
-            raise
-        pytest.skip(f"CLI incomplete in this checkout: {exc}")
+    build_parser()
     cfg_path = tmp_path / "cfg.yaml"
     configio.dump_yaml(_formation_cfg(total_timesteps=64), cfg_path)
     out = tmp_path / "run"
@@ -256,3 +251,27 @@ def test_cli_module_run_applies_overrides(tmp_path, capsys):
     assert "saved model" in capsys.readouterr().out
     saved = load_train_config(tmp_path / "run" / "config.yaml")
     assert (saved.seed, saved.max_cycles, saved.total_timesteps) == (5, 7, 64)
+
+
+def test_packaged_default_yaml_equals_the_dataclass_defaults():
+    """One source of defaults: a partial --config falls back to exactly ppo_default.yaml."""
+    from formation_marl.train.config import load_train_config
+
+    assert load_train_config() == TrainConfig()
+
+
+def test_batch_size_must_divide_the_rollout(tmp_path):
+    from formation_marl.train.ppo import train
+
+    cfg = tiny(batch_size=25)  # 16 steps * 2 copies * n_agents is never a multiple of 25
+    with pytest.raises(ConfigError, match=r"batch_size: 25 must divide n_steps \* slots"):
+        train(cfg, tmp_path / "run", env_fn=toy_fn)
+
+
+def test_run_json_records_the_model_hyperparameters(tmp_path):
+    from formation_marl.train.ppo import train
+
+    path = train(tiny(), tmp_path / "run", env_fn=toy_fn)
+    run = json.loads((path.parent / "run.json").read_text())
+    assert run["model_hyperparameters"]["n_steps"] == 16
+    assert run["model_hyperparameters"]["batch_size"] == 32

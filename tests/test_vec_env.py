@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
 from gymnasium import spaces
@@ -286,15 +284,10 @@ def test_sb3_ppo_seed_and_vecmonitor():
 
 # ---------------------------------------------------------------- formation_v0 (H4's env)
 def _formation_available() -> bool:
-    """formation_v0 and everything it imports are in this checkout (skip while in progress)."""
-    if importlib.util.find_spec("formation_marl.envs.formation_v0") is None:
-        return False
-    try:
-        from formation_marl.envs import formation_v0
+    """formation_v0 is part of the package: a broken import must fail, not skip."""
+    from formation_marl.envs import formation_v0
 
-        formation_v0.parallel_env().close()
-    except ImportError:
-        return False
+    formation_v0.parallel_env().close()
     return True
 
 

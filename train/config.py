@@ -30,8 +30,8 @@ class TrainConfig:
     scenario: str = "paper_static"                     # scenario name or YAML path for the env
     max_cycles: int | None = field(default=None, metadata=bounds(1, None))  # env steps/episode
     resample_world: bool = False  # generator scenarios (random_clutter): a new world per episode
-    n_envs: int = field(default=2, metadata=bounds(1, 256))          # env copies
-    total_timesteps: int = field(default=100_000, metadata=bounds(1, None))
+    n_envs: int = field(default=4, metadata=bounds(1, 256))          # env copies
+    total_timesteps: int = field(default=200_000, metadata=bounds(1, None))
     seed: int = field(default=0, metadata=bounds(0, 2**31 - 1))
     # PPO hyperparameters (SB3 names)
     n_steps: int = field(default=256, metadata=bounds(2, None))       # per slot per rollout
@@ -51,9 +51,9 @@ class TrainConfig:
     device: Literal["cpu", "cuda", "auto"] = "cpu"
     torch_threads: int = field(default=1, metadata=bounds(1, 256))     # 1 for bit-reproducibility
     # bookkeeping
-    checkpoint_every: int = field(default=0, metadata=bounds(0, None))  # agent steps; 0 = off
-    tensorboard: bool = False
-    eval_episodes: int = field(default=0, metadata=bounds(0, 10_000))  # deterministic, after train
+    checkpoint_every: int = field(default=50_000, metadata=bounds(0, None))  # agent steps; 0 = off
+    tensorboard: bool = True
+    eval_episodes: int = field(default=5, metadata=bounds(0, 10_000))  # deterministic, after train
     verbose: int = field(default=0, metadata=bounds(0, 2))
 
     def __post_init__(self) -> None:

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from formation_marl import configio
+from formation_marl.configio import ConfigError
 from formation_marl.train.config import TrainConfig
 
 __all__ = ["evaluate", "make_env_fn", "make_vec_env", "train"]
@@ -126,6 +127,15 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
     started = time.time()
     venv = make_vec_env(config, env_fn)
     try:
+        rollout = config.n_steps * venv.num_envs
+        if resume is None and rollout % config.batch_size:
+            raise ConfigError(
+                f"batch_size: {config.batch_size} must divide n_steps * slots = "
+                f"{config.n_steps} * {venv.num_envs} = {rollout} (one rollout)")
+        if config.total_timesteps < rollout:
+            warnings.warn(f"total_timesteps: {config.total_timesteps} is less than one rollout "
+                          f"(n_steps * slots = {rollout}); PPO trains whole rollouts, so "
+                          f"{rollout} agent steps will run", stacklevel=2)
         tb_dir = _tensorboard_dir(config, out)
         if resume is None:
             set_random_seed(config.seed)
@@ -167,15 +177,34 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
             if (out / "checkpoints").is_dir() else [],
             "tensorboard_dir": tb_dir, "wall_time_s": round(time.time() - started, 3),
             "versions": _versions(),
+            # what the model actually trained with (a resumed run keeps the checkpoint's)
+            "model_hyperparameters": _model_hyperparameters(model),
         }
         if config.eval_episodes > 0:
             run["eval"] = evaluate(model, env_fn or make_env_fn(config), config.eval_episodes,
                                    seed=config.seed + 1_000_003)
-        (out / "run.json").write_text(json.dumps(run, indent=2) + "\n", encoding="utf-8")
+        (out / "run.json").write_text(json.dumps(run, indent=2, allow_nan=False) + "\n",
+                                      encoding="utf-8")
     finally:
         venv.close()
         torch.set_num_threads(threads)
     return model_path
+
+
+def _model_hyperparameters(model) -> dict[str, Any]:
+    """The PPO settings held by ``model`` (JSON-ready)."""
+    def num(x):
+        return float(x) if isinstance(x, (int, float)) else repr(x)
+
+    arch = model.policy_kwargs.get("net_arch") if model.policy_kwargs else None
+    return {
+        "n_steps": int(model.n_steps), "batch_size": int(model.batch_size),
+        "n_epochs": int(model.n_epochs), "learning_rate": num(model.learning_rate),
+        "gamma": float(model.gamma), "gae_lambda": float(model.gae_lambda),
+        "ent_coef": float(model.ent_coef), "vf_coef": float(model.vf_coef),
+        "max_grad_norm": float(model.max_grad_norm),
+        "net_arch": arch if isinstance(arch, (list, dict)) else repr(arch),
+    }
 
 
 def _load_checkpoint(ppo_cls, path, venv, config: TrainConfig, tb_dir):

@@ -197,7 +197,7 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
 def run(args: argparse.Namespace) -> int:
     followers = args.followers or (QUICK_FOLLOWERS if args.quick else DEFAULT_FOLLOWERS)
     obstacles = args.obstacles or (QUICK_OBSTACLES if args.quick else DEFAULT_OBSTACLES)
-    steps = args.steps or (100 if args.quick else 300)
+    steps = args.steps if args.steps is not None else (100 if args.quick else 300)
     for name, values in (("--followers", followers), ("--obstacles", obstacles)):
         if any(v < (1 if name == "--followers" else 0) for v in values):
             raise ValueError(f"{name}: {list(values)} must be >= "

@@ -11,6 +11,7 @@ pygame's image writer). ``--every K`` keeps every K-th frame.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 
@@ -68,6 +69,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--steps: {args.steps} must be >= 1")
     if args.every < 1:
         raise ValueError(f"--every: {args.every} must be >= 1")
+    if args.seed < 0:
+        raise ValueError(f"--seed: {args.seed} must be >= 0")
+    if args.fps is not None and not (math.isfinite(args.fps) and 0.0 < args.fps <= 1000.0):
+        raise ValueError(f"--fps: {args.fps} must be a number in (0, 1000]")
     names = available_policies()
     if args.policy not in names and not args.policy.startswith("ppo:"):
         raise ValueError(f"--policy: {args.policy!r} is not one of {names}")
@@ -88,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         if step % args.every == 0 or not env.agents:
             frames.append(env.render())
     env.close()
-    fps = args.fps or 1.0 / (env.dt * args.every)
+    fps = args.fps if args.fps is not None else 1.0 / (env.dt * args.every)
     what = _save_frames(frames, out, fps)
     print(f"formation-marl render: {env.scenario.name}, policy {args.policy}, {step} steps "
           f"({step * env.dt:.1f} s) -> {out}: {what}")

@@ -1071,7 +1071,7 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
                "job_wall_time_s": job_times, "job_cpu_time_s": cpu_times,
                "cpu_time_s": sum(cpu_times.values()), "report": str(report),
                "figures_dir": str(fig_dir)}
-    (out / "run.json").write_text(json.dumps(_jsonable(run_doc), indent=2) + "\n",
+    (out / "run.json").write_text(json.dumps(_jsonable(run_doc), indent=2, allow_nan=False) + "\n",
                                   encoding="utf-8")
     return ReproductionResult(report=report, figures=figures, data=data, out_dir=out,
                               wall_time_s=wall, job_times_s=job_times)

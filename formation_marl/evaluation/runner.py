@@ -713,8 +713,12 @@ def evaluate(scenario, policy_spec: str | Mapping[str, str], episodes: int = 1, 
                 if out is not None and save_timeseries:
                     ts_name = episode_filename(k, "npz")
                     files[f"timeseries_{k}"] = save_record_npz(rec, out / ts_name)
-                doc = episode_document(rec, episode=k, scenario_config=cfg,
-                                       scenario_source=source, max_cycles=max_cycles,
+                # the env's resolved config (max_cycles applied; per-episode world when the
+                # env resamples a generator scenario)
+                doc = episode_document(rec, episode=k,
+                                       scenario_config=getattr(env, "scenario", cfg),
+                                       scenario_source=source,
+                                       max_cycles=getattr(env, "max_cycles", max_cycles),
                                        thresholds=thresholds, timeseries=ts_name)
                 if out is not None:
                     p = out / episode_filename(k, "json")
@@ -738,7 +742,7 @@ def evaluate(scenario, policy_spec: str | Mapping[str, str], episodes: int = 1, 
         "policies": assignment,
         "episodes": episodes,
         "seeds": [seed + k for k in range(episodes)],
-        "max_cycles": max_cycles,
+        "max_cycles": limit,
         "thresholds": dataclasses.asdict(thresholds),
         "obstacles": docs[0]["obstacles"] if docs else None,
         "summary": summarize(docs, n_resamples=n_resamples, rng=seed),

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
-from formation_marl.core.angles import TWO_PI
+from formation_marl.core.angles import wrap_angle_scalar
 from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
 from formation_marl.core.trajectories import Linear, Piecewise, Sinusoid, Stationary
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
@@ -95,11 +95,7 @@ class ObstacleState:
                          s * v[:, 0] + c * v[:, 1] + self.position[1]], axis=1)
 
 
-def _wrap(angle_rad: float) -> float:
-    """Scalar :func:`formation_marl.core.angles.wrap_angle` on a Python float, ``[-pi, pi)``
-    (same operations, bit-identical; ~20x faster than the numpy version on one value)."""
-    wrapped = (angle_rad + math.pi) % TWO_PI - math.pi
-    return wrapped - TWO_PI if wrapped >= math.pi else wrapped
+_wrap = wrap_angle_scalar
 
 
 def scalar_motion(traj):
