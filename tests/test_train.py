@@ -275,3 +275,24 @@ def test_run_json_records_the_model_hyperparameters(tmp_path):
     run = json.loads((path.parent / "run.json").read_text())
     assert run["model_hyperparameters"]["n_steps"] == 16
     assert run["model_hyperparameters"]["batch_size"] == 32
+
+
+def test_mixed_team_expert_beside_a_trained_ppo_follower(tmp_path):
+    """A learned follower and the GOACM expert side by side in formation_v0, scored alike."""
+    from formation_marl.evaluation.runner import evaluate
+    from formation_marl.evaluation.schema import validate_episode
+    from formation_marl.train.ppo import train
+
+    model = train(tiny(scenario="paper_static", max_cycles=40, total_timesteps=128),
+                  tmp_path / "run")
+    spec = {"default": "expert", "follower_1": f"ppo:{model}"}
+    res = evaluate("paper_static", spec, episodes=2, seed=100, out_dir=tmp_path / "eval",
+                   max_cycles=60, make_plots=False, save_timeseries=False, quiet=True,
+                   n_resamples=50)
+    for doc in res.documents:
+        validate_episode(doc)
+        assert doc["policies"] == {"follower_0": "expert", "follower_1": f"ppo:{model}"}
+        assert set(doc["metrics"]["agents"]) == {"follower_0", "follower_1"}
+    again = evaluate("paper_static", spec, episodes=2, seed=100, out_dir=None, max_cycles=60,
+                     make_plots=False, save_timeseries=False, quiet=True, n_resamples=50)
+    assert [d["metrics"] for d in again.documents] == [d["metrics"] for d in res.documents]
