@@ -25,16 +25,15 @@ exactly like ``formation_only``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation_marl.baselines.base import BasePolicy, register_policy
+from formation_marl.baselines.base import register_policy
 from formation_marl.baselines.tracking import (
     TrackingConfig,
-    TrackingStack,
-    WaypointPredictor,
+    TrackingPolicy,
     cruise_speed,
     parse_observation,
     pursuit_inputs,
@@ -77,46 +76,30 @@ class APFMConfig:
         validate(self, "APFMConfig")
 
 
-class APFMPolicy(BasePolicy):
+class APFMPolicy(TrackingPolicy):
     """APFM avoidance + the shared adaptive tracking stack, for any number of followers."""
 
     name = "apfm"
 
     def __init__(self, specs: Mapping[str, object], config: APFMConfig | None = None) -> None:
-        specs = dict(specs)
-        super().__init__(list(specs))
-        self.specs = specs
         self.config = config if config is not None else APFMConfig()
         c = self.config
-        self.stacks = {a: TrackingStack.from_spec(s, c.tracking) for a, s in specs.items()}
-        self.predictors = {a: WaypointPredictor(s.dt) for a, s in specs.items()}
+        super().__init__(specs, c.tracking)
         self.params = {}
-        for a, s in specs.items():
+        for a, s in self.specs.items():
             p = c.potential
             if c.rho_0_factor is not None:
                 p = apfm.APFMParams(k_att=p.k_att, k_rep=p.k_rep,
                                     rho_0=c.rho_0_factor * s.r_p, step=p.step,
                                     rho_min=min(p.rho_min, 0.5 * c.rho_0_factor * s.r_p))
             self.params[a] = p
-        self._diag: dict[str, dict] = {}
-
-    @classmethod
-    def from_env(cls, env, agents: Sequence[str], config: APFMConfig | None = None
-                 ) -> APFMPolicy:
-        return cls({a: env.agent_spec(a) for a in agents}, config)
-
-    def reset(self, seed: int | None = None) -> None:
-        for a in self.agents:
-            self.stacks[a].reset()
-            self.predictors[a].reset()
-        self._diag = {}
 
     def diagnostics(self) -> dict[str, dict]:
         """Per agent: ``avoiding`` (a repulsion is active), ``mode`` (``"formation"`` or
         ``"apfm"``), ``goacm_waypoint`` (the APFM waypoint tracked, body frame, or None),
         ``tracking_error``, ``velocity_error``, ``intersection`` (None), ``force`` (body
         frame, m), ``comms``."""
-        return {a: dict(d) for a, d in self._diag.items()}
+        return super().diagnostics()
 
     @staticmethod
     def _to_hull(near: np.ndarray, body_radius: float, rho_min: float) -> np.ndarray:

@@ -446,7 +446,36 @@ class WaypointPredictor:
 # the floor: formation tracking without any avoidance
 
 
-class FormationOnlyPolicy(BasePolicy):
+class TrackingPolicy(BasePolicy):
+    """Base of the policies driven by the shared stack: built from ``AgentSpec`` s only, one
+    :class:`TrackingStack` and one :class:`WaypointPredictor` per agent, per-step diagnostics.
+
+    Subclasses pass the :class:`TrackingConfig` their stacks use (``tracking``)."""
+
+    def __init__(self, specs, tracking: TrackingConfig) -> None:
+        specs = dict(specs)
+        super().__init__(list(specs))
+        self.specs = specs
+        self.stacks = {a: TrackingStack.from_spec(s, tracking) for a, s in specs.items()}
+        self.predictors = {a: WaypointPredictor(s.dt) for a, s in specs.items()}
+        self._diag: dict[str, dict] = {}
+
+    @classmethod
+    def from_env(cls, env, agents, config=None):
+        """Build for ``agents`` of a formation_v0 ``env`` from their public specs."""
+        return cls({a: env.agent_spec(a) for a in agents}, config)
+
+    def reset(self, seed: int | None = None) -> None:
+        for a in self.agents:
+            self.stacks[a].reset()
+            self.predictors[a].reset()
+        self._diag = {}
+
+    def diagnostics(self) -> dict[str, dict]:
+        return {a: dict(d) for a, d in self._diag.items()}
+
+
+class FormationOnlyPolicy(TrackingPolicy):
     """Track the eq. (8) formation waypoint with the Section 4 cascade; NO obstacle avoidance.
 
     A floor for the avoidance policies: same controllers as ``expert`` and ``apfm``, the
@@ -457,23 +486,8 @@ class FormationOnlyPolicy(BasePolicy):
     name = "formation_only"
 
     def __init__(self, specs, config: TrackingConfig | None = None) -> None:
-        specs = dict(specs)
-        super().__init__(list(specs))
-        self.specs = specs
         self.config = config if config is not None else TrackingConfig()
-        self.stacks = {a: TrackingStack.from_spec(s, self.config) for a, s in specs.items()}
-        self.predictors = {a: WaypointPredictor(s.dt) for a, s in specs.items()}
-        self._diag: dict[str, dict] = {}
-
-    @classmethod
-    def from_env(cls, env, agents, config: TrackingConfig | None = None) -> FormationOnlyPolicy:
-        return cls({a: env.agent_spec(a) for a in agents}, config)
-
-    def reset(self, seed: int | None = None) -> None:
-        for a in self.agents:
-            self.stacks[a].reset()
-            self.predictors[a].reset()
-        self._diag = {}
+        super().__init__(specs, self.config)
 
     def act(self, observations, infos=None) -> dict[str, np.ndarray]:
         out = {}
@@ -490,9 +504,6 @@ class FormationOnlyPolicy(BasePolicy):
                              "tracking_error": st.E_q.copy(), "velocity_error": st.E_c.copy(),
                              "intersection": None, "comms": ob.comms}
         return out
-
-    def diagnostics(self) -> dict[str, dict]:
-        return {a: dict(d) for a, d in self._diag.items()}
 
 
 register_policy("formation_only", FormationOnlyPolicy.from_env)
