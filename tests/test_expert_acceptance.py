@@ -13,6 +13,8 @@ re-implemented here.
 Criteria:
 
 * zero collisions in every paper scenario and both experiment-scale scenarios;
+* trajectory and velocity tracking errors (eqs. 24, 34) converge after the obstacles
+  (``FINAL_S``, thresholds below; Figs. 12-15);
 * formation regained within ``REGAIN_TIME_S`` after the follower's last avoidance step
   (``regain_time_s`` of ``agent_metrics``);
 * Table 1 (``paper_static``), in each of the four cells (follower_0 / follower_1 x rectangle /
@@ -189,3 +191,52 @@ def test_comms_loss_case_2_still_avoids(runs):
         m = agent_metrics(tr, rec.dt)
         assert m["collisions"] == 0, f"{a} collided with the leader link cut"
         assert tr.avoiding[~tr.comms].any(), f"{a} never ran GOACM while the link was down"
+
+
+#: Tracking-error convergence (Figs. 12-15, 22-25, 32-35, 37-40) over the last FINAL_S seconds.
+FINAL_S = 5.0
+#: |(x_E, y_E)| of eq. (24) after convergence, m (the 5 % of l formation tolerance is stricter
+#: for the paper robot: 0.06 m) and as a fraction of its peak during the episode.
+POS_FINAL_RMS_M, POS_FINAL_FRAC = 0.1, 0.1
+#: |theta_E| after convergence, rad (paper-scale scenarios; see the test docstring).
+HEADING_FINAL_MAX_RAD = 0.15
+#: |E_c| (34) after convergence, rad/s: without disturbance it vanishes; with the paper's
+#: |tau_d| <= 3 N m (about 30x the nominal torque, drawn every control period) it stays at the
+#: noise floor (~1.7 rad/s, docs/controllers.md) and must not grow.
+VEL_FINAL_RMS_CLEAN, VEL_FINAL_RMS_NOISY, VEL_NOT_GROWING = 0.05, 2.5, 1.1
+
+
+@pytest.mark.parametrize("scenario", PAPER + EXPERIMENT)
+def test_expert_tracking_and_velocity_errors_converge(runs, scenario):
+    """The expert's own E_q (24) and E_c (34) settle after the obstacles, as in Figs. 12-15.
+
+    theta_E is checked in the paper-scale scenarios only: eq. (8) sets the waypoint heading to
+    the leader's, which a follower holding its position cannot also match while the leader
+    turns with |l w| comparable to v (the Section 6 leader crawls at 0.02 m/s, so there the
+    follower's heading follows the waypoint's direction of travel instead; its position error
+    still converges, asserted below)."""
+    noisy = load_scenario(scenario).disturbance.max_torque > 0
+    for rec in _expert_records(runs, scenario):
+        for a, tr in rec.agents.items():
+            t = np.asarray(tr.time)
+            E = np.asarray(tr.tracking_error, dtype=float)
+            C = np.asarray(tr.velocity_error, dtype=float)
+            assert E.shape == (len(t), 3) and C.shape == (len(t), 2)
+            final = t >= t[-1] - FINAL_S
+            pos = np.hypot(E[:, 0], E[:, 1])
+            pos_rms = float(np.sqrt(np.mean(pos[final] ** 2)))
+            where = f"{scenario} seed {rec.seed} {a}"
+            assert pos_rms < POS_FINAL_RMS_M and pos_rms < POS_FINAL_FRAC * pos.max(), (
+                f"{where}: final |E_q| RMS {pos_rms:.3f} m (peak {pos.max():.3f} m)")
+            if scenario in PAPER:
+                th = float(np.max(np.abs(E[final, 2])))
+                assert th < HEADING_FINAL_MAX_RAD, f"{where}: final |theta_E| up to {th:.3f}"
+            vel = np.sum(C ** 2, axis=1)
+            v_final = float(np.sqrt(np.mean(vel[final])))
+            v_all = float(np.sqrt(np.mean(vel)))
+            if noisy:
+                assert v_final < VEL_FINAL_RMS_NOISY and v_final <= VEL_NOT_GROWING * v_all, (
+                    f"{where}: final |E_c| RMS {v_final:.3f} rad/s (episode {v_all:.3f})")
+            else:
+                assert v_final < VEL_FINAL_RMS_CLEAN and v_final < 0.25 * v_all, (
+                    f"{where}: final |E_c| RMS {v_final:.4f} rad/s (episode {v_all:.4f})")
