@@ -46,6 +46,8 @@ class RangeFinder:
         self.max_range = float(config.max_range)
         self._cos = np.cos(self.angles)
         self._sin = np.sin(self.angles)
+        # the same values as Python floats (scalar end points of the few rays actually cast)
+        self._cs = tuple(zip(self._cos.tolist(), self._sin.tolist(), strict=True))
 
     @property
     def n_rays(self) -> int:
@@ -53,32 +55,38 @@ class RangeFinder:
 
     def cast(self, space: pymunk.Space, x: float, y: float, heading: float,
              shape_filter: pymunk.ShapeFilter, *, circles: np.ndarray | None = None,
-             bounds: tuple[float, float, float, float] | None = None) -> np.ndarray:
+             bounds: tuple[float, float, float, float] | None = None,
+             rays: list[int] | None = None) -> np.ndarray:
         """Noiseless ranges (m) from ``(x, y)`` with body heading ``heading`` (rad).
 
         ``circles`` (optional, ``(M, 3)``: centre x, y and radius, m) must enclose every shape
         the filter lets a ray hit except the walls, whose box ``(xmin, xmax, ymin, ymax)`` is
         ``bounds`` (``None``: no walls). With them only the rays that pass within a circle or
-        reach a wall are queried; the result is the same as without."""
+        reach a wall are queried; the result is the same as without. ``rays`` (optional)
+        are those candidate ray indices already computed (:meth:`candidate_rays_many`); then
+        ``circles`` and ``bounds`` are not used."""
         R = self.max_range
-        n = self.n_rays
-        ranges = np.full(n, R)
-        if circles is None:
-            # Cheap early out: nothing (other than filtered shapes) within R of the origin.
-            if space.point_query_nearest((x, y), R, shape_filter) is None:
-                return ranges
-            rays = range(n)
-        else:
-            rays = self._candidate_rays(x, y, heading, circles, bounds)
-            if not rays:
-                return ranges
+        ranges = np.full(self.n_rays, R)
+        if rays is None:
+            if circles is None:
+                # Cheap early out: nothing (other than filtered shapes) within R of the origin.
+                if space.point_query_nearest((x, y), R, shape_filter) is None:
+                    return ranges
+                rays = range(self.n_rays)
+            else:
+                rays = self._candidate_rays(x, y, heading, circles, bounds)
+        if not rays:
+            return ranges
         c, s = math.cos(heading), math.sin(heading)
-        ex = x + R * (c * self._cos - s * self._sin)
-        ey = y + R * (s * self._cos + c * self._sin)
         query = space.segment_query_first
         start = (x, y)
+        cs = self._cs
         for i in rays:
-            hit = query(start, (float(ex[i]), float(ey[i])), 0.0, shape_filter)
+            # the ray's end point, x + R (c cos a_i - s sin a_i) etc. in Python floats (the
+            # same IEEE operations, hence the same bits, as the numpy form)
+            ci, si = cs[i]
+            hit = query(start, (x + R * (c * ci - s * si), y + R * (s * ci + c * si)), 0.0,
+                        shape_filter)
             if hit is not None:
                 ranges[i] = hit.alpha * R
         return ranges
@@ -118,6 +126,63 @@ class RangeFinder:
             return []
         return np.flatnonzero(need).tolist()
 
+    def candidate_rays_many(self, xs, ys, headings, circles: np.ndarray, near: np.ndarray,
+                            bounds: tuple[float, float, float, float] | None
+                            ) -> list[list[int]]:
+        """:meth:`_candidate_rays` of several sensors in one batch of numpy operations.
+
+        Sensor ``k`` sits at ``(xs[k], ys[k])`` (m) with heading ``headings[k]`` (rad) and may
+        see the circles ``circles[near[k]]`` (``near``: ``(K, M)`` bool). Every element is
+        computed with the same operations in the same order as the one-sensor method, so the
+        returned lists (ascending ray indices) are identical to it."""
+        R, eps = self.max_range, PREFILTER_MARGIN_M
+        n = len(xs)
+        out: list[list[int]] = [[] for _ in range(n)]
+        walls = []
+        if bounds is not None:
+            xmin, xmax, ymin, ymax = bounds
+            walls = [k for k, (x, y) in enumerate(zip(xs, ys, strict=True))
+                     if not (xmin + R + eps < x < xmax - R - eps
+                             and ymin + R + eps < y < ymax - R - eps)]
+        ri, ci = np.nonzero(near)
+        if not walls and not len(ri):
+            return out
+        need = np.zeros((n, self.n_rays), dtype=bool)
+        C = np.array([math.cos(h) for h in headings])[:, None]
+        S = np.array([math.sin(h) for h in headings])[:, None]
+        X = np.array(xs, dtype=float)
+        Y = np.array(ys, dtype=float)
+        UX = C * self._cos - S * self._sin  # (K, rays) ray directions, world frame
+        UY = S * self._cos + C * self._sin
+        if walls:
+            # a segment whose bounding box stays strictly inside the box misses the walls
+            k = np.array(walls, dtype=np.intp)
+            x, y = X[k, None], Y[k, None]
+            ex = x + R * UX[k]
+            ey = y + R * UY[k]
+            lo, hi = xmin + eps, xmax - eps
+            wall = (np.minimum(ex, x) <= lo) | (np.maximum(ex, x) >= hi)
+            lo, hi = ymin + eps, ymax - eps
+            wall |= (np.minimum(ey, y) <= lo) | (np.maximum(ey, y) >= hi)
+            need[k] = wall
+        if len(ri):
+            rx = circles[ci, 0] - X[ri]
+            ry = circles[ci, 1] - Y[ri]
+            reach = circles[ci, 2] + eps
+            d2 = rx * rx + ry * ry
+            keep = d2 < (R + reach) ** 2
+            if keep.any():
+                ri, rx, ry, reach, d2 = ri[keep], rx[keep], ry[keep], reach[keep], d2[keep]
+                proj = UX[ri] * rx[:, None] + UY[ri] * ry[:, None]  # (pairs, rays)
+                t = np.clip(proj, 0.0, R)
+                hit = (d2[:, None] - 2.0 * t * proj + t * t) <= (reach * reach)[:, None]
+                rows, starts = np.unique(ri, return_index=True)  # ri is sorted (row-major)
+                need[rows] |= np.logical_or.reduceat(hit, starts, axis=0)
+        rr, cc = np.nonzero(need)
+        for r, c in zip(rr.tolist(), cc.tolist(), strict=True):
+            out[r].append(c)
+        return out
+
     def corrupt(self, ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Apply the configured noise and dropout in place (no draws when both are off)."""
         cfg = self.config
@@ -134,7 +199,8 @@ class RangeFinder:
     def scan(self, space: pymunk.Space, x: float, y: float, heading: float,
              shape_filter: pymunk.ShapeFilter, rng: np.random.Generator, *,
              circles: np.ndarray | None = None,
-             bounds: tuple[float, float, float, float] | None = None) -> np.ndarray:
+             bounds: tuple[float, float, float, float] | None = None,
+             rays: list[int] | None = None) -> np.ndarray:
         """:meth:`cast` followed by :meth:`corrupt`: ``(n_rays,)`` float64 in ``[0, max_range]``."""
         return self.corrupt(self.cast(space, x, y, heading, shape_filter, circles=circles,
-                                      bounds=bounds), rng)
+                                      bounds=bounds, rays=rays), rng)

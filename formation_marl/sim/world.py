@@ -295,6 +295,8 @@ class World:
         circles[n_obs:, 2] = self._radius
         self._ray_circles = circles
         self._ray_circles_step = -1
+        self._cand: list[list[int]] = []
+        self._cand_step = -1
         self._ray_moving = [i for i, st in enumerate(self.obstacles) if st.moving]
         self._ray_robots = [(n_obs + k, self._robots[name]) for k, name in enumerate(self.names)]
         rows = np.arange(len(circles))
@@ -325,6 +327,18 @@ class World:
         """Bounding circles (``(M, 3)``) that the rays of robot ``name`` may reach now."""
         circles = self._current_ray_circles()
         return circles[self._ray_near[self._name_index[name]]]
+
+    def _candidate_rays_all(self) -> list[list[int]]:
+        """Rays each robot (:attr:`names` order) must cast now: the range finder's prefilter
+        for every robot in one batch (``RangeFinder.candidate_rays_many``), cached per step."""
+        if self._cand_step != self._step_index:
+            circles = self._current_ray_circles()
+            snaps = [self._snapshot(rb) for _, rb in self._ray_robots]
+            self._cand = self.range_finder.candidate_rays_many(
+                [sn[0] for sn in snaps], [sn[1] for sn in snaps], [sn[2] for sn in snaps],
+                circles, self._ray_near, self._bounds)
+            self._cand_step = self._step_index
+        return self._cand
 
     def _build_walls(self) -> None:
         arena = self.scenario.arena
@@ -738,9 +752,8 @@ class World:
             return cached[1]
         rb = self._robot(name)
         x, y, a = self._snapshot(rb)[:3]
-        circles = self._ray_candidates(name)
-        ranges = self.range_finder.scan(self.space, x, y, a, rb.ray_filter, self.rng,
-                                        circles=circles, bounds=self._bounds)
+        rays = self._candidate_rays_all()[self._name_index[name]]
+        ranges = self.range_finder.scan(self.space, x, y, a, rb.ray_filter, self.rng, rays=rays)
         self._scan_cache[name] = (self._step_index, ranges)
         return ranges
 
