@@ -174,10 +174,11 @@ class RangeFinder:
             if keep.any():
                 ri, rx, ry, reach, d2 = ri[keep], rx[keep], ry[keep], reach[keep], d2[keep]
                 proj = UX[ri] * rx[:, None] + UY[ri] * ry[:, None]  # (pairs, rays)
-                t = np.clip(proj, 0.0, R)
+                t = np.minimum(np.maximum(proj, 0.0), R)  # np.clip(proj, 0, R), cheaper
                 hit = (d2[:, None] - 2.0 * t * proj + t * t) <= (reach * reach)[:, None]
-                rows, starts = np.unique(ri, return_index=True)  # ri is sorted (row-major)
-                need[rows] |= np.logical_or.reduceat(hit, starts, axis=0)
+                # ri is sorted (row-major nonzero): one OR-reduction per run of equal rows
+                starts = np.flatnonzero(np.concatenate(([True], ri[1:] != ri[:-1])))
+                need[ri[starts]] |= np.logical_or.reduceat(hit, starts, axis=0)
         rr, cc = np.nonzero(need)
         for r, c in zip(rr.tolist(), cc.tolist(), strict=True):
             out[r].append(c)

@@ -62,6 +62,12 @@ CAT_ROBOT, CAT_OBSTACLE, CAT_WALL = 0b001, 0b010, 0b100
 COLLISION_KINDS = ("obstacle", "robot", "wall")
 
 _ROBOT_FRICTION = 0.3
+# pymunk.Body property setters called directly: the same public setters without the
+# per-assignment Python ``__setattr__`` hook of pymunk's typing mixin (hot path, every substep)
+_set_position = pymunk.Body.position.fset
+_set_angle = pymunk.Body.angle.fset
+_set_velocity = pymunk.Body.velocity.fset
+_set_angular_velocity = pymunk.Body.angular_velocity.fset
 _OBSTACLE_FRICTION = 0.5
 
 
@@ -184,6 +190,8 @@ class _Robot:
         self.is_leader = cfg is None
         self.tau = np.zeros(2)
         self.tau_d = np.zeros(2)
+        self.tau_f = (0.0, 0.0)  # tau and tau_d as Python floats
+        self.tau_d_f = (0.0, 0.0)
         self.ray_filter = pymunk.ShapeFilter(group=group)
         self.counts = dict.fromkeys(COLLISION_KINDS, 0)
         self.touching = 0
@@ -493,16 +501,22 @@ class World:
             if name not in self._robots or name == "leader":
                 raise KeyError(f"torques: unknown follower {name!r}; followers: "
                                f"{list(self.followers)}")
+        tm = self._tau_max
+        isfinite = math.isfinite
         for rb in self._follower_list:
             tau = torques.get(rb.name)
             if tau is None:
-                rb.tau[:] = 0.0
+                t_r = t_l = 0.0
             else:
                 tau = np.asarray(tau, dtype=float).reshape(-1)
-                if tau.shape != (2,) or not np.all(np.isfinite(tau)):
+                if tau.shape == (2,):
+                    t_r, t_l = tau.tolist()
+                if tau.shape != (2,) or not (isfinite(t_r) and isfinite(t_l)):
                     raise ValueError(f"torques[{rb.name!r}]: expected 2 finite values "
                                      f"(right, left) N m, got {tau!r}")
-                np.clip(tau, -self._tau_max, self._tau_max, out=rb.tau)
+                # np.clip(tau, -tau_max, tau_max) on Python floats (the same values)
+                t_r, t_l = min(max(t_r, -tm), tm), min(max(t_l, -tm), tm)
+            rb.tau[0], rb.tau[1] = rb.tau_f = t_r, t_l
             rb.touched_this_step = rb.touching > 0
         self._leader.touched_this_step = self._leader.touching > 0
         self._draw_disturbances()
@@ -511,7 +525,9 @@ class World:
         t0 = self.t
         robots = self._follower_list
         for rb in robots:
-            rb.u = (float(rb.tau[0] - rb.tau_d[0]), float(rb.tau[1] - rb.tau_d[1]))
+            d_r, d_l = rb.tau_d_f
+            t_r, t_l = rb.tau_f
+            rb.u = (t_r - d_r, t_l - d_l)
         # (angle, cos, sin, vx, vy, w) of each follower, read from pymunk once per step and then
         # carried from each no-slip projection (which sets the velocities) to the next substep
         states = [self._read_state(rb) for rb in robots]
@@ -521,10 +537,9 @@ class World:
         for k in range(self._substeps):
             tk = t0 + k * h
             place(tk, h)
-            for rb, st in zip(robots, states, strict=True):
-                apply(rb, st)
+            apply(states)
             space_step(h)
-            states = [project(rb, h) for rb in robots]
+            states = project(h)
         self._step_index += 1
         t1 = self.t
         for st, _body, pos, vel in self._moving_fast:
@@ -550,8 +565,9 @@ class World:
         else:
             draws = np.clip(self.rng.normal(0.0, dist.max_torque / 3.0, size=(n, 2)),
                             -dist.max_torque, dist.max_torque)
-        for rb, d in zip(self._follower_list, draws, strict=True):
+        for rb, d in zip(self._follower_list, draws.tolist(), strict=True):
             rb.tau_d[:] = d
+            rb.tau_d_f = (d[0], d[1])
 
     def _place_kinematic(self, tk: float, h: float) -> None:
         """Put the leader and moving obstacles on their trajectories at ``tk`` with the chord
@@ -566,18 +582,18 @@ class World:
         else:
             th1 = float(self._leader_traj.pose(tk + h)[2])
         body = lead.body
-        body.position = (p0x, p0y)
-        body.angle = lead.theta
-        body.velocity = ((p1x - p0x) / h, (p1y - p0y) / h)
+        _set_position(body, (p0x, p0y))
+        _set_angle(body, lead.theta)
+        _set_velocity(body, ((p1x - p0x) / h, (p1y - p0y) / h))
         dth = (th1 - lead.theta + math.pi) % (2.0 * math.pi) - math.pi
-        body.angular_velocity = dth / h
+        _set_angular_velocity(body, dth / h)
         lead.theta += dth
         for _st, body, opos, _ in self._moving_fast:
             q0x, q0y = opos(tk)
             q1x, q1y = opos(tk + h)
             # the angle is never changed (w = 0, kinematic bodies ignore contacts)
-            body.position = (q0x, q0y)
-            body.velocity = ((q1x - q0x) / h, (q1y - q0y) / h)
+            _set_position(body, (q0x, q0y))
+            _set_velocity(body, ((q1x - q0x) / h, (q1y - q0y) / h))
 
     def _read_state(self, rb: _Robot) -> tuple[float, float, float, float, float, float]:
         """``(angle, cos angle, sin angle, vx, vy, w)`` of a body from pymunk (COG velocity)."""
@@ -586,58 +602,67 @@ class World:
         vx, vy = body.velocity
         return a, math.cos(a), math.sin(a), vx, vy, body.angular_velocity
 
-    def _apply_wheel_forces(self, rb: _Robot, state) -> None:
-        """Wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` (module doc);
-        ``state`` is :meth:`_read_state` of the body now."""
-        a, c, s, vx, vy, w = state
-        d = self._d_cog
-        vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
-        am = a + 0.5 * w * self._h
-        v = vmx * math.cos(am) + vmy * math.sin(am)
+    def _apply_wheel_forces(self, states) -> None:
+        """Wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` (module doc) on
+        every follower; ``states[i]`` is :meth:`_read_state` of follower ``i``'s body now."""
+        d, h = self._d_cog, self._h
         b, r = self._b, self._r
-        v1, v2 = (v + b * w) / r, (v - b * w) / r  # eq. (2)
-        u1, u2 = rb.u
-        cw = self._coupling * w  # Vbar = [[0, c w], [-c w, 0]]
-        g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
+        coupling = self._coupling
         k11, k12, k21, k22 = self._K
-        f1 = (u1 - (k11 * g1 + k12 * g2)) / r
-        f2 = (u2 - (k21 * g1 + k22 * g2)) / r
-        apply = rb.body.apply_force_at_local_point
-        apply((f1, 0.0), (0.0, -b))
-        apply((f2, 0.0), (0.0, b))
+        apply = pymunk.Body.apply_force_at_local_point
+        right, left = (0.0, -b), (0.0, b)
+        for rb, (a, c, s, vx, vy, w) in zip(self._follower_list, states, strict=True):
+            vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
+            am = a + 0.5 * w * h
+            v = vmx * math.cos(am) + vmy * math.sin(am)
+            v1, v2 = (v + b * w) / r, (v - b * w) / r  # eq. (2)
+            u1, u2 = rb.u
+            cw = coupling * w  # Vbar = [[0, c w], [-c w, 0]]
+            g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
+            f1 = (u1 - (k11 * g1 + k12 * g2)) / r
+            f2 = (u2 - (k21 * g1 + k22 * g2)) / r
+            body = rb.body
+            apply(body, (f1, 0.0), right)
+            apply(body, (f2, 0.0), left)
 
-    def _project_no_slip(self, rb: _Robot, h: float):
-        """Constraint (3): remove M's lateral velocity by an impulse at M (see module doc).
+    def _project_no_slip(self, h: float) -> list[tuple[float, ...]]:
+        """Constraint (3): remove M's lateral velocity of every follower by an impulse at M
+        (see module doc).
 
-        Returns the new :meth:`_read_state` of the body (velocities as set here)."""
-        body = rb.body
-        a = body.angle
-        c, s = math.cos(a), math.sin(a)
-        w = body.angular_velocity
-        vx, vy = body.velocity
-        d = self._d_cog
-        vmx, vmy = vx + d * w * s, vy - d * w * c
-        am = a + 0.5 * w * h
-        ex, ey = math.cos(am), math.sin(am)
-        nx, ny = -ey, ex
-        rx, ry = -d * c, -d * s  # M - COG
-        rxn = rx * ny - ry * nx
-        v_lat = vmx * nx + vmy * ny
-        j = -v_lat / (self._inv_m + rxn * rxn * self._inv_i)
-        vx += j * nx * self._inv_m
-        vy += j * ny * self._inv_m
-        w += rxn * j * self._inv_i
-        if self._limits:
-            vmx, vmy = vx - w * ry, vy + w * rx
-            v = vmx * ex + vmy * ey
-            f = rb.cfg
-            if abs(v) > f.v_max or abs(w) > f.w_max:
-                v = min(max(v, -f.v_max), f.v_max)
-                w = min(max(w, -f.w_max), f.w_max)
-                vx, vy = v * ex + w * ry, v * ey - w * rx
-        body.velocity = (vx, vy)
-        body.angular_velocity = w
-        return a, c, s, vx, vy, w
+        Returns the new :meth:`_read_state` of each follower (velocities as set here)."""
+        d, inv_m, inv_i = self._d_cog, self._inv_m, self._inv_i
+        limits = self._limits
+        cos, sin = math.cos, math.sin
+        out = []
+        for rb in self._follower_list:
+            body = rb.body
+            a = body.angle
+            c, s = cos(a), sin(a)
+            w = body.angular_velocity
+            vx, vy = body.velocity
+            vmx, vmy = vx + d * w * s, vy - d * w * c
+            am = a + 0.5 * w * h
+            ex, ey = cos(am), sin(am)
+            nx, ny = -ey, ex
+            rx, ry = -d * c, -d * s  # M - COG
+            rxn = rx * ny - ry * nx
+            v_lat = vmx * nx + vmy * ny
+            j = -v_lat / (inv_m + rxn * rxn * inv_i)
+            vx += j * nx * inv_m
+            vy += j * ny * inv_m
+            w += rxn * j * inv_i
+            if limits:
+                vmx, vmy = vx - w * ry, vy + w * rx
+                v = vmx * ex + vmy * ey
+                f = rb.cfg
+                if abs(v) > f.v_max or abs(w) > f.w_max:
+                    v = min(max(v, -f.v_max), f.v_max)
+                    w = min(max(w, -f.w_max), f.w_max)
+                    vx, vy = v * ex + w * ry, v * ey - w * rx
+            _set_velocity(body, (vx, vy))
+            _set_angular_velocity(body, w)
+            out.append((a, c, s, vx, vy, w))
+        return out
 
     def _snapshot(self, rb: _Robot) -> tuple[float, ...]:
         """``(x, y, angle, cos, sin, vx, vy, w)`` of a robot's body now (COG velocity), cached
