@@ -363,8 +363,9 @@ class FormationEnv(ParallelEnv):
                                "call reset()")
         self._check_actions(actions)
         world = self.world
-        np.clip(self._act, -1.0, 1.0, out=self._act)
-        torques = self._act * self._tau_max[:, None]
+        act = self._act
+        np.minimum(np.maximum(act, -1.0, out=act), 1.0, out=act)  # np.clip, finite values
+        torques = act * self._tau_max[:, None]
         world.step({name: torques[i] for i, name in enumerate(self.possible_agents)})
         self._cycle += 1
         self._read_world(first=False)
@@ -523,8 +524,7 @@ class FormationEnv(ParallelEnv):
         names = self.possible_agents
         F = len(names)
         buf = self._obs
-        buf[:, self._s_ranges] = world.scans(names)
-        buf[:, self._s_ranges] *= self._inv_rd[:, None]
+        np.multiply(world.scans(names), self._inv_rd[:, None], out=buf[:, self._s_ranges])
         buf[:, self._s_mid] = self._mid
         if F > 1:
             P = np.array(self._q[1:])
@@ -542,7 +542,8 @@ class FormationEnv(ParallelEnv):
             nb[..., 3] = present
             nb *= present[..., None]
             buf[:, self._s_nb] = nb[self._rows, self._nb_idx].reshape(F, -1)
-        np.clip(buf, self._lo, self._hi, out=buf)
+        # np.clip(buf, lo, hi) (NaN propagates through both), without clip's dispatch overhead
+        np.minimum(np.maximum(buf, self._lo, out=buf), self._hi, out=buf)
         if not np.isfinite(buf).all():  # the World raises on a non-finite state; belt and braces
             bad = self.possible_agents[int(np.flatnonzero(~np.isfinite(buf).all(axis=1))[0])]
             raise FloatingPointError(f"formation_v0: non-finite observation for {bad!r} at "

@@ -815,8 +815,7 @@ class World:
         cached = self._clear_cache.get(name)
         if cached is not None and cached[0] == self._step_index:
             return cached[1], cached[2]
-        body = self._robot(name).body
-        x, y = body.position
+        x, y = self._snapshot(self._robot(name))[:2]
         best, best_i = self._nearest_obstacle_at(x, y)
         if self._bounds is not None:
             xmin, xmax, ymin, ymax = self._bounds
@@ -854,8 +853,11 @@ class World:
         if (comms.loss_start_s is not None and name in comms.loss_followers
                 and comms.loss_start_s <= self.t < comms.loss_end_s):
             return False
-        other = self._robots[rb.cfg.leader].body.position
-        return (other - rb.body.position).length <= comms.range_m
+        # (other - position).length of pymunk's Vec2d on the per-step snapshot positions
+        ox, oy = self._snapshot(self._robots[rb.cfg.leader])[:2]
+        x, y = self._snapshot(rb)[:2]
+        dx, dy = ox - x, oy - y
+        return math.sqrt(dx**2 + dy**2) <= comms.range_m
 
     def state_vector(self) -> np.ndarray:
         """Global state (fixed length :attr:`state_size`) for centralised critics:
