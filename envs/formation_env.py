@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Mapping
-from math import atan2, cos, hypot, sin
+from math import atan2, cos, floor, hypot, sin
 from typing import Any
 
 import gymnasium
@@ -33,6 +33,9 @@ REWARD_TERMS = ("formation", "collision", "intrusion", "effort")
 OBS_BLOCKS = ("ranges", "error", "waypoint_velocity", "wheel_velocity", "comms", "neighbours")
 
 _PI32 = float(np.float32(np.pi))
+#: Up to this many followers the neighbour block is built with Python floats (bit-identical
+#: to the numpy form, cheaper for small teams).
+_SCALAR_NEIGHBOURS_MAX = 5
 
 
 class FormationEnv(ParallelEnv):
@@ -270,6 +273,7 @@ class FormationEnv(ParallelEnv):
         self._inv_2tau2_l = [1.0 / (2.0 * s.tau_max ** 2) for s in specs]
         self._inv_rd = np.array([1.0 / s.r_d for s in specs])
         self._comms_r2 = np.array([s.comms_range ** 2 for s in specs])[:, None]
+        self._comms_r2_l = self._comms_r2[:, 0].tolist()
         self._robot_names = (self._leader_name, *self.possible_agents)
         self._lead_idx_l = [self._robot_names.index(s.leader) for s in specs]
         robot = specs[0].robot
@@ -528,20 +532,10 @@ class FormationEnv(ParallelEnv):
         buf[:, self._s_mid] = self._mid
         if F > 1:
             P = np.array(self._q[1:])
-            d = P[None, :, :2] - P[:, None, :2]  # d[i, j] = p_j - p_i (world)
-            th = P[:, 2]
-            c = np.cos(th)[:, None]
-            s = np.sin(th)[:, None]
-            dx, dy = d[..., 0], d[..., 1]
-            nb = self._nb_buf
-            nb[..., 0] = c * dx + s * dy
-            nb[..., 1] = c * dy - s * dx
-            dth = th[None, :] - th[:, None]  # in (-2 pi, 2 pi): one wrap step
-            nb[..., 2] = dth - TWO_PI * np.floor((dth + np.pi) / TWO_PI)
-            present = (dx * dx + dy * dy) <= self._comms_r2
-            nb[..., 3] = present
-            nb *= present[..., None]
-            buf[:, self._s_nb] = nb[self._rows, self._nb_idx].reshape(F, -1)
+            if F <= _SCALAR_NEIGHBOURS_MAX:
+                buf[:, self._s_nb] = self._neighbours_scalar(P)
+            else:
+                buf[:, self._s_nb] = self._neighbours_numpy(P)
         # np.clip(buf, lo, hi) (NaN propagates through both), without clip's dispatch overhead
         np.minimum(np.maximum(buf, self._lo, out=buf), self._hi, out=buf)
         if not np.isfinite(buf).all():  # the World raises on a non-finite state; belt and braces
@@ -551,6 +545,54 @@ class FormationEnv(ParallelEnv):
         obs32 = buf.astype(np.float32)
         self._obs32 = obs32
         return dict(zip(names, obs32, strict=True))
+
+    def _neighbours_numpy(self, P: np.ndarray) -> np.ndarray:
+        """``neighbours`` block (class docstring) of every follower, ``(F, 4 (F - 1))``, from
+        the followers' poses ``P`` (``(F, 3)``: x, y, theta)."""
+        F = len(P)
+        d = P[None, :, :2] - P[:, None, :2]  # d[i, j] = p_j - p_i (world)
+        th = P[:, 2]
+        c = np.cos(th)[:, None]
+        s = np.sin(th)[:, None]
+        dx, dy = d[..., 0], d[..., 1]
+        nb = self._nb_buf
+        nb[..., 0] = c * dx + s * dy
+        nb[..., 1] = c * dy - s * dx
+        dth = th[None, :] - th[:, None]  # in (-2 pi, 2 pi): one wrap step
+        nb[..., 2] = dth - TWO_PI * np.floor((dth + np.pi) / TWO_PI)
+        present = (dx * dx + dy * dy) <= self._comms_r2
+        nb[..., 3] = present
+        nb *= present[..., None]
+        return nb[self._rows, self._nb_idx].reshape(F, -1)
+
+    def _neighbours_scalar(self, P: np.ndarray) -> list[list[float]]:
+        """:meth:`_neighbours_numpy` on Python floats (few followers: cheaper than numpy).
+
+        The same IEEE operations in the same order, the headings' cos/sin from the same numpy
+        call, and absent neighbours multiplied by 0.0 (keeping the sign of zero), so the
+        values are bit-identical."""
+        th = P[:, 2]
+        cs, sn = np.cos(th).tolist(), np.sin(th).tolist()
+        q = P.tolist()
+        r2 = self._comms_r2_l
+        pi, two_pi = np.pi, TWO_PI
+        out = []
+        for i, (xi, yi, ti) in enumerate(q):
+            c, s = cs[i], sn[i]
+            row: list[float] = []
+            for j, (xj, yj, tj) in enumerate(q):
+                if j == i:
+                    continue
+                dx, dy = xj - xi, yj - yi
+                dth = tj - ti  # in (-2 pi, 2 pi): one wrap step
+                vals = (c * dx + s * dy, c * dy - s * dx,
+                        dth - two_pi * floor((dth + pi) / two_pi))
+                if dx * dx + dy * dy <= r2[i]:
+                    row += (*vals, 1.0)
+                else:
+                    row += (vals[0] * 0.0, vals[1] * 0.0, vals[2] * 0.0, 0.0)
+            out.append(row)
+        return out
 
     def _make_infos(self, terms: list[dict], collided) -> dict[str, dict]:
         world = self.world
