@@ -307,6 +307,10 @@ class World:
         self._cand_step = -1
         self._ray_moving = [i for i, st in enumerate(self.obstacles) if st.moving]
         self._ray_robots = [(n_obs + k, self._robots[name]) for k, name in enumerate(self.names)]
+        reach = self.range_finder.max_range + circles[:, 2] + 2.0 * PREFILTER_MARGIN_M
+        self._ray_reach2 = reach * reach  # radii never change
+        k = np.arange(len(self.names))
+        self._ray_self = (k, n_obs + k)
         rows = np.arange(len(circles))
         # rows of the circles each robot's rays can hit: all but its own hull
         self._ray_rows = {name: rows[rows != n_obs + k] for k, name in enumerate(self.names)}
@@ -317,16 +321,16 @@ class World:
         also refreshes :attr:`_ray_near` (robot x circle: centre within reach of a ray)."""
         if self._ray_circles_step != self._step_index:
             circles = self._ray_circles
-            for i in self._ray_moving:
-                circles[i, :2] = self.obstacles[i].position
-            for row, rb in self._ray_robots:
-                circles[row, :2] = self._snapshot(rb)[:2]
+            if self._ray_moving:
+                obstacles = self.obstacles
+                circles[self._ray_moving, :2] = [obstacles[i].position for i in self._ray_moving]
             n_obs = len(self.obstacles)
+            # robot rows n_obs + k, k in names order
+            circles[n_obs:, :2] = [self._snapshot(rb)[:2] for _, rb in self._ray_robots]
             pos = circles[n_obs:, None, :2]  # robots (same order as names)
-            reach = self.range_finder.max_range + circles[:, 2] + 2.0 * PREFILTER_MARGIN_M
             d2 = ((circles[None, :, :2] - pos) ** 2).sum(axis=2)
-            near = d2 < reach * reach
-            near[np.arange(len(self.names)), n_obs + np.arange(len(self.names))] = False
+            near = d2 < self._ray_reach2
+            near[self._ray_self] = False  # a robot's rays never see its own hull
             self._ray_near = near
             self._ray_circles_step = self._step_index
         return self._ray_circles
