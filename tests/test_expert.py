@@ -11,6 +11,7 @@ from types import MappingProxyType
 
 import numpy as np
 import pytest
+from raycast import ray_cast
 
 from formation_marl.baselines.apfm import APFMPolicy
 from formation_marl.baselines.base import available_policies
@@ -49,20 +50,8 @@ def make_spec(agent="follower_0", neighbours=(), obstacle_radius=None, r_p=0.35)
 
 
 def cast_circles(circles, pose=(0.0, 0.0, 0.0)):
-    """Exact ranges (m) of rays from ``pose`` (world) to world circles ``(cx, cy, radius)``."""
-    x, y, th = pose
-    out = np.full(N_RAYS, R_D)
-    for k, a in enumerate(RAY_ANGLES):
-        d = np.array([math.cos(th + a), math.sin(th + a)])
-        for cx, cy, rad in circles:
-            m = np.array([cx - x, cy - y])
-            b = float(m @ d)
-            disc = b * b - (float(m @ m) - rad * rad)
-            if disc >= 0:
-                t = b - math.sqrt(disc)
-                if 0 <= t < out[k]:
-                    out[k] = t
-    return out
+    """Exact ranges (m) of the spec's rays from ``pose`` (world) to world circles."""
+    return ray_cast(RAY_ANGLES, circles, (), R_D, pose)
 
 
 def make_obs(spec, ranges=None, E_q=(1.0, 0.0, 0.0), v_w=0.4, w_w=0.0, wheel=(0.0, 0.0),

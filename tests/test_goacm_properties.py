@@ -6,39 +6,13 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from raycast import ray_cast
 
 from formation_marl.core import goacm
 from formation_marl.core.sensing import group_hits
 
 R_D = 3.0
 TOL = 1e-7
-
-
-def ray_cast(angles, circles, segments, max_range=R_D):
-    """Nearest hit of each ray from the origin on circles (cx, cy, R) and segments (p, q)."""
-    out = np.full(len(angles), float(max_range))
-    for k, a in enumerate(angles):
-        u = np.array([math.cos(a), math.sin(a)])
-        for cx, cy, rad in circles:
-            c = np.array([cx, cy])
-            b = float(u @ c)
-            disc = b * b - (float(c @ c) - rad * rad)
-            if disc >= 0:
-                t = b - math.sqrt(disc)
-                if t >= 0:
-                    out[k] = min(out[k], t)
-        for p, q in segments:
-            p, q = np.asarray(p), np.asarray(q)
-            e = q - p
-            den = u[0] * (-e[1]) - u[1] * (-e[0])
-            if abs(den) < 1e-12:
-                continue
-            # solve t u = p + s e
-            t = (p[0] * (-e[1]) - p[1] * (-e[0])) / den
-            s = (u[0] * p[1] - u[1] * p[0]) / den
-            if t >= 0 and 0 <= s <= 1:
-                out[k] = min(out[k], t)
-    return out
 
 
 coord = st.floats(-2.5, 2.5, allow_nan=False)
@@ -65,7 +39,7 @@ def _wrapped(a):
        eps=st.floats(1e-3, 0.5))
 def test_static_goacm_on_ray_cast_scenes(circles, segments, n, kind, r_s, eps):
     ang = scan_angles(n, kind)
-    ranges = ray_cast(ang, circles, segments)
+    ranges = ray_cast(ang, circles, segments, R_D)
     groups = group_hits(ranges, ang, R_D)
     start = None if kind == "full" else float(ang[-1])
     sets = list(groups)
@@ -98,7 +72,7 @@ def test_static_goacm_on_ray_cast_scenes(circles, segments, n, kind, r_s, eps):
        vel=st.tuples(st.floats(-2, 2), st.floats(-2, 2)))
 def test_dynamic_goacm_on_ray_cast_circles(c, n, kind, r_s, vel):
     ang = scan_angles(n, kind)
-    ranges = ray_cast(ang, [c], [])
+    ranges = ray_cast(ang, [c], [], R_D)
     B_true = np.array(c[:2])
     for inter in group_hits(ranges, ang, R_D):
         B = goacm.estimate_circle_center(inter, c[2])

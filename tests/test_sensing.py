@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from raycast import ray_cast
 
 from formation_marl.core.sensing import (
     Intersections,
@@ -17,17 +18,8 @@ R_D = 3.0
 
 
 def cast_circles(angles, circles, max_range=R_D):
-    """Tiny ray caster: first hit of rays from the origin on circles (cx, cy, radius)."""
-    out = np.full(len(angles), max_range)
-    for k, a in enumerate(angles):
-        u = np.array([math.cos(a), math.sin(a)])
-        for cx, cy, rad in circles:
-            c = np.array([cx, cy])
-            b = float(u @ c)
-            disc = b * b - (float(c @ c) - rad * rad)
-            if disc >= 0 and b - math.sqrt(disc) > 0:
-                out[k] = min(out[k], b - math.sqrt(disc))
-    return out
+    """Rays from the origin on circles (cx, cy, radius): the shared test ray caster."""
+    return ray_cast(angles, circles, (), max_range)
 
 
 def test_clockwise_numbering_is_decreasing_angle():
