@@ -3,6 +3,8 @@ one-at-a-time reference paths: identical values, not timings."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -18,24 +20,36 @@ def world() -> World:
     return w
 
 
+def _all_circles_for(world: World, name: str) -> list[tuple[float, float, float]]:
+    """Brute-force prefilter input: every static obstacle (no grid), moving ones, robots."""
+    static = [tuple(row) for row in world._ray_static.tolist()]  # noqa: SLF001
+    x, y = world._snapshot(world._robots[name])[:2]  # noqa: SLF001
+    grid = world._ray_circles_for(name, x, y)  # noqa: SLF001
+    dynamic = grid[len(world._static_ray_circles(  # noqa: SLF001
+        math.floor(x / world._ray_cell_m), math.floor(y / world._ray_cell_m))):]  # noqa: SLF001
+    return static + dynamic
+
+
 @pytest.mark.parametrize("walls", [True, False])
-def test_candidate_rays_many_equals_one_sensor_prefilter(world, walls):
+def test_grid_prefilter_equals_brute_force_circles(world, walls):
+    """The static-obstacle grid drops only circles no ray can reach: the candidate rays from
+    the grid's circles equal those from every circle, for random sensor poses."""
     rf = world.range_finder
     bounds = world.scenario.arena.bounds if walls else None
     xmin, xmax, ymin, ymax = world.scenario.arena.bounds
-    circles = world._current_ray_circles()  # noqa: SLF001 - the prefilter's own input
     rng = np.random.default_rng(11)
     n_rays_seen = n_empty = 0
-    for _ in range(60):
-        k = int(rng.integers(1, 7))
-        xs = rng.uniform(xmin - 0.3, xmax + 0.3, k).tolist()
-        ys = rng.uniform(ymin - 0.3, ymax + 0.3, k).tolist()
-        hs = rng.uniform(-7.0, 7.0, k).tolist()
-        near = rng.random((k, len(circles))) < rng.choice([0.0, 0.5, 1.0])
-        many = rf.candidate_rays_many(xs, ys, hs, circles, near, bounds)
-        for j in range(k):
-            one = rf._candidate_rays(xs[j], ys[j], hs[j], circles[near[j]], bounds)  # noqa: SLF001
-            assert many[j] == one
+    for name in world.names:
+        everything = _all_circles_for(world, name)
+        n_dyn = len(everything) - len(world._ray_static)  # noqa: SLF001
+        for _ in range(60):
+            x, y = rng.uniform((xmin - 0.3, ymin - 0.3), (xmax + 0.3, ymax + 0.3)).tolist()
+            h = float(rng.uniform(-7.0, 7.0))
+            grid = world._ray_circles_for(name, x, y)  # noqa: SLF001
+            assert grid[len(grid) - n_dyn:] == everything[len(everything) - n_dyn:]
+            assert len(grid) < len(everything)  # the grid really dropped far obstacles
+            one = rf.candidate_rays(x, y, h, grid, bounds)
+            assert one == rf.candidate_rays(x, y, h, everything, bounds)
             n_rays_seen += len(one)
             n_empty += not one
     assert n_rays_seen > 100 and n_empty > 5  # both kinds of sensor really exercised
@@ -47,7 +61,8 @@ def test_cast_with_precomputed_rays_equals_cast_of_every_ray(world):
         rb = world._robots[name]  # noqa: SLF001 - the robot's own ray filter
         x, y = rb.body.position
         a = rb.body.angle
-        rays = world._candidate_rays_all()[world.names.index(name)]  # noqa: SLF001
+        rays = rf.candidate_rays(x, y, a, world._ray_circles_for(name, x, y),  # noqa: SLF001
+                                 world.scenario.arena.bounds)
         full = rf.cast(world.space, x, y, a, rb.ray_filter)
         np.testing.assert_array_equal(rf.cast(world.space, x, y, a, rb.ray_filter, rays=rays),
                                       full)

@@ -145,28 +145,57 @@ def ray_test_world() -> World:
 def test_ray_prefilter_gives_the_same_ranges_as_casting_every_ray():
     w = ray_test_world()
     rf = w.range_finder
-    xmin, xmax, ymin, ymax = w.scenario.arena.bounds
+    bounds = w.scenario.arena.bounds
+    xmin, xmax, ymin, ymax = bounds
     rng = np.random.default_rng(7)
-    n_hit = n_skipped = 0
+    n_hit = n_skipped = n_all = 0
     for name in w.names:
         rb = w._robots[name]  # noqa: SLF001 - own hull excluded through the robot's filter
-        circles = w._current_ray_circles()[w._ray_rows[name]]  # noqa: SLF001
-        for x, y, a in rng.uniform((xmin - 0.5, ymin - 0.5, -4.0), (xmax + 0.5, ymax + 0.5, 4.0),
+        for x, y, a in rng.uniform((xmin - 0.5, ymin - 0.5, -9.0), (xmax + 0.5, ymax + 0.5, 9.0),
                                    size=(150, 3)):
-            full = rf.cast(w.space, float(x), float(y), float(a), rb.ray_filter)
-            fast = rf.cast(w.space, float(x), float(y), float(a), rb.ray_filter,
-                           circles=circles, bounds=w.scenario.arena.bounds)
+            x, y, a = float(x), float(y), float(a)
+            # the world's own circles for this robot (grid cell, moving shapes, other robots)
+            circles = w._ray_circles_for(name, x, y)  # noqa: SLF001
+            full = rf.cast(w.space, x, y, a, rb.ray_filter)
+            fast = rf.cast(w.space, x, y, a, rb.ray_filter, circles=circles, bounds=bounds)
             np.testing.assert_array_equal(fast, full)
             n_hit += int((full < rf.max_range).sum())
-            n_skipped += int(len(full) - len(rf._candidate_rays(  # noqa: SLF001
-                float(x), float(y), float(a), circles, w.scenario.arena.bounds)))
-    assert n_hit > 1000 and n_skipped > 1000  # both hits and skipped rays really happened
+            rays = rf.candidate_rays(x, y, a, circles, bounds)
+            assert rays == sorted(set(rays))
+            # every ray that hits is a candidate (the prefilter is conservative)
+            assert set(np.flatnonzero(full < rf.max_range).tolist()) <= set(rays)
+            n_skipped += len(full) - len(rays)
+            n_all += len(rays) == len(full)
+    assert n_hit > 1000 and n_skipped > 1000 and n_all > 10  # all three cases happened
     # the world's own scans (snapshot poses) agree with casting every ray as well
     for name in w.followers:
         body = w._robots[name].body  # noqa: SLF001 - rays use the raw (unwrapped) heading
         x, y = body.position
         np.testing.assert_array_equal(
             w.scan(name), rf.cast(w.space, x, y, body.angle, w._robots[name].ray_filter))  # noqa: SLF001
+
+
+def test_ray_sectors_cover_grazing_rays_and_wraparound():
+    """Sector edges: a circle straddling the +-pi seam of the body angles and a ray grazing
+    a circle at exactly the circle's tangent angle are both kept."""
+    from formation_marl.sim.config import SensorConfig
+    from formation_marl.sim.sensors import RangeFinder
+
+    rf = RangeFinder(SensorConfig(n_rays=8, max_range=2.0))  # angles -pi + k pi / 4
+    # circle straight behind (bearing pi): rays 0 (-pi) and, for a wide circle, 1 and 7
+    assert rf.candidate_rays(0.0, 0.0, 0.0, [(-1.0, 0.0, 0.1)], None) == [0]
+    assert rf.candidate_rays(0.0, 0.0, 0.0, [(-1.0, 0.0, 0.9)], None) == [0, 1, 7]
+    # tangent: circle of radius sin(pi/4) at distance 1, bearing pi/2 -> rays at pi/4 and
+    # 3 pi/4 graze it (indices 5 and 7) and ray 6 (pi/2) goes through it
+    assert rf.candidate_rays(0.0, 0.0, 0.0, [(0.0, 1.0, math.sin(math.pi / 4))], None) \
+        == [5, 6, 7]
+    # beyond reach, inside the shape, and walls
+    assert rf.candidate_rays(0.0, 0.0, 0.0, [(3.0, 0.0, 0.5)], None) == []
+    assert rf.candidate_rays(0.0, 0.0, 0.0, [(0.1, 0.0, 0.5)], None) == list(range(8))
+    assert rf.candidate_rays(0.0, 0.0, 0.0, [], (-1.0, 5.0, -5.0, 5.0)) == [0, 1, 7]
+    assert rf.candidate_rays(-2.0, 0.0, 0.0, [], (-1.0, 5.0, -5.0, 5.0)) == list(range(8))
+    # the heading rotates the sectors: facing +pi/2, the wall at x = -1 is on the left (+pi/2)
+    assert rf.candidate_rays(0.0, 0.0, math.pi / 2, [], (-1.0, 5.0, -5.0, 5.0)) == [5, 6, 7]
 
 
 def test_batched_accessors_equal_the_per_robot_ones():

@@ -12,14 +12,17 @@ probability ``dropout_prob``) are drawn from the generator passed in (the env's)
 draws so the random stream does not depend on what was hit.
 
 Speed: given bounding circles of everything the rays may hit (``circles``) and the wall box
-(``bounds``), :meth:`RangeFinder.cast` skips the rays that cannot touch any of them (a cheap
-numpy test, conservative by :data:`PREFILTER_MARGIN_M`); the rays it does cast are the same
+(``bounds``), :meth:`RangeFinder.cast` skips the rays that cannot touch any of them (angular
+sectors per nearby shape, :meth:`RangeFinder.candidate_rays`, conservative by
+:data:`PREFILTER_MARGIN_M` and :data:`PREFILTER_MARGIN_RAD`); the rays it does cast are the same
 ``segment_query_first`` calls with the same end points, so every range is bit-identical.
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
+from collections.abc import Iterable
 
 import numpy as np
 import pymunk
@@ -29,6 +32,11 @@ from formation_marl.sim.config import SensorConfig
 #: Safety margin (m) of the ray prefilter: a ray is cast if it passes within a bounding circle
 #: grown by this much (or this close to a wall), so rounding can never skip a real hit.
 PREFILTER_MARGIN_M = 1e-6
+#: Angular safety margin (rad) added to every prefilter sector (rounding of bearings).
+PREFILTER_MARGIN_RAD = 1e-7
+
+_HALF_PI = 0.5 * math.pi
+_TWO_PI = 2.0 * math.pi
 
 
 class RangeFinder:
@@ -48,23 +56,23 @@ class RangeFinder:
         self._sin = np.sin(self.angles)
         # the same values as Python floats (scalar end points of the few rays actually cast)
         self._cs = tuple(zip(self._cos.tolist(), self._sin.tolist(), strict=True))
+        self._angle_list = self.angles.tolist()
 
     @property
     def n_rays(self) -> int:
         return len(self.angles)
 
     def cast(self, space: pymunk.Space, x: float, y: float, heading: float,
-             shape_filter: pymunk.ShapeFilter, *, circles: np.ndarray | None = None,
+             shape_filter: pymunk.ShapeFilter, *, circles: Iterable | None = None,
              bounds: tuple[float, float, float, float] | None = None,
              rays: list[int] | None = None) -> np.ndarray:
         """Noiseless ranges (m) from ``(x, y)`` with body heading ``heading`` (rad).
 
-        ``circles`` (optional, ``(M, 3)``: centre x, y and radius, m) must enclose every shape
-        the filter lets a ray hit except the walls, whose box ``(xmin, xmax, ymin, ymax)`` is
-        ``bounds`` (``None``: no walls). With them only the rays that pass within a circle or
-        reach a wall are queried; the result is the same as without. ``rays`` (optional)
-        are those candidate ray indices already computed (:meth:`candidate_rays_many`); then
-        ``circles`` and ``bounds`` are not used."""
+        ``circles`` (optional, ``(cx, cy, rho)`` rows, m) must enclose every shape the filter
+        lets a ray hit except the walls, whose box ``(xmin, xmax, ymin, ymax)`` is ``bounds``
+        (``None``: no walls). With them only the rays of :meth:`candidate_rays` are queried;
+        the result is the same as without. ``rays`` (optional) are those candidate ray
+        indices already computed; then ``circles`` and ``bounds`` are not used."""
         R = self.max_range
         ranges = np.full(self.n_rays, R)
         if rays is None:
@@ -74,7 +82,7 @@ class RangeFinder:
                     return ranges
                 rays = range(self.n_rays)
             else:
-                rays = self._candidate_rays(x, y, heading, circles, bounds)
+                rays = self.candidate_rays(x, y, heading, circles, bounds)
         if not rays:
             return ranges
         c, s = math.cos(heading), math.sin(heading)
@@ -91,98 +99,60 @@ class RangeFinder:
                 ranges[i] = hit.alpha * R
         return ranges
 
-    def _candidate_rays(self, x: float, y: float, heading: float, circles: np.ndarray,
-                        bounds: tuple[float, float, float, float] | None) -> list[int]:
-        """Indices of the rays that may hit a circle of ``circles`` or a wall (conservative)."""
+    def candidate_rays(self, x: float, y: float, heading: float, circles: Iterable,
+                       bounds: tuple[float, float, float, float] | None) -> list[int]:
+        """Ascending indices of the rays that may hit a circle of ``circles`` or a wall.
+
+        ``circles``: ``(cx, cy, rho)`` tuples (m) enclosing every shape a ray can hit other
+        than the walls, whose box ``(xmin, xmax, ymin, ymax)`` is ``bounds`` (``None``: no
+        walls). Conservative (a superset): every shape is grown by :data:`PREFILTER_MARGIN_M`
+        and every angular sector by :data:`PREFILTER_MARGIN_RAD`, so rounding never drops a ray
+        that a ``segment_query_first`` would report as a hit.
+
+        Sector form (cost per nearby shape, not per ray x shape): a circle whose centre lies
+        at distance ``D`` in ``(rho, R + rho)`` is met only by rays within ``asin(rho / D)`` of
+        its bearing; the wall ``x = xmin`` at distance ``g < R`` only by rays within
+        ``acos(g / R)`` of the -x direction (their end point passes the wall), and likewise for
+        the other three walls. A sensor inside a grown circle or beyond a wall needs every
+        ray. The sectors become index ranges by bisection of the ascending body angles.
+        """
         R, eps = self.max_range, PREFILTER_MARGIN_M
-        need = None
+        sectors = []  # (world bearing, half-width) (rad)
         if bounds is not None:
             xmin, xmax, ymin, ymax = bounds
-            if not (xmin + R + eps < x < xmax - R - eps and ymin + R + eps < y < ymax - R - eps):
-                # a segment whose bounding box stays strictly inside the box misses the walls
-                c, s = math.cos(heading), math.sin(heading)
-                ex = x + R * (c * self._cos - s * self._sin)
-                ey = y + R * (s * self._cos + c * self._sin)
-                lo, hi = xmin + eps, xmax - eps
-                need = (np.minimum(ex, x) <= lo) | (np.maximum(ex, x) >= hi)
-                lo, hi = ymin + eps, ymax - eps
-                need |= (np.minimum(ey, y) <= lo) | (np.maximum(ey, y) >= hi)
-        if len(circles):
-            rx = circles[:, 0] - x
-            ry = circles[:, 1] - y
-            reach = circles[:, 2] + eps
-            d2 = rx * rx + ry * ry
-            near = d2 < (R + reach) ** 2
-            if near.any():
-                rx, ry, reach, d2 = rx[near], ry[near], reach[near], d2[near]
-                c, s = math.cos(heading), math.sin(heading)
-                ux = (c * self._cos - s * self._sin)[:, None]
-                uy = (s * self._cos + c * self._sin)[:, None]
-                proj = ux * rx + uy * ry  # (rays, circles): centre along the ray
-                t = np.clip(proj, 0.0, R)  # closest point of the segment
-                hit = ((d2 - 2.0 * t * proj + t * t) <= reach * reach).any(axis=1)
-                need = hit if need is None else need | hit
-        if need is None:
+            for g, bearing in ((x - xmin - eps, math.pi), (xmax - eps - x, 0.0),
+                               (y - ymin - eps, -_HALF_PI), (ymax - eps - y, _HALF_PI)):
+                if g < R:
+                    if g <= 0.0:
+                        return list(range(self.n_rays))
+                    sectors.append((bearing, math.acos(g / R)))
+        for cx, cy, rho in circles:
+            dx, dy = cx - x, cy - y
+            d2 = dx * dx + dy * dy
+            reach = rho + eps
+            far = R + reach
+            if d2 >= far * far:
+                continue
+            if d2 <= reach * reach:
+                return list(range(self.n_rays))
+            sectors.append((math.atan2(dy, dx), math.asin(reach / math.sqrt(d2))))
+        if not sectors:
             return []
-        return np.flatnonzero(need).tolist()
-
-    def candidate_rays_many(self, xs, ys, headings, circles: np.ndarray, near: np.ndarray,
-                            bounds: tuple[float, float, float, float] | None
-                            ) -> list[list[int]]:
-        """:meth:`_candidate_rays` of several sensors in one batch of numpy operations.
-
-        Sensor ``k`` sits at ``(xs[k], ys[k])`` (m) with heading ``headings[k]`` (rad) and may
-        see the circles ``circles[near[k]]`` (``near``: ``(K, M)`` bool). Every element is
-        computed with the same operations in the same order as the one-sensor method, so the
-        returned lists (ascending ray indices) are identical to it."""
-        R, eps = self.max_range, PREFILTER_MARGIN_M
-        n = len(xs)
-        out: list[list[int]] = [[] for _ in range(n)]
-        walls = []
-        if bounds is not None:
-            xmin, xmax, ymin, ymax = bounds
-            walls = [k for k, (x, y) in enumerate(zip(xs, ys, strict=True))
-                     if not (xmin + R + eps < x < xmax - R - eps
-                             and ymin + R + eps < y < ymax - R - eps)]
-        ri, ci = np.nonzero(near)
-        if not walls and not len(ri):
-            return out
-        need = np.zeros((n, self.n_rays), dtype=bool)
-        C = np.array([math.cos(h) for h in headings])[:, None]
-        S = np.array([math.sin(h) for h in headings])[:, None]
-        X = np.array(xs, dtype=float)
-        Y = np.array(ys, dtype=float)
-        UX = C * self._cos - S * self._sin  # (K, rays) ray directions, world frame
-        UY = S * self._cos + C * self._sin
-        if walls:
-            # a segment whose bounding box stays strictly inside the box misses the walls
-            k = np.array(walls, dtype=np.intp)
-            x, y = X[k, None], Y[k, None]
-            ex = x + R * UX[k]
-            ey = y + R * UY[k]
-            lo, hi = xmin + eps, xmax - eps
-            wall = (np.minimum(ex, x) <= lo) | (np.maximum(ex, x) >= hi)
-            lo, hi = ymin + eps, ymax - eps
-            wall |= (np.minimum(ey, y) <= lo) | (np.maximum(ey, y) >= hi)
-            need[k] = wall
-        if len(ri):
-            rx = circles[ci, 0] - X[ri]
-            ry = circles[ci, 1] - Y[ri]
-            reach = circles[ci, 2] + eps
-            d2 = rx * rx + ry * ry
-            keep = d2 < (R + reach) ** 2
-            if keep.any():
-                ri, rx, ry, reach, d2 = ri[keep], rx[keep], ry[keep], reach[keep], d2[keep]
-                proj = UX[ri] * rx[:, None] + UY[ri] * ry[:, None]  # (pairs, rays)
-                t = np.minimum(np.maximum(proj, 0.0), R)  # np.clip(proj, 0, R), cheaper
-                hit = (d2[:, None] - 2.0 * t * proj + t * t) <= (reach * reach)[:, None]
-                # ri is sorted (row-major nonzero): one OR-reduction per run of equal rows
-                starts = np.flatnonzero(np.concatenate(([True], ri[1:] != ri[:-1])))
-                need[ri[starts]] |= np.logical_or.reduceat(hit, starts, axis=0)
-        rr, cc = np.nonzero(need)
-        for r, c in zip(rr.tolist(), cc.tolist(), strict=True):
-            out[r].append(c)
-        return out
+        angles, n = self._angle_list, self.n_rays
+        need: set[int] = set()
+        for bearing, half in sectors:
+            half += PREFILTER_MARGIN_RAD
+            if half >= math.pi:
+                return list(range(n))
+            lo = (bearing - heading - half + math.pi) % _TWO_PI - math.pi  # body frame, [-pi, pi]
+            hi = lo + 2.0 * half
+            i0 = bisect_left(angles, lo)
+            if hi < math.pi:
+                need.update(range(i0, bisect_right(angles, hi)))
+            else:  # the sector wraps past +pi: [lo, pi) and [-pi, hi - 2 pi]
+                need.update(range(i0, n))
+                need.update(range(bisect_right(angles, hi - _TWO_PI)))
+        return sorted(need)
 
     def corrupt(self, ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Apply the configured noise and dropout in place (no draws when both are off)."""
@@ -199,7 +169,7 @@ class RangeFinder:
 
     def scan(self, space: pymunk.Space, x: float, y: float, heading: float,
              shape_filter: pymunk.ShapeFilter, rng: np.random.Generator, *,
-             circles: np.ndarray | None = None,
+             circles: Iterable | None = None,
              bounds: tuple[float, float, float, float] | None = None,
              rays: list[int] | None = None) -> np.ndarray:
         """:meth:`cast` followed by :meth:`corrupt`: ``(n_rays,)`` float64 in ``[0, max_range]``."""

@@ -50,7 +50,7 @@ from formation_marl.core.angles import wrap_angle_scalar
 from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
 from formation_marl.core.trajectories import Linear, Piecewise, Sinusoid, Stationary
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
-from formation_marl.sim.sensors import PREFILTER_MARGIN_M, RangeFinder
+from formation_marl.sim.sensors import RangeFinder
 
 #: pymunk collision slop (m): allowed overlap before contact correction, metre-scale worlds.
 COLLISION_SLOP = 0.005
@@ -286,11 +286,12 @@ class World:
 
     # ------------------------------------------------------------------ construction
     def _build_ray_circles(self) -> None:
-        """Bounding circles of every shape a ray can hit but the walls (the range finder's
-        prefilter): obstacles (from their pymunk geometry), then every robot's hull."""
-        n_obs = len(self.obstacles)
-        circles = np.empty((n_obs + len(self.names), 3))
-        for i, (st, shape) in enumerate(zip(self.obstacles, self._obstacle_shapes, strict=True)):
+        """Bounding circles ``(cx, cy, rho)`` (m) of every shape a ray can hit but the walls
+        (the range finder's prefilter input, :meth:`_ray_circles_for`): static obstacles in a
+        grid of cells built lazily, moving obstacles and robot hulls at their current
+        positions."""
+        static, moving = [], []
+        for st, shape in zip(self.obstacles, self._obstacle_shapes, strict=True):
             # body-frame geometry: static shapes live in the world frame (body at the origin)
             centre = (0.0, 0.0) if st.moving else (float(st.position[0]), float(st.position[1]))
             if isinstance(shape, pymunk.Circle):
@@ -299,58 +300,54 @@ class World:
             else:
                 rho = max(math.hypot(v.x - centre[0], v.y - centre[1])
                           for v in shape.get_vertices()) + shape.radius
-            circles[i] = (st.position[0], st.position[1], max(rho, st.bounding_radius))
-        circles[n_obs:, 2] = self._radius
-        self._ray_circles = circles
-        self._ray_circles_step = -1
-        self._cand: list[list[int]] = []
-        self._cand_step = -1
-        self._ray_moving = [i for i, st in enumerate(self.obstacles) if st.moving]
-        self._ray_robots = [(n_obs + k, self._robots[name]) for k, name in enumerate(self.names)]
-        reach = self.range_finder.max_range + circles[:, 2] + 2.0 * PREFILTER_MARGIN_M
-        self._ray_reach2 = reach * reach  # radii never change
-        k = np.arange(len(self.names))
-        self._ray_self = (k, n_obs + k)
-        rows = np.arange(len(circles))
-        # rows of the circles each robot's rays can hit: all but its own hull
-        self._ray_rows = {name: rows[rows != n_obs + k] for k, name in enumerate(self.names)}
+            rho = max(rho, st.bounding_radius)
+            if st.moving:
+                moving.append((st, rho))
+            else:
+                static.append((float(st.position[0]), float(st.position[1]), rho))
+        self._ray_static = np.array(static, dtype=float).reshape(-1, 3)
+        self._ray_moving = moving
+        #: side (m) of the static-obstacle grid cells of the ray prefilter
+        self._ray_cell_m = max(self.range_finder.max_range, 0.25)
+        self._ray_grid: dict[tuple[int, int], list[tuple[float, float, float]]] = {}
+        self._ray_dyn: list[tuple[float, float, float]] = []  # moving obstacles, then robots
+        self._ray_dyn_step = -1
+        self._ray_robot_list = [self._robots[name] for name in self.names]
         self._name_index = {name: k for k, name in enumerate(self.names)}
 
-    def _current_ray_circles(self) -> np.ndarray:
-        """:attr:`_ray_circles` with moving obstacles and robots at their current positions;
-        also refreshes :attr:`_ray_near` (robot x circle: centre within reach of a ray)."""
-        if self._ray_circles_step != self._step_index:
-            circles = self._ray_circles
-            if self._ray_moving:
-                obstacles = self.obstacles
-                circles[self._ray_moving, :2] = [obstacles[i].position for i in self._ray_moving]
-            n_obs = len(self.obstacles)
-            # robot rows n_obs + k, k in names order
-            circles[n_obs:, :2] = [self._snapshot(rb)[:2] for _, rb in self._ray_robots]
-            pos = circles[n_obs:, None, :2]  # robots (same order as names)
-            d2 = ((circles[None, :, :2] - pos) ** 2).sum(axis=2)
-            near = d2 < self._ray_reach2
-            near[self._ray_self] = False  # a robot's rays never see its own hull
-            self._ray_near = near
-            self._ray_circles_step = self._step_index
-        return self._ray_circles
+    def _static_ray_circles(self, i: int, j: int) -> list[tuple[float, float, float]]:
+        """Static obstacles' bounding circles that a ray cast from anywhere in grid cell
+        ``(i, j)`` (``[i G, (i + 1) G] x [j G, (j + 1) G]``, ``G`` = :attr:`_ray_cell_m`) may
+        reach: centre within ``max_range + rho`` of the cell (grown by 1 mm), cached per cell."""
+        cell = self._ray_grid.get((i, j))
+        if cell is None:
+            S = self._ray_static
+            g, pad = self._ray_cell_m, 1e-3
+            x0, x1, y0, y1 = i * g - pad, (i + 1) * g + pad, j * g - pad, (j + 1) * g + pad
+            dx = np.maximum(np.maximum(x0 - S[:, 0], S[:, 0] - x1), 0.0)
+            dy = np.maximum(np.maximum(y0 - S[:, 1], S[:, 1] - y1), 0.0)
+            reach = self.range_finder.max_range + S[:, 2] + pad
+            keep = dx * dx + dy * dy < reach * reach
+            cell = [tuple(row) for row in S[keep].tolist()]
+            self._ray_grid[(i, j)] = cell
+        return cell
 
-    def _ray_candidates(self, name: str) -> np.ndarray:
-        """Bounding circles (``(M, 3)``) that the rays of robot ``name`` may reach now."""
-        circles = self._current_ray_circles()
-        return circles[self._ray_near[self._name_index[name]]]
-
-    def _candidate_rays_all(self) -> list[list[int]]:
-        """Rays each robot (:attr:`names` order) must cast now: the range finder's prefilter
-        for every robot in one batch (``RangeFinder.candidate_rays_many``), cached per step."""
-        if self._cand_step != self._step_index:
-            circles = self._current_ray_circles()
-            snaps = [self._snapshot(rb) for _, rb in self._ray_robots]
-            self._cand = self.range_finder.candidate_rays_many(
-                [sn[0] for sn in snaps], [sn[1] for sn in snaps], [sn[2] for sn in snaps],
-                circles, self._ray_near, self._bounds)
-            self._cand_step = self._step_index
-        return self._cand
+    def _ray_circles_for(self, name: str, x: float, y: float) -> list[tuple[float, float, float]]:
+        """Bounding circles ``(cx, cy, rho)`` that the rays of robot ``name`` at ``(x, y)`` may
+        hit: the static obstacles near its grid cell, every moving obstacle and every other
+        robot's hull (never its own), at their positions now."""
+        if self._ray_dyn_step != self._step_index:
+            dyn = [(float(st.position[0]), float(st.position[1]), rho)
+                   for st, rho in self._ray_moving]
+            r = self._radius
+            dyn += [(*self._snapshot(rb)[:2], r) for rb in self._ray_robot_list]
+            self._ray_dyn = dyn
+            self._ray_dyn_step = self._step_index
+        g = self._ray_cell_m
+        k = len(self._ray_moving) + self._name_index[name]
+        dyn = self._ray_dyn
+        return self._static_ray_circles(math.floor(x / g), math.floor(y / g)) + dyn[:k] \
+            + dyn[k + 1:]
 
     def _build_walls(self) -> None:
         arena = self.scenario.arena
@@ -781,7 +778,8 @@ class World:
             return cached[1]
         rb = self._robot(name)
         x, y, a = self._snapshot(rb)[:3]
-        rays = self._candidate_rays_all()[self._name_index[name]]
+        rays = self.range_finder.candidate_rays(x, y, a, self._ray_circles_for(name, x, y),
+                                                self._bounds)
         ranges = self.range_finder.scan(self.space, x, y, a, rb.ray_filter, self.rng, rays=rays)
         self._scan_cache[name] = (self._step_index, ranges)
         return ranges
