@@ -142,6 +142,31 @@ def test_bad_torque_inputs_rejected():
         w.step({"follower_9": [0.0, 0.0]})
     with pytest.raises(KeyError, match="leader"):
         w.step({"leader": [0.0, 0.0]})
+    with pytest.raises(ValueError, match="follower_0"):
+        w.step({"follower_0": (float("inf"), 0.0)})
+    # the array form: shape (n_followers, 2), followers order
+    with pytest.raises(ValueError, match=r"expected \(1, 2\)"):
+        w.step(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="follower_0.*finite"):
+        w.step(np.array([[0.0, np.nan]]))
+    with pytest.raises(ValueError, match="not numeric"):
+        w.step(np.array([["a", "b"]]))
+    assert w.step_count == 0  # nothing was stepped by the rejected calls
+
+
+def test_array_and_mapping_torques_step_identically():
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": FAR},
+                         {"l": 1.2, "beta": 1.0, "initial_pose": [12.0, 10.0, 0.0]}])
+    a, b = world(sc), world(sc)
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        tau = rng.uniform(-2.0, 2.0, (2, 2))  # beyond tau_max sometimes: clipped alike
+        a.step(tau)
+        b.step({"follower_0": tau[0], "follower_1": tau[1]})
+        np.testing.assert_array_equal(a.poses(), b.poses())
+        np.testing.assert_array_equal(a.applied_torque("follower_1"),
+                                      b.applied_torque("follower_1"))
+    assert np.abs(a.applied_torque("follower_0")).max() <= sc.robot.tau_max
 
 
 def test_disturbance_bounded_seeded_and_applied():

@@ -490,31 +490,40 @@ class World:
         """Control periods taken since reset."""
         return self._step_index
 
-    def step(self, torques: dict[str, np.ndarray]) -> None:
+    def step(self, torques: dict[str, np.ndarray] | np.ndarray) -> None:
         """Advance one control period ``control_dt`` with zero-order-hold wheel torques.
 
-        ``torques`` maps follower names to ``(tau_right, tau_left)`` (N m), clipped to
-        ``[-tau_max, tau_max]``; a missing follower gets zero torque. Runs ``substeps`` pymunk
-        steps: kinematic leader/obstacles placed on their trajectories, wheel forces of eq. (7),
-        no-slip projection, velocity limits. Disturbances ``tau_d`` are drawn once per call.
+        ``torques`` maps follower names to ``(tau_right, tau_left)`` (N m), or is an array of
+        shape ``(n_followers, 2)`` in :attr:`followers` order; values are clipped to
+        ``[-tau_max, tau_max]``; a follower missing from a mapping gets zero torque. Runs
+        ``substeps`` pymunk steps: kinematic leader/obstacles placed on their trajectories,
+        wheel forces of eq. (7), no-slip projection, velocity limits. Disturbances ``tau_d``
+        are drawn once per call.
         """
-        for name in torques:
-            if name not in self._robots or name == "leader":
-                raise KeyError(f"torques: unknown follower {name!r}; followers: "
-                               f"{list(self.followers)}")
         tm = self._tau_max
+        checked = isinstance(torques, np.ndarray)
+        if checked:
+            rows = self._torque_rows(torques)
+        else:
+            for name in torques:
+                if name not in self._robots or name == "leader":
+                    raise KeyError(f"torques: unknown follower {name!r}; followers: "
+                                   f"{list(self.followers)}")
+            rows = [torques.get(rb.name) for rb in self._follower_list]
         isfinite = math.isfinite
-        for rb in self._follower_list:
-            tau = torques.get(rb.name)
+        for rb, tau in zip(self._follower_list, rows, strict=True):
             if tau is None:
                 t_r = t_l = 0.0
             else:
-                tau = np.asarray(tau, dtype=float).reshape(-1)
-                if tau.shape == (2,):
-                    t_r, t_l = tau.tolist()
-                if tau.shape != (2,) or not (isfinite(t_r) and isfinite(t_l)):
-                    raise ValueError(f"torques[{rb.name!r}]: expected 2 finite values "
-                                     f"(right, left) N m, got {tau!r}")
+                if checked:
+                    t_r, t_l = tau
+                else:
+                    tau = np.asarray(tau, dtype=float).reshape(-1)
+                    if tau.shape == (2,):
+                        t_r, t_l = tau.tolist()
+                    if tau.shape != (2,) or not (isfinite(t_r) and isfinite(t_l)):
+                        raise ValueError(f"torques[{rb.name!r}]: expected 2 finite values "
+                                         f"(right, left) N m, got {tau!r}")
                 # np.clip(tau, -tau_max, tau_max) on Python floats (the same values)
                 t_r, t_l = min(max(t_r, -tm), tm), min(max(t_l, -tm), tm)
             rb.tau[0], rb.tau[1] = rb.tau_f = t_r, t_l
@@ -555,6 +564,22 @@ class World:
                 raise FloatingPointError(f"{rb.name}: non-finite state at t = {t1:.3f} s")
             rb.snap = (x, y, a, c, s, vx, vy, w)
             rb.snap_step = step_index
+
+    def _torque_rows(self, torques: np.ndarray) -> list[tuple[float, float]]:
+        """Rows of a ``(n_followers, 2)`` torque array as checked float pairs (N m)."""
+        n = len(self._follower_list)
+        if torques.shape != (n, 2):
+            raise ValueError(f"torques: array of shape {torques.shape}, expected ({n}, 2) "
+                             f"(right, left) N m per follower in order {list(self.followers)}")
+        try:
+            values = torques.astype(float, copy=False)
+        except (TypeError, ValueError):
+            raise ValueError(f"torques: array of dtype {torques.dtype} is not numeric") from None
+        if not np.isfinite(values).all():
+            bad = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
+            raise ValueError(f"torques[{self.followers[bad]!r}]: expected 2 finite values "
+                             f"(right, left) N m, got {values[bad]!r}")
+        return [(r, left) for r, left in values.tolist()]
 
     def _draw_disturbances(self) -> None:
         dist = self.scenario.disturbance
