@@ -12,7 +12,13 @@ from formation_marl.configio import from_mapping
 from formation_marl.core.angles import wrap_angle
 from formation_marl.core.trajectories import Linear, Piecewise, Segment, Sinusoid, Stationary
 from formation_marl.sim.config import ScenarioConfig
-from formation_marl.sim.world import NO_OBSTACLE_CLEARANCE, World, _wrap, scalar_motion
+from formation_marl.sim.world import (
+    NO_OBSTACLE_CLEARANCE,
+    World,
+    _wrap,
+    scalar_motion,
+    scalar_unicycle,
+)
 
 
 @pytest.fixture(scope="module")
@@ -98,6 +104,9 @@ def test_scalar_motion_is_bit_identical_to_core(traj):
         t = float(t)
         assert pos(t) == tuple(traj.position(t)), t
         assert vel(t) == tuple(traj.velocity(t)), t
+    uni = scalar_unicycle(traj)
+    for t in ts:
+        assert uni(float(t)) == traj.unicycle(float(t)), t
 
 
 def test_scalar_motion_falls_back_to_methods_of_unknown_trajectories():
@@ -108,6 +117,7 @@ def test_scalar_motion_falls_back_to_methods_of_unknown_trajectories():
     pos, vel = scalar_motion(Circle(vx=0.5))
     assert pos(1.0) == (math.cos(1.0), math.sin(1.0))
     assert vel(3.0) == (0.5, 0.0)
+    assert scalar_unicycle(Circle(vx=0.5))(1.0) == Circle(vx=0.5).unicycle(1.0)
 
 
 def test_wrap_is_bit_identical_to_core_wrap_angle():

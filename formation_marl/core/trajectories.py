@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_EPS = 1e-12
+#: Squared speed (m^2/s^2) below which :meth:`Trajectory.unicycle` reports the path at rest.
+REST_SPEED2 = 1e-12
 
 
 class Trajectory:
@@ -54,7 +55,7 @@ class Trajectory:
         v = self.velocity(t)
         a = self.acceleration(t)
         speed2 = float(v[0] ** 2 + v[1] ** 2)
-        if speed2 < _EPS:
+        if speed2 < REST_SPEED2:
             return 0.0, 0.0
         return float(np.sqrt(speed2)), float((v[0] * a[1] - v[1] * a[0]) / speed2)
 

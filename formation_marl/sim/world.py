@@ -48,7 +48,7 @@ import pymunk
 
 from formation_marl.core.angles import wrap_angle_scalar
 from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
-from formation_marl.core.trajectories import Linear, Piecewise, Sinusoid, Stationary
+from formation_marl.core.trajectories import REST_SPEED2, Linear, Piecewise, Sinusoid, Stationary
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
 from formation_marl.sim.sensors import RangeFinder
 
@@ -137,22 +137,7 @@ def scalar_motion(traj):
 
         return sin_pos, sin_vel
     if kind is Piecewise and traj.segments:
-        # (duration, speed, accel, cos, sin, start x, start y) per segment
-        segs, sx, sy = [], float(traj.x0), float(traj.y0)
-        for seg in traj.segments:
-            ch, sh = float(np.cos(seg.heading)), float(np.sin(seg.heading))
-            segs.append((seg.duration, seg.speed, seg.accel, ch, sh, sx, sy))
-            d = seg.speed * seg.duration + 0.5 * seg.accel * seg.duration ** 2
-            sx, sy = sx + d * ch, sy + d * sh
-        last = len(segs) - 1
-
-        def locate(t):
-            t = max(float(t), 0.0)
-            for i, sg in enumerate(segs):
-                if t <= sg[0] or i == last:
-                    return sg, t
-                t -= sg[0]
-            raise AssertionError  # unreachable: the last segment always matches
+        locate = _piecewise_locator(traj)
 
         def pw_pos(t):
             (_, speed, accel, ch, sh, x, y), tau = locate(t)
@@ -175,6 +160,73 @@ def scalar_motion(traj):
         return float(v[0]), float(v[1])
 
     return generic_pos, generic_vel
+
+
+def _piecewise_locator(traj: Piecewise):
+    """``locate(t) -> (segment row, time into it)`` of a :class:`Piecewise` path on Python
+    floats; a row is ``(duration, speed, accel, cos heading, sin heading, start x, start y)``
+    (the same operations as ``Piecewise._locate``)."""
+    segs, sx, sy = [], float(traj.x0), float(traj.y0)
+    for seg in traj.segments:
+        ch, sh = float(np.cos(seg.heading)), float(np.sin(seg.heading))
+        segs.append((seg.duration, seg.speed, seg.accel, ch, sh, sx, sy))
+        d = seg.speed * seg.duration + 0.5 * seg.accel * seg.duration ** 2
+        sx, sy = sx + d * ch, sy + d * sh
+    last = len(segs) - 1
+
+    def locate(t):
+        t = max(float(t), 0.0)
+        for i, sg in enumerate(segs):
+            if t <= sg[0] or i == last:
+                return sg, t
+            t -= sg[0]
+        raise AssertionError  # unreachable: the last segment always matches
+
+    return locate
+
+
+def scalar_unicycle(traj):
+    """``unicycle(t) -> (v, w)`` (m/s, rad/s) of a trajectory as a closure on Python floats.
+
+    For the core classes it repeats ``Trajectory.unicycle``'s floating-point operations (with
+    :func:`scalar_motion`'s velocity and the classes' accelerations) in the same order:
+    bit-identical, ~10x cheaper; any other trajectory uses its own method."""
+    kind = type(traj)
+    if kind is Stationary or kind is Linear:
+        def acc(t):
+            return 0.0, 0.0
+    elif kind is Sinusoid:
+        amp, om, ph = float(traj.amplitude), float(traj.omega), float(traj.phase)
+        c, s = float(np.cos(traj.heading)), float(np.sin(traj.heading))
+        k = -amp * om ** 2
+
+        def acc(t):
+            ly = k * math.sin(om * t + ph)
+            return c * 0.0 - s * ly, s * 0.0 + c * ly
+    elif kind is Piecewise and traj.segments:
+        locate = _piecewise_locator(traj)
+
+        def acc(t):
+            (_, _, accel, ch, sh, _, _), _ = locate(t)
+            return accel * ch, accel * sh
+    else:
+        def generic(t):
+            v, w = traj.unicycle(t)
+            return float(v), float(w)
+
+        return generic
+    _, vel = scalar_motion(traj)
+    eps = REST_SPEED2
+
+    def unicycle(t):
+        vx, vy = vel(t)
+        ax, ay = acc(t)
+        speed2 = vx ** 2 + vy ** 2
+        if speed2 < eps:
+            return 0.0, 0.0
+        return math.sqrt(speed2), (vx * ay - vy * ax) / speed2
+
+    return unicycle
 
 
 class _Robot:
@@ -256,6 +308,7 @@ class World:
         self._shape_robot: dict[pymunk.Shape, _Robot] = {}
         self._leader_traj = scenario.leader.trajectory.build()
         self._leader_pos, self._leader_vel = scalar_motion(self._leader_traj)
+        self._leader_unicycle = scalar_unicycle(self._leader_traj)
         self._leader_uni: tuple[int, tuple[float, float]] = (-1, (0.0, 0.0))
         self._b, self._r = float(p.b), float(p.r)
         self._limits = bool(scenario.enforce_velocity_limits)
@@ -785,7 +838,7 @@ class World:
         """Leader's reference ``(v, w)`` (m/s, rad/s) at the current time."""
         step, vw = self._leader_uni
         if step != self._step_index:
-            vw = self._leader_traj.unicycle(self.t)
+            vw = self._leader_unicycle(self.t)
             self._leader_uni = (self._step_index, vw)
         return vw
 
