@@ -31,6 +31,9 @@ class TrainConfig:
     max_cycles: int | None = field(default=None, metadata=bounds(1, None))  # env steps/episode
     resample_world: bool = False  # generator scenarios (random_clutter): a new world per episode
     n_envs: int = field(default=4, metadata=bounds(1, 256))          # env copies
+    # worker processes stepping the copies (SubprocParallelVecEnv); 1 = in-process
+    # (ParallelEnvVecEnv). Same results for any value; must be <= n_envs.
+    n_workers: int = field(default=1, metadata=bounds(1, 64))
     total_timesteps: int = field(default=200_000, metadata=bounds(1, None))
     seed: int = field(default=0, metadata=bounds(0, 2**31 - 1))
     # PPO hyperparameters (SB3 names)
@@ -61,6 +64,9 @@ class TrainConfig:
             raise ConfigError("scenario: must be a non-empty scenario name or path")
         if not self.net_arch:
             raise ConfigError("net_arch: needs at least one hidden layer size")
+        if self.n_workers > self.n_envs:
+            raise ConfigError(f"n_workers: {self.n_workers} must be <= n_envs = {self.n_envs} "
+                              "(each worker process holds at least one env copy)")
 
 
 def default_config_path() -> Path:

@@ -22,6 +22,7 @@ env state and RNG states are not stored in the checkpoint.
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import json
 import platform
@@ -42,29 +43,46 @@ __all__ = ["evaluate", "make_env_fn", "make_vec_env", "train"]
 EnvFn = Callable[[], Any]
 
 
+def _formation_env(scenario: str, max_cycles: int | None, resample_world: bool):
+    from formation_marl.envs import formation_v0
+
+    kwargs: dict[str, Any] = {"scenario": scenario}
+    if max_cycles is not None:
+        kwargs["max_cycles"] = max_cycles
+    if resample_world:
+        kwargs["resample_world"] = True
+    return formation_v0.parallel_env(**kwargs)
+
+
 def make_env_fn(config: TrainConfig) -> EnvFn:
-    """Factory of ``formation_v0.parallel_env(scenario=..., max_cycles=...)`` for ``config``."""
+    """Factory of ``formation_v0.parallel_env(scenario=..., max_cycles=...)`` for ``config``.
 
-    def env_fn():
-        from formation_marl.envs import formation_v0
-
-        kwargs: dict[str, Any] = {"scenario": config.scenario}
-        if config.max_cycles is not None:
-            kwargs["max_cycles"] = config.max_cycles
-        if config.resample_world:
-            kwargs["resample_world"] = True
-        return formation_v0.parallel_env(**kwargs)
-
-    return env_fn
+    A :func:`functools.partial` of a module-level function, hence picklable (the
+    multi-process VecEnv pickles it into its workers).
+    """
+    return functools.partial(_formation_env, config.scenario, config.max_cycles,
+                             config.resample_world)
 
 
 def make_vec_env(config: TrainConfig, env_fn: EnvFn | None = None):
-    """``VecMonitor(ParallelEnvVecEnv(env_fn, config.n_envs))`` (episode stats per slot)."""
+    """``VecMonitor`` (episode stats per slot) over the training VecEnv of ``config``.
+
+    ``config.n_workers == 1``: ``ParallelEnvVecEnv(env_fn, config.n_envs)`` in this process;
+    otherwise ``SubprocParallelVecEnv(env_fn, config.n_envs, config.n_workers)`` (same slots
+    and bit-identical results; ``env_fn`` must then be picklable).
+    """
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from formation_marl.train.vec_env import ParallelEnvVecEnv
+    env_fn = env_fn or make_env_fn(config)
+    if config.n_workers == 1:
+        from formation_marl.train.vec_env import ParallelEnvVecEnv
 
-    return VecMonitor(ParallelEnvVecEnv(env_fn or make_env_fn(config), config.n_envs))
+        venv = ParallelEnvVecEnv(env_fn, config.n_envs)
+    else:
+        from formation_marl.train.subproc_vec_env import SubprocParallelVecEnv
+
+        venv = SubprocParallelVecEnv(env_fn, config.n_envs, config.n_workers)
+    return VecMonitor(venv)
 
 
 def _policy_kwargs(config: TrainConfig) -> dict[str, Any]:
@@ -171,7 +189,8 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
             "seed": config.seed, "scenario": config.scenario,
             "num_timesteps": int(model.num_timesteps), "start_timesteps": start_steps,
             "resumed_from": None if resume is None else str(resume),
-            "n_envs": config.n_envs, "n_slots": venv.num_envs,
+            "n_envs": config.n_envs, "n_workers": config.n_workers,
+            "n_slots": venv.num_envs,
             "agents": list(venv.unwrapped.agents),
             "checkpoints": sorted(p.name for p in (out / "checkpoints").glob("*.zip"))
             if (out / "checkpoints").is_dir() else [],

@@ -4,6 +4,7 @@ scenario: paper_static
 max_cycles: null          # env default episode length
 resample_world: false     # true with random_clutter: a new seeded world every episode
 n_envs: 4
+n_workers: 1              # env worker processes (<= n_envs); 1 = in-process; same results
 total_timesteps: 200000
 seed: 0
 n_steps: 256              # per slot per rollout
