@@ -28,6 +28,7 @@ import numpy as np
 import pymunk
 
 from formation_marl.sim.config import SensorConfig
+from formation_marl.sim.fastcalls import CALLS
 
 #: Safety margin (m) of the ray prefilter: a ray is cast if it passes within a bounding circle
 #: grown by this much (or this close to a wall), so rounding can never skip a real hit.
@@ -65,14 +66,16 @@ class RangeFinder:
     def cast(self, space: pymunk.Space, x: float, y: float, heading: float,
              shape_filter: pymunk.ShapeFilter, *, circles: Iterable | None = None,
              bounds: tuple[float, float, float, float] | None = None,
-             rays: list[int] | None = None) -> np.ndarray:
+             rays: list[int] | None = None, caster=None) -> np.ndarray:
         """Noiseless ranges (m) from ``(x, y)`` with body heading ``heading`` (rad).
 
         ``circles`` (optional, ``(cx, cy, rho)`` rows, m) must enclose every shape the filter
         lets a ray hit except the walls, whose box ``(xmin, xmax, ymin, ymax)`` is ``bounds``
         (``None``: no walls). With them only the rays of :meth:`candidate_rays` are queried;
         the result is the same as without. ``rays`` (optional) are those candidate ray
-        indices already computed; then ``circles`` and ``bounds`` are not used."""
+        indices already computed; then ``circles`` and ``bounds`` are not used. ``caster``
+        (optional) is a :mod:`~formation_marl.sim.fastcalls` ``segment_caster(space,
+        shape_filter)`` to reuse (the same query, bit-identical ranges)."""
         R = self.max_range
         ranges = np.full(self.n_rays, R)
         if rays is None:
@@ -86,17 +89,16 @@ class RangeFinder:
         if not rays:
             return ranges
         c, s = math.cos(heading), math.sin(heading)
-        query = space.segment_query_first
+        alpha_of = caster or CALLS.segment_caster(space, shape_filter)
         start = (x, y)
         cs = self._cs
         for i in rays:
             # the ray's end point, x + R (c cos a_i - s sin a_i) etc. in Python floats (the
             # same IEEE operations, hence the same bits, as the numpy form)
             ci, si = cs[i]
-            hit = query(start, (x + R * (c * ci - s * si), y + R * (s * ci + c * si)), 0.0,
-                        shape_filter)
-            if hit is not None:
-                ranges[i] = hit.alpha * R
+            alpha = alpha_of(start, (x + R * (c * ci - s * si), y + R * (s * ci + c * si)))
+            if alpha is not None:
+                ranges[i] = alpha * R
         return ranges
 
     def candidate_rays(self, x: float, y: float, heading: float, circles: Iterable,
@@ -171,7 +173,7 @@ class RangeFinder:
              shape_filter: pymunk.ShapeFilter, rng: np.random.Generator, *,
              circles: Iterable | None = None,
              bounds: tuple[float, float, float, float] | None = None,
-             rays: list[int] | None = None) -> np.ndarray:
+             rays: list[int] | None = None, caster=None) -> np.ndarray:
         """:meth:`cast` followed by :meth:`corrupt`: ``(n_rays,)`` float64 in ``[0, max_range]``."""
         return self.corrupt(self.cast(space, x, y, heading, shape_filter, circles=circles,
-                                      bounds=bounds, rays=rays), rng)
+                                      bounds=bounds, rays=rays, caster=caster), rng)

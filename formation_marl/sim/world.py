@@ -50,6 +50,7 @@ from formation_marl.core.angles import wrap_angle_scalar
 from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
 from formation_marl.core.trajectories import REST_SPEED2, Linear, Piecewise, Sinusoid, Stationary
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
+from formation_marl.sim.fastcalls import CALLS as _cp
 from formation_marl.sim.sensors import RangeFinder
 
 #: pymunk collision slop (m): allowed overlap before contact correction, metre-scale worlds.
@@ -62,12 +63,16 @@ CAT_ROBOT, CAT_OBSTACLE, CAT_WALL = 0b001, 0b010, 0b100
 COLLISION_KINDS = ("obstacle", "robot", "wall")
 
 _ROBOT_FRICTION = 0.3
-# pymunk.Body property setters called directly: the same public setters without the
-# per-assignment Python ``__setattr__`` hook of pymunk's typing mixin (hot path, every substep)
-_set_position = pymunk.Body.position.fset
-_set_angle = pymunk.Body.angle.fset
-_set_velocity = pymunk.Body.velocity.fset
-_set_angular_velocity = pymunk.Body.angular_velocity.fset
+# hot-path body access and queries: the C calls of pymunk's public API (sim/fastcalls.py)
+_get_angle = _cp.get_angle
+_get_angular_velocity = _cp.get_angular_velocity
+_get_velocity = _cp.get_velocity
+_get_position = _cp.get_position
+_set_position = _cp.set_position
+_set_angle = _cp.set_angle
+_set_velocity = _cp.set_velocity
+_set_angular_velocity = _cp.set_angular_velocity
+_apply_force = _cp.apply_force_at_local_point
 _OBSTACLE_FRICTION = 0.5
 
 
@@ -237,6 +242,7 @@ class _Robot:
         self.name = name
         self.group = group
         self.body = body
+        self.h = _cp.body_handle(body)  # fast-call handle (the World keeps ``body`` alive)
         self.shape = shape
         self.cfg = cfg
         self.is_leader = cfg is None
@@ -245,6 +251,7 @@ class _Robot:
         self.tau_f = (0.0, 0.0)  # tau and tau_d as Python floats
         self.tau_d_f = (0.0, 0.0)
         self.ray_filter = pymunk.ShapeFilter(group=group)
+        self.caster = None  # fastcalls segment caster with ray_filter, made by the World
         self.counts = dict.fromkeys(COLLISION_KINDS, 0)
         self.touching = 0
         self.touched_this_step = False
@@ -331,7 +338,11 @@ class World:
         self._clear_cache: dict[str, tuple[int, float, int]] = {}
         # nearest-obstacle queries (min_clearance): spatial index, obstacle shapes only
         self._obstacle_filter = pymunk.ShapeFilter(mask=CAT_OBSTACLE)
-        self._obstacle_index = {shape: i for i, shape in enumerate(self._obstacle_shapes)}
+        self._obstacle_index = {_cp.shape_key(shape): i
+                                for i, shape in enumerate(self._obstacle_shapes)}
+        self._nearest = _cp.nearest_query(self.space, self._obstacle_filter)
+        for rb in self._robots.values():
+            rb.caster = _cp.segment_caster(self.space, rb.ray_filter)
         #: first search radius (m) of the nearest-obstacle query (any value is exact)
         self._near_radius = max(1.0, self.range_finder.max_range)
         self._build_ray_circles()
@@ -448,7 +459,7 @@ class World:
             self._obstacle_shapes.append(shape)
             if oc.is_moving:
                 self._moving.append((st, body, traj))
-                self._moving_fast.append((st, body, *scalar_motion(traj)))
+                self._moving_fast.append((st, _cp.body_handle(body), *scalar_motion(traj)))
         self.obstacles: tuple[ObstacleState, ...] = tuple(states)
 
     @staticmethod
@@ -611,7 +622,7 @@ class World:
         isfinite = math.isfinite
         step_index = self._step_index
         for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=True):
-            x, y = rb.body.position
+            x, y = _get_position(rb.h)
             if not (isfinite(x) and isfinite(y) and isfinite(a) and isfinite(vx)
                     and isfinite(vy) and isfinite(w)):
                 raise FloatingPointError(f"{rb.name}: non-finite state at t = {t1:.3f} s")
@@ -660,7 +671,7 @@ class World:
             th1 = math.atan2(vy, vx)
         else:
             th1 = float(self._leader_traj.pose(tk + h)[2])
-        body = lead.body
+        body = lead.h
         _set_position(body, (p0x, p0y))
         _set_angle(body, lead.theta)
         _set_velocity(body, ((p1x - p0x) / h, (p1y - p0y) / h))
@@ -676,10 +687,10 @@ class World:
 
     def _read_state(self, rb: _Robot) -> tuple[float, float, float, float, float, float]:
         """``(angle, cos angle, sin angle, vx, vy, w)`` of a body from pymunk (COG velocity)."""
-        body = rb.body
-        a = body.angle
-        vx, vy = body.velocity
-        return a, math.cos(a), math.sin(a), vx, vy, body.angular_velocity
+        h = rb.h
+        a = _get_angle(h)
+        vx, vy = _get_velocity(h)
+        return a, math.cos(a), math.sin(a), vx, vy, _get_angular_velocity(h)
 
     def _apply_wheel_forces(self, states) -> None:
         """Wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` (module doc) on
@@ -688,7 +699,7 @@ class World:
         b, r = self._b, self._r
         coupling = self._coupling
         k11, k12, k21, k22 = self._K
-        apply = pymunk.Body.apply_force_at_local_point
+        apply = _apply_force
         right, left = (0.0, -b), (0.0, b)
         for rb, (a, c, s, vx, vy, w) in zip(self._follower_list, states, strict=True):
             vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
@@ -700,7 +711,7 @@ class World:
             g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
             f1 = (u1 - (k11 * g1 + k12 * g2)) / r
             f2 = (u2 - (k21 * g1 + k22 * g2)) / r
-            body = rb.body
+            body = rb.h
             apply(body, (f1, 0.0), right)
             apply(body, (f2, 0.0), left)
 
@@ -714,11 +725,11 @@ class World:
         cos, sin = math.cos, math.sin
         out = []
         for rb in self._follower_list:
-            body = rb.body
-            a = body.angle
+            body = rb.h
+            a = _get_angle(body)
             c, s = cos(a), sin(a)
-            w = body.angular_velocity
-            vx, vy = body.velocity
+            w = _get_angular_velocity(body)
+            vx, vy = _get_velocity(body)
             vmx, vmy = vx + d * w * s, vy - d * w * c
             am = a + 0.5 * w * h
             ex, ey = cos(am), sin(am)
@@ -747,7 +758,7 @@ class World:
         """``(x, y, angle, cos, sin, vx, vy, w)`` of a robot's body now (COG velocity), cached
         per step (the World owns its bodies: nothing else moves them between steps)."""
         if rb.snap_step != self._step_index:
-            x, y = rb.body.position
+            x, y = _get_position(rb.h)
             rb.snap = (x, y, *self._read_state(rb))
             rb.snap_step = self._step_index
         return rb.snap
@@ -858,7 +869,8 @@ class World:
         x, y, a = self._snapshot(rb)[:3]
         rays = self.range_finder.candidate_rays(x, y, a, self._ray_circles_for(name, x, y),
                                                 self._bounds)
-        ranges = self.range_finder.scan(self.space, x, y, a, rb.ray_filter, self.rng, rays=rays)
+        ranges = self.range_finder.scan(self.space, x, y, a, rb.ray_filter, self.rng, rays=rays,
+                                        caster=rb.caster)
         self._scan_cache[name] = (self._step_index, ranges)
         return ranges
 
@@ -885,11 +897,11 @@ class World:
         """
         if not self._obstacle_shapes:
             return math.inf, -1
-        query = self.space.point_query_nearest
-        hit = query((x, y), self._near_radius, self._obstacle_filter)
+        query = self._nearest
+        hit = query((x, y), self._near_radius)
         if hit is None:
-            hit = query((x, y), math.inf, self._obstacle_filter)
-        return hit.distance, self._obstacle_index[hit.shape]
+            hit = query((x, y), math.inf)
+        return hit[0], self._obstacle_index[hit[1]]
 
     def _clearance(self, name: str) -> tuple[float, int]:
         cached = self._clear_cache.get(name)
