@@ -317,3 +317,52 @@ def test_ppo_runs_identical_across_worker_counts(tmp_path):
     run = json.loads((tmp_path / "a" / "run.json").read_text())
     assert run["n_workers"] == 2 and run["n_slots"] == 9 and run["num_timesteps"] == 288
 
+
+
+@needs_formation
+def test_formation_ppo_identical_across_worker_counts(tmp_path):
+    """The real pipeline (make_env_fn -> picklable factory): n_workers=2 == n_workers=1."""
+    from test_train import params, same_params, tiny
+
+    from formation_marl.train.config import with_overrides
+    from formation_marl.train.ppo import train
+
+    cfg = tiny(scenario="paper_static", max_cycles=12, n_envs=2, n_steps=16, batch_size=32,
+               n_epochs=1, total_timesteps=128, seed=1)  # 2 rollouts of 2 copies x 2 followers
+    a = train(with_overrides(cfg, n_workers=2), tmp_path / "a")
+    b = train(cfg, tmp_path / "b")
+    assert same_params(params(a), params(b))
+
+
+# ---------------------------------------------------------------- bench --workers
+@pytest.mark.parametrize(("argv", "flag"), [
+    (["--workers", "0"], "--workers"),
+    (["--workers", "2", "--copies", "1"], "--copies"),
+    (["--copies", "4"], "--copies"),
+])
+def test_bench_rejects_bad_worker_flags(argv, flag, capsys):
+    from formation_marl.cli import main
+
+    assert main(["bench", "--followers", "2", "--obstacles", "0", *argv]) == 2
+    err = capsys.readouterr().err
+    assert flag in err and "Traceback" not in err
+
+
+@needs_formation
+def test_bench_workers_table(capsys):
+    import argparse
+
+    from formation_marl.commands import bench
+
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    args = parser.parse_args(["--followers", "2", "--obstacles", "0", "--rays", "4",
+                              "--steps", "10", "--workers", "2", "--copies", "3"])
+    assert bench.run(args) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("formation_v0 bench: 4 rays, 10 timed steps")
+    start = next(i for i, line in enumerate(lines) if line.startswith("training VecEnv: 3 env"))
+    assert "2 workers" in lines[start + 1] and "speed-up" in lines[start + 1]
+    row = lines[start + 3].split()
+    assert row[:3] == ["2", "0", "3"] and float(row[3]) > 0 and float(row[4]) > 0
+    assert float(row[5]) == pytest.approx(float(row[4]) / float(row[3]), rel=0.02)

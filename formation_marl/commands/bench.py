@@ -19,6 +19,12 @@ It prints env-steps/s, agent-steps/s (= env-steps/s x followers) and the ratios
 ``env / world+q`` (the adapter's own overhead), ``env / world`` and ``env / pymunk`` of the time
 per step. Timing interleaves the four loops and keeps the fastest round of each. ``--quick``
 runs a small grid briefly.
+
+``--workers N`` adds a second table for the same cells: the aggregate agent-steps/s of the
+training VecEnv stepping zero actions over ``--copies`` env copies (default ``2 N``), in-process
+(:class:`~formation_marl.train.vec_env.ParallelEnvVecEnv`, one core) against
+:class:`~formation_marl.train.subproc_vec_env.SubprocParallelVecEnv` with ``N`` worker
+processes, and the speed-up. Worker start-up is not timed.
 """
 
 from __future__ import annotations
@@ -43,6 +49,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=None,
                         help="timed steps per cell (default 300, --quick 100)")
     parser.add_argument("--seed", type=int, default=0, help="random_clutter / reset seed")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="also time the training VecEnv with this many worker processes "
+                             "against in-process (second table)")
+    parser.add_argument("--copies", type=int, default=None,
+                        help="env copies of the --workers table (default 2 x --workers)")
 
 
 #: random_clutter's rejection sampler places at most about this many obstacles per world.
@@ -194,6 +205,45 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
             "env_over_world": t_env / t_world, "env_over_pymunk": t_env / t_pymunk}
 
 
+def bench_workers_cell(n_followers: int, n_obstacles: int, n_workers: int, n_copies: int,
+                       n_rays: int = 32, steps: int = 300, seed: int = 0) -> dict:
+    """Seconds per vector step of the training VecEnv, in-process vs ``n_workers`` processes.
+
+    Both hold ``n_copies`` copies of the cell's env and step zero actions; one vector step is
+    ``n_copies * n_followers`` agent steps.
+    """
+    import functools
+
+    import numpy as np
+
+    from formation_marl.envs.formation_env import FormationEnv
+    from formation_marl.train.subproc_vec_env import SubprocParallelVecEnv
+    from formation_marl.train.vec_env import ParallelEnvVecEnv
+
+    cfg = clutter_scenario(n_followers, n_obstacles, n_rays, seed)
+    n_obs_actual = len(cfg.obstacles)
+    cfg = cfg.with_overrides(max_cycles=max(cfg.max_cycles, steps + 100))
+    env_fn = functools.partial(FormationEnv, scenario=cfg)
+    local = ParallelEnvVecEnv(env_fn, n_copies)
+    sub = SubprocParallelVecEnv(env_fn, n_copies, n_workers)
+    try:
+        for venv in (local, sub):
+            venv.seed(seed)
+            venv.reset()
+        zero = np.zeros((local.num_envs, *local.action_space.shape), dtype=np.float32)
+        t = _time_interleaved({"local": lambda: local.step(zero),
+                               "workers": lambda: sub.step(zero)}, steps)
+    finally:
+        sub.close()
+        local.close()
+    agents = n_copies * n_followers
+    return {"followers": n_followers, "obstacles": n_obs_actual, "copies": n_copies,
+            "workers": n_workers, "local_s": t["local"], "workers_s": t["workers"],
+            "local_agent_steps_per_s": agents / t["local"],
+            "workers_agent_steps_per_s": agents / t["workers"],
+            "speedup": t["local"] / t["workers"]}
+
+
 def run(args: argparse.Namespace) -> int:
     followers = args.followers or (QUICK_FOLLOWERS if args.quick else DEFAULT_FOLLOWERS)
     obstacles = args.obstacles or (QUICK_OBSTACLES if args.quick else DEFAULT_OBSTACLES)
@@ -204,6 +254,15 @@ def run(args: argparse.Namespace) -> int:
                              f"{1 if name == '--followers' else 0}")
     if args.rays < 1 or steps < 1:
         raise ValueError(f"--rays {args.rays} and --steps {steps} must be >= 1")
+    workers = args.workers
+    copies = args.copies if args.copies is not None else 2 * (workers or 1)
+    if workers is not None and not 1 <= workers <= 64:
+        raise ValueError(f"--workers: {workers} must be in [1, 64]")
+    if args.copies is not None and workers is None:
+        raise ValueError("--copies: only used with --workers")
+    if workers is not None and copies < workers:
+        raise ValueError(f"--copies: {copies} must be >= --workers {workers} (each worker "
+                         "holds at least one env copy)")
     print(f"formation_v0 bench: {args.rays} rays, {steps} timed steps per cell, zero torques, "
           f"random_clutter(seed={args.seed})")
     header = (f"{'foll':>4} {'obst':>4} {'env step/s':>11} {'agent step/s':>13} "
@@ -221,4 +280,26 @@ def run(args: argparse.Namespace) -> int:
                   f"{1 / r['world_s']:>13.0f} {1 / r['pymunk_s']:>14.0f} "
                   f"{r['env_over_world_queries']:>11.2f} {r['env_over_world']:>9.2f} "
                   f"{r['env_over_pymunk']:>10.2f}", flush=True)
+    if workers is not None:
+        _print_workers_table(followers, obstacles, workers, copies, args.rays, steps, args.seed)
     return 0
+
+
+def _print_workers_table(followers, obstacles, workers: int, copies: int, rays: int,
+                         steps: int, seed: int) -> None:
+    import os
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    print()
+    print(f"training VecEnv: {copies} env copies, zero actions, in-process vs {workers} worker "
+          f"process(es) ({cores} usable cores); aggregate agent steps/s")
+    header = (f"{'foll':>4} {'obst':>4} {'copies':>6} {'in-process':>11} "
+              f"{f'{workers} workers':>11} {'speed-up':>8}")
+    print(header)
+    print("-" * len(header))
+    for f in followers:
+        for o in obstacles:
+            r = bench_workers_cell(f, o, workers, copies, rays, steps, seed)
+            print(f"{r['followers']:>4} {r['obstacles']:>4} {r['copies']:>6} "
+                  f"{r['local_agent_steps_per_s']:>11.0f} "
+                  f"{r['workers_agent_steps_per_s']:>11.0f} {r['speedup']:>8.2f}", flush=True)
