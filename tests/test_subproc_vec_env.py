@@ -145,6 +145,13 @@ def test_seeds_slots_and_options_match_in_process():
         ref.close()
 
 
+@pytest.mark.slow
+def test_spawn_start_method_identical():
+    fn = functools.partial(ToyParallelEnv, max_cycles=3)
+    compare(lambda: ParallelEnvVecEnv(fn, 3),
+            lambda: SubprocParallelVecEnv(fn, 3, n_workers=2, start_method="spawn"), steps=7)
+
+
 def test_mixed_team_toy_identical():
     fn = functools.partial(ToyParallelEnv, max_cycles=3)
     kw = {"controlled_agents": ["follower_1"], "fixed_policy_fn": _fixed_toy_policy}

@@ -24,11 +24,13 @@ asked); ``"fork"`` is refused, since forking a process that runs torch threads c
 Consequence: ``env_fn`` and ``fixed_policy_fn`` are pickled into the workers, so they must be
 picklable -- module-level functions, classes, or :func:`functools.partial` of them, not
 lambdas or closures (e.g. ``functools.partial(make_policy, "expert")`` as the mixed-team
-factory). An unpicklable one raises :class:`TypeError` naming the argument. Each worker sets
-``torch.set_num_threads(1)`` (a fixed PPO teammate must not oversubscribe the cores). The fork
-server is asked to preload this module (so it imports numpy / torch / SB3 once, running no
-torch op, instead of every worker importing them for seconds): the first construction in a
-process pays that import, later ones start in a fraction of a second.
+factory; :func:`formation_marl.train.ppo.make_env_fn` returns such a partial). An unpicklable
+one raises :class:`TypeError` naming the argument. As with any non-fork multiprocessing, a
+script that builds this VecEnv must guard its entry point with ``if __name__ == "__main__":``.
+Each worker sets ``torch.set_num_threads(1)`` (a fixed PPO teammate must not oversubscribe the
+cores). The fork server is asked to preload this module (so it imports numpy / torch / SB3
+once, running no torch op, instead of every worker importing them for seconds): the first
+construction in a process pays that import, later ones start in a fraction of a second.
 
 Errors: an exception raised by the env or fixed policy inside a worker during ``reset`` /
 ``step`` / ``seed`` / ``states`` / ``get_images`` raises :class:`SubprocWorkerError` (naming the
@@ -328,9 +330,12 @@ class SubprocParallelVecEnv(VecEnv):
         except (EOFError, OSError, ConnectionError):
             proc.join(timeout=1.0)
             self._broken = f"{self._worker_text(k)} died"
+            hint = ("; if it died at start-up, env_fn / fixed_policy_fn may not be importable in "
+                    "a fresh process (define them in an importable module; the worker's stderr "
+                    "shows its traceback)" if cmd == "init" else "")
             raise SubprocWorkerError(
                 f"{self._worker_text(k)} died during {cmd!r} (exit code {proc.exitcode}); "
-                "close() this VecEnv") from None
+                f"close() this VecEnv{hint}") from None
 
     def _gather(self, workers, cmd: str, *, reraise: bool = False) -> list[Any]:
         """Receive one reply from each of ``workers`` (all of them, even after an error)."""
