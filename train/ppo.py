@@ -15,9 +15,11 @@ same onboard observation to the normalised wheel torques ``tau / tau_max in [-1,
 Reproducibility: Python / numpy / torch are seeded through SB3's ``set_random_seed`` (which
 also seeds the action space and, via :meth:`ParallelEnvVecEnv.seed`, every env copy), torch
 runs with ``config.torch_threads`` (default 1) CPU threads, so two runs with the same config
-give bit-identical parameters. A resumed run is reproducible given its checkpoint (it reseeds
-with ``seed + num_timesteps``) but is not bit-identical to an uninterrupted run: the rollout's
-env state and RNG states are not stored in the checkpoint.
+give bit-identical parameters -- for any ``n_workers`` (the multi-process
+:class:`~formation_marl.train.subproc_vec_env.SubprocParallelVecEnv` reproduces the in-process
+VecEnv exactly, so ``n_workers`` only changes wall time). A resumed run is reproducible given
+its checkpoint (it reseeds with ``seed + num_timesteps``) but is not bit-identical to an
+uninterrupted run: the rollout's env state and RNG states are not stored in the checkpoint.
 """
 
 from __future__ import annotations
