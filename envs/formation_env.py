@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Mapping
-from math import atan2, cos, floor, hypot, sin
+from math import atan2, cos, floor, hypot, isfinite, sin
 from typing import Any
 
 import gymnasium
@@ -264,18 +264,17 @@ class FormationEnv(ParallelEnv):
         """Per-follower constants as Python lists (scalar hot path) and numpy buffers."""
         F = len(self.possible_agents)
         specs = [self._specs[a] for a in self.possible_agents]
-        self._tau_max = np.array([s.tau_max for s in specs])
-        self._l_l = [s.l for s in specs]
-        self._beta_l = [s.beta for s in specs]
-        self._l_sin_beta_l = [s.l * sin(s.beta) for s in specs]
-        self._r_p_l = [s.r_p for s in specs]
-        self._body_r_l = [s.body_radius for s in specs]
-        self._inv_2tau2_l = [1.0 / (2.0 * s.tau_max ** 2) for s in specs]
-        self._inv_rd = np.array([1.0 / s.r_d for s in specs])
+        self._tau_max_l = [s.tau_max for s in specs]
+        self._inv_rd = np.array([1.0 / s.r_d for s in specs])[:, None]
         self._comms_r2 = np.array([s.comms_range ** 2 for s in specs])[:, None]
         self._comms_r2_l = self._comms_r2[:, 0].tolist()
         self._robot_names = (self._leader_name, *self.possible_agents)
-        self._lead_idx_l = [self._robot_names.index(s.leader) for s in specs]
+        # per follower: (leader row in poses(_robot_names), l, beta, l sin(beta)) for eq. (8),
+        # (21)-(23), and (l, r_p, body_radius, 1 / (2 tau_max^2)) for the reward terms
+        self._formation_consts = [(self._robot_names.index(s.leader), s.l, s.beta,
+                                   s.l * sin(s.beta)) for s in specs]
+        self._reward_consts = [(s.l, s.r_p, s.body_radius, 1.0 / (2.0 * s.tau_max ** 2))
+                               for s in specs]
         robot = specs[0].robot
         self._b, self._inv_r = robot.b, 1.0 / robot.r
         # neighbour index table: row i lists the other followers in possible_agents order
@@ -283,13 +282,17 @@ class FormationEnv(ParallelEnv):
                                 dtype=np.intp).reshape(F, max(F - 1, 0))
         self._rows = np.arange(F)[:, None]
         self._nb_buf = np.zeros((F, F, 4))
+        self._leader_rows = np.zeros(F, dtype=np.intp)  # Q[_leader_rows]: F copies of row 0
         self._obs = np.zeros((F, self._obs_size))
-        self._act = np.zeros((F, 2))
         sl = self.obs_slices
-        self._s_ranges, self._s_nb = sl["ranges"], sl["neighbours"]
-        # error, waypoint_velocity, wheel_velocity, comms are contiguous: one 8-wide block
-        assert sl["comms"].stop - sl["error"].start == 8
-        self._s_mid = slice(sl["error"].start, sl["comms"].stop)
+        # ranges first, then error, waypoint_velocity, wheel_velocity, comms (one 8-wide
+        # block) and neighbours: everything after the ranges is written in one assignment
+        assert sl["comms"].stop - sl["error"].start == 8 == sl["neighbours"].start - \
+            sl["ranges"].stop and sl["ranges"].start == 0
+        self._obs_ranges = self._obs[:, sl["ranges"]]  # views into the float64 work buffer
+        self._obs_rest = self._obs[:, sl["ranges"].stop:]
+        self._obs_mid = self._obs[:, sl["error"].start:sl["comms"].stop]
+        self._obs_nb = self._obs[:, sl["neighbours"]]
 
     # ------------------------------------------------------------------ PettingZoo API
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -365,32 +368,31 @@ class FormationEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("formation_v0: the episode has ended (agents is empty); "
                                "call reset()")
-        self._check_actions(actions)
+        act = self._check_actions(actions)
         world = self.world
-        act = self._act
-        np.minimum(np.maximum(act, -1.0, out=act), 1.0, out=act)  # np.clip, finite values
-        torques = act * self._tau_max[:, None]
-        world.step({name: torques[i] for i, name in enumerate(self.possible_agents)})
+        names = self.possible_agents
+        # tau = a * tau_max (N m), a already clipped into [-1, 1]
+        world.step({name: (a_r * tau_max, a_l * tau_max) for name, (a_r, a_l), tau_max
+                    in zip(names, act, self._tau_max_l, strict=True)})
         self._cycle += 1
         self._read_world(first=False)
 
-        names = self.possible_agents
         collisions_this_step = world.collisions_this_step
         collided = [bool(collisions_this_step(n)) for n in names]
         w_f, w_c, w_i, w_e = self._w
+        e_d, e_b, clear, torque = self._e_d, self._e_b, self._clear, self._torque_l
         rewards, term_dicts = {}, []
-        for i, name in enumerate(names):
+        for i, (l, r_p, body_radius, inv_2tau2) in enumerate(self._reward_consts):
             # unweighted reward terms (class docstring)
-            formation = -(abs(self._e_d[i]) + self._l_l[i] * abs(self._e_b[i]))
+            formation = -(abs(e_d[i]) + l * abs(e_b[i]))
             collision = -1.0 if collided[i] else 0.0
-            r_p = self._r_p_l[i]
             # distance from M (the sensor origin) to the nearest obstacle / wall surface
-            intrusion = min(0.0, self._clear[i] + self._body_r_l[i] - r_p) / r_p
-            t_r, t_l = self._torque[i].tolist()
-            effort = 0.0 - (t_r * t_r + t_l * t_l) * self._inv_2tau2_l[i]
+            intrusion = min(0.0, clear[i] + body_radius - r_p) / r_p
+            t_r, t_l = torque[i]
+            effort = 0.0 - (t_r * t_r + t_l * t_l) * inv_2tau2
             term_dicts.append({"formation": formation, "collision": collision,
                                "intrusion": intrusion, "effort": effort})
-            rewards[name] = w_f * formation + w_c * collision + w_i * intrusion + w_e * effort
+            rewards[names[i]] = w_f * formation + w_c * collision + w_i * intrusion + w_e * effort
 
         terminated = bool(self.scenario.terminate_on_collision and any(collided))
         truncated = (not terminated) and self._cycle >= self.max_cycles
@@ -434,34 +436,49 @@ class FormationEnv(ParallelEnv):
         return "formation_v0"
 
     # ------------------------------------------------------------------ internals
-    def _check_actions(self, actions: Mapping[str, Any]) -> None:
+    def _check_actions(self, actions: Mapping[str, Any]) -> list[tuple[float, float]]:
+        """Validate ``actions`` (class docstring) and return every agent's ``(right, left)``
+        clipped into ``[-1, 1]``, as Python floats in ``possible_agents`` order.
+
+        The common case, a float ndarray of shape ``(2,)``, is read with ``tolist()`` (the
+        exact float64 values ``np.asarray(a, dtype=float)`` would give); anything else goes
+        through ``np.asarray(a, dtype=float)``."""
         if not isinstance(actions, Mapping):
             raise ValueError(f"actions: expected a dict agent -> action of shape (2,) in "
                              f"[-1, 1], got {type(actions).__name__}")
-        if len(actions) != len(self.agents) or any(a not in self._specs for a in actions):
-            unknown = sorted(str(a) for a in actions if a not in self._specs)
+        specs = self._specs
+        if len(actions) != len(self.agents) or any(a not in specs for a in actions):
+            unknown = sorted(str(a) for a in actions if a not in specs)
             if unknown:
                 raise ValueError(f"actions: unknown agent(s) {unknown}; agents: {self.agents}")
-        act = self._act
-        for i, name in enumerate(self.possible_agents):
+        out = []
+        first_bad = None  # the first agent with NaN / inf, reported after every shape check
+        for name in self.possible_agents:
             try:
                 a = actions[name]
             except KeyError:
                 raise ValueError(f"actions: missing action for agent {name!r}; every live "
                                  f"agent needs an action of shape (2,) in [-1, 1]") from None
-            try:
-                arr = np.asarray(a, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"actions[{name!r}]: {a!r} is not numeric; expected shape "
-                                 f"(2,) in [-1, 1]") from None
-            if arr.shape != (2,):
-                raise ValueError(f"actions[{name!r}]: shape {arr.shape}, expected shape (2,) "
-                                 f"with values in [-1, 1] (right, left wheel torque)")
-            act[i] = arr
-        if not np.isfinite(act).all():
-            bad = self.possible_agents[int(np.flatnonzero(~np.isfinite(act).all(axis=1))[0])]
-            raise ValueError(f"actions[{bad!r}]: {actions[bad]!r} contains NaN or inf; "
-                             f"expected finite values of shape (2,) in [-1, 1]")
+            if a.__class__ is np.ndarray and a.shape == (2,) and a.dtype.char in "efd":
+                a_r, a_l = a.tolist()
+            else:
+                try:
+                    arr = np.asarray(a, dtype=float)
+                except (TypeError, ValueError):
+                    raise ValueError(f"actions[{name!r}]: {a!r} is not numeric; expected shape "
+                                     f"(2,) in [-1, 1]") from None
+                if arr.shape != (2,):
+                    raise ValueError(f"actions[{name!r}]: shape {arr.shape}, expected shape "
+                                     f"(2,) with values in [-1, 1] (right, left wheel torque)")
+                a_r, a_l = arr.tolist()
+            if first_bad is None and not (isfinite(a_r) and isfinite(a_l)):
+                first_bad = name
+            # np.clip(a, -1, 1) on Python floats (the same values)
+            out.append((min(max(a_r, -1.0), 1.0), min(max(a_l, -1.0), 1.0)))
+        if first_bad is not None:
+            raise ValueError(f"actions[{first_bad!r}]: {actions[first_bad]!r} contains NaN or "
+                             f"inf; expected finite values of shape (2,) in [-1, 1]")
+        return out
 
     def _read_world(self, first: bool) -> None:
         """Pull everything the step needs from the World (one call per accessor and robot) and
@@ -484,65 +501,69 @@ class FormationEnv(ParallelEnv):
             comms_up = world.comms_up
             comms = [bool(comms_up(n)) for n in names]
         held_wp, held_wpv = self._held_wp_l, self._held_wpv_l
-        b_r, inv_r = self._b, self._inv_r
+        b_r, inv_r, wrap = self._b, self._inv_r, _wrap
+        prev, path = self._prev_q, self._path
         wp_true, e_d, e_b, mid = [], [], [], []
-        for i, k in enumerate(self._lead_idx_l):
+        for i, (k, l, beta, l_sin_beta) in enumerate(self._formation_consts):
             xl, yl, thl = q[k]
             x, y, th = q[i + 1]
-            l, beta = self._l_l[i], self._beta_l[i]
             a = beta + thl
-            wp = (xl - l * cos(a), yl - l * sin(a), _wrap(thl))  # eq. (8)
+            wp = (xl - l * cos(a), yl - l * sin(a), wrap(thl))  # eq. (8)
             wp_true.append(wp)
             dx, dy = xl - x, yl - y
             e_d.append(hypot(dx, dy) - l)
-            e_b.append(_wrap(_wrap(atan2(dy, dx) - thl) - beta))
-            if comms[i]:
+            e_b.append(wrap(wrap(atan2(dy, dx) - thl) - beta))
+            up = comms[i]
+            if up:
                 held_wp[i] = wp
                 v_l, w_l = vw[k]
-                held_wpv[i] = (v_l + self._l_sin_beta_l[i] * w_l, w_l)  # eqs. (21)-(23)
+                held_wpv[i] = (v_l + l_sin_beta * w_l, w_l)  # eqs. (21)-(23)
             hx, hy, hth = held_wp[i]
             c, s = cos(th), sin(th)
             ex, ey = hx - x, hy - y
             v, w = vw[i + 1]
             hv, hw = held_wpv[i]
             # E_q of eq. (24), waypoint inputs, wheel speeds of eq. (2), comms flag
-            mid.append((c * ex + s * ey, -s * ex + c * ey, _wrap(hth - th), hv, hw,
-                        (v + b_r * w) * inv_r, (v - b_r * w) * inv_r, 1.0 if comms[i] else 0.0))
+            mid.append((c * ex + s * ey, -s * ex + c * ey, wrap(hth - th), hv, hw,
+                        (v + b_r * w) * inv_r, (v - b_r * w) * inv_r, 1.0 if up else 0.0))
+            if prev is not None:
+                px, py, _ = prev[i + 1]
+                path[i] += hypot(x - px, y - py)
         self._Q, self._q, self._mid = Q, q, mid
         self._comms = comms
         self._wp_true, self._e_d, self._e_b = wp_true, e_d, e_b
         applied_torque = world.applied_torque
-        self._torque = [applied_torque(n) for n in names]
+        self._torque = [applied_torque(n) for n in names]  # fresh arrays: reused in the infos
+        self._torque_l = [t.tolist() for t in self._torque]
         self._clear = world.min_clearances(names).tolist()
-        prev = self._prev_q
-        if prev is not None:
-            path = self._path
-            for i in range(len(names)):
-                path[i] += hypot(q[i + 1][0] - prev[i + 1][0], q[i + 1][1] - prev[i + 1][1])
         self._prev_q = q
         if self.render_mode is not None:
             self._poses = dict(zip(self._robot_names, Q, strict=True))
 
     def _make_obs(self) -> dict[str, np.ndarray]:
-        world = self.world
         names = self.possible_agents
         F = len(names)
         buf = self._obs
-        np.multiply(world.scans(names), self._inv_rd[:, None], out=buf[:, self._s_ranges])
-        buf[:, self._s_mid] = self._mid
-        if F > 1:
-            P = np.array(self._q[1:])
-            if F <= _SCALAR_NEIGHBOURS_MAX:
-                buf[:, self._s_nb] = self._neighbours_scalar(P)
-            else:
-                buf[:, self._s_nb] = self._neighbours_numpy(P)
+        np.multiply(self.world.scans(names), self._inv_rd, out=self._obs_ranges)
+        mid = self._mid
+        if F == 1:
+            self._obs_rest[:] = mid
+        elif F <= _SCALAR_NEIGHBOURS_MAX:
+            # the 8-wide block and the neighbours, row by row, in one assignment
+            nb = self._neighbours_scalar(self._Q[1:])
+            self._obs_rest[:] = [[*m, *row] for m, row in zip(mid, nb, strict=True)]
+        else:
+            self._obs_mid[:] = mid
+            self._obs_nb[:] = self._neighbours_numpy(self._Q[1:])
         # np.clip(buf, lo, hi) (NaN propagates through both), without clip's dispatch overhead
         np.minimum(np.maximum(buf, self._lo, out=buf), self._hi, out=buf)
-        if not np.isfinite(buf).all():  # the World raises on a non-finite state; belt and braces
+        # The World raises on a non-finite state; belt and braces. After the clip every entry
+        # is NaN or inside the finite bounds, so one sum is finite unless some entry is NaN.
+        if not isfinite(buf.sum()):
             bad = self.possible_agents[int(np.flatnonzero(~np.isfinite(buf).all(axis=1))[0])]
             raise FloatingPointError(f"formation_v0: non-finite observation for {bad!r} at "
                                      f"t = {self.world.t:.3f} s")
-        obs32 = buf.astype(np.float32)
+        obs32 = buf.astype(np.float32)  # a fresh array each step: rows are the observations
         self._obs32 = obs32
         return dict(zip(names, obs32, strict=True))
 
@@ -594,31 +615,35 @@ class FormationEnv(ParallelEnv):
             out.append(row)
         return out
 
-    def _make_infos(self, terms: list[dict], collided) -> dict[str, dict]:
+    def _make_infos(self, terms: list[dict], collided: list[bool]) -> dict[str, dict]:
         world = self.world
         t = float(world.t)
         Q = self._Q
-        leader_pose = Q[0]
+        # fresh arrays each step, one row per agent (no two agents share memory)
+        waypoints = np.array(self._wp_true)
+        wheel = np.array([m[5:7] for m in self._mid])
+        leader_poses = Q[self._leader_rows]
         collision_count, nearest = world.collision_count, world.nearest_obstacle
+        clear, torque = self._clear, self._torque
+        e_d, e_b, path, comms = self._e_d, self._e_b, self._path, self._comms
         infos = {}
         for i, name in enumerate(self.possible_agents):
-            w = self._mid[i]
             infos[name] = {
-                "distance_error": self._e_d[i],
-                "bearing_error": self._e_b[i],
-                "min_clearance": float(self._clear[i]),
-                "collision": bool(collided[i]),
+                "distance_error": e_d[i],
+                "bearing_error": e_b[i],
+                "min_clearance": clear[i],
+                "collision": collided[i],
                 "collisions": int(collision_count(name)),
-                "path_length": self._path[i],
-                "comms": self._comms[i],
+                "path_length": path[i],
+                "comms": comms[i],
                 "reward_terms": terms[i],
                 "pose": Q[i + 1],
-                "waypoint": np.array(self._wp_true[i]),
-                "wheel_velocity": np.array(w[5:7]),
-                "torque": self._torque[i],
+                "waypoint": waypoints[i],
+                "wheel_velocity": wheel[i],
+                "torque": torque[i],
                 "time": t,
                 "nearest_obstacle": int(nearest(name)),
-                "leader_pose": leader_pose.copy(),
+                "leader_pose": leader_poses[i],
             }
         return infos
 
