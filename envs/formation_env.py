@@ -35,7 +35,7 @@ OBS_BLOCKS = ("ranges", "error", "waypoint_velocity", "wheel_velocity", "comms",
 _PI32 = float(np.float32(np.pi))
 #: Up to this many followers the neighbour block is built with Python floats (bit-identical
 #: to the numpy form, cheaper for small teams).
-_SCALAR_NEIGHBOURS_MAX = 5
+_SCALAR_NEIGHBOURS_MAX = 6
 
 
 class FormationEnv(ParallelEnv):
@@ -277,12 +277,11 @@ class FormationEnv(ParallelEnv):
                                for s in specs]
         robot = specs[0].robot
         self._b, self._inv_r = robot.b, 1.0 / robot.r
-        # neighbour index table: row i lists the other followers in possible_agents order
-        self._nb_idx = np.array([[j for j in range(F) if j != i] for i in range(F)],
-                                dtype=np.intp).reshape(F, max(F - 1, 0))
-        self._rows = np.arange(F)[:, None]
-        self._nb_buf = np.zeros((F, F, 4))
-        self._leader_rows = np.zeros(F, dtype=np.intp)  # Q[_leader_rows]: F copies of row 0
+        # flat (i, j) indices into an (F, F) plane of the pairs i != j, i major, j in
+        # possible_agents order: the neighbour order of every follower
+        self._nb_flat = np.array([i * F + j for i in range(F) for j in range(F) if j != i],
+                                 dtype=np.intp)
+        self._nb_planes = np.zeros((4, F, F))
         self._obs = np.zeros((F, self._obs_size))
         sl = self.obs_slices
         # ranges first, then error, waypoint_velocity, wheel_velocity, comms (one 8-wide
@@ -447,7 +446,9 @@ class FormationEnv(ParallelEnv):
             raise ValueError(f"actions: expected a dict agent -> action of shape (2,) in "
                              f"[-1, 1], got {type(actions).__name__}")
         specs = self._specs
-        if len(actions) != len(self.agents) or any(a not in specs for a in actions):
+        known = (actions.keys() <= specs.keys() if type(actions) is dict
+                 else all(a in specs for a in actions))
+        if len(actions) != len(self.agents) or not known:
             unknown = sorted(str(a) for a in actions if a not in specs)
             if unknown:
                 raise ValueError(f"actions: unknown agent(s) {unknown}; agents: {self.agents}")
@@ -569,22 +570,26 @@ class FormationEnv(ParallelEnv):
 
     def _neighbours_numpy(self, P: np.ndarray) -> np.ndarray:
         """``neighbours`` block (class docstring) of every follower, ``(F, 4 (F - 1))``, from
-        the followers' poses ``P`` (``(F, 3)``: x, y, theta)."""
+        the followers' poses ``P`` (``(F, 3)``: x, y, theta).
+
+        Built as four contiguous ``(F, F)`` planes ``(dx, dy, dtheta, present)[i, j]`` (pair
+        ``i`` observes ``j``), then the off-diagonal pairs are gathered with one ``take``."""
         F = len(P)
-        d = P[None, :, :2] - P[:, None, :2]  # d[i, j] = p_j - p_i (world)
-        th = P[:, 2]
+        x, y, th = P[:, 0], P[:, 1], P[:, 2]
         c = np.cos(th)[:, None]
         s = np.sin(th)[:, None]
-        dx, dy = d[..., 0], d[..., 1]
-        nb = self._nb_buf
-        nb[..., 0] = c * dx + s * dy
-        nb[..., 1] = c * dy - s * dx
+        dx = x[None, :] - x[:, None]  # world offset p_j - p_i
+        dy = y[None, :] - y[:, None]
+        nb = self._nb_planes  # (4, F, F)
+        np.add(c * dx, s * dy, out=nb[0])  # rotated into follower i's body frame
+        np.subtract(c * dy, s * dx, out=nb[1])
         dth = th[None, :] - th[:, None]  # in (-2 pi, 2 pi): one wrap step
-        nb[..., 2] = dth - TWO_PI * np.floor((dth + np.pi) / TWO_PI)
+        np.subtract(dth, TWO_PI * np.floor((dth + np.pi) / TWO_PI), out=nb[2])
         present = (dx * dx + dy * dy) <= self._comms_r2
-        nb[..., 3] = present
-        nb *= present[..., None]
-        return nb[self._rows, self._nb_idx].reshape(F, -1)
+        nb[3] = present
+        nb *= present
+        out = np.take(nb.reshape(4, F * F), self._nb_flat, axis=1)  # (4, F (F - 1))
+        return out.T.reshape(F, -1)
 
     def _neighbours_scalar(self, P: np.ndarray) -> list[list[float]]:
         """:meth:`_neighbours_numpy` on Python floats (few followers: cheaper than numpy).
@@ -619,10 +624,10 @@ class FormationEnv(ParallelEnv):
         world = self.world
         t = float(world.t)
         Q = self._Q
-        # fresh arrays each step, one row per agent (no two agents share memory)
-        waypoints = np.array(self._wp_true)
-        wheel = np.array([m[5:7] for m in self._mid])
-        leader_poses = Q[self._leader_rows]
+        leader_pose = Q[0]
+        # pose: rows of the fresh poses array; every other array is made here, per agent
+        # (on these sizes np.array per agent is as cheap as rows of one batched array)
+        wp_true, mid = self._wp_true, self._mid
         collision_count, nearest = world.collision_count, world.nearest_obstacle
         clear, torque = self._clear, self._torque
         e_d, e_b, path, comms = self._e_d, self._e_b, self._path, self._comms
@@ -638,12 +643,12 @@ class FormationEnv(ParallelEnv):
                 "comms": comms[i],
                 "reward_terms": terms[i],
                 "pose": Q[i + 1],
-                "waypoint": waypoints[i],
-                "wheel_velocity": wheel[i],
+                "waypoint": np.array(wp_true[i]),
+                "wheel_velocity": np.array(mid[i][5:7]),
                 "torque": torque[i],
                 "time": t,
                 "nearest_obstacle": int(nearest(name)),
-                "leader_pose": leader_poses[i],
+                "leader_pose": leader_pose.copy(),
             }
         return infos
 
