@@ -286,8 +286,8 @@ class FormationEnv(ParallelEnv):
         sl = self.obs_slices
         # ranges first, then error, waypoint_velocity, wheel_velocity, comms (one 8-wide
         # block) and neighbours: everything after the ranges is written in one assignment
-        assert sl["comms"].stop - sl["error"].start == 8 == sl["neighbours"].start - \
-            sl["ranges"].stop and sl["ranges"].start == 0
+        assert sl["ranges"].start == 0 and sl["error"].start == sl["ranges"].stop
+        assert sl["neighbours"].start == sl["comms"].stop == sl["error"].start + 8
         self._obs_ranges = self._obs[:, sl["ranges"]]  # views into the float64 work buffer
         self._obs_rest = self._obs[:, sl["ranges"].stop:]
         self._obs_mid = self._obs[:, sl["error"].start:sl["comms"].stop]
