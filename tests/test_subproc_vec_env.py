@@ -224,6 +224,17 @@ def test_close_terminates_workers_and_is_idempotent():
         venv.reset()
 
 
+def test_garbage_collected_vec_env_stops_its_workers():
+    import gc
+
+    venv = SubprocParallelVecEnv(ToyParallelEnv, 2, n_workers=2)
+    procs = list(venv._procs)
+    assert all(p.is_alive() for p in procs)
+    del venv
+    gc.collect()
+    assert all(not p.is_alive() and p.exitcode == 0 for p in procs)
+
+
 # ---------------------------------------------------------------- errors
 def test_worker_exception_raises_clear_error_then_unusable():
     fn = functools.partial(FailingEnv, fail_seed=3, fail_step=2, max_cycles=5)

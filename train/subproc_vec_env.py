@@ -50,6 +50,7 @@ import multiprocessing as mp
 import pickle
 import sys
 import traceback
+import weakref
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -188,6 +189,29 @@ def _preload_forkserver(ctx) -> None:
         ctx.set_forkserver_preload([*current, __name__])
 
 
+def _stop_workers(conns: list, procs: list, pending: bool) -> None:
+    """Ask every worker to close, wait for it, terminate it if it does not exit in time."""
+    for conn, proc in zip(conns, procs, strict=True):
+        try:
+            if pending and proc.is_alive() and conn.poll(_CLOSE_TIMEOUT_S):
+                conn.recv()   # the pending step's reply
+            if proc.is_alive():
+                conn.send(("close", None))
+        except (BrokenPipeError, EOFError, OSError):
+            pass
+    for conn, proc in zip(conns, procs, strict=True):
+        try:
+            if proc.is_alive() and conn.poll(_CLOSE_TIMEOUT_S):
+                conn.recv()
+        except (EOFError, OSError):
+            pass
+        proc.join(timeout=_CLOSE_TIMEOUT_S)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(timeout=_CLOSE_TIMEOUT_S)
+        conn.close()
+
+
 def _check_picklable(name: str, obj: Any) -> None:
     try:
         pickle.dumps(obj)
@@ -257,6 +281,8 @@ class SubprocParallelVecEnv(VecEnv):
             _preload_forkserver(ctx)
         self._conns: list[Any] = []
         self._procs: list[Any] = []
+        # stops the workers if close() is never called (collection or interpreter exit)
+        self._finalizer = weakref.finalize(self, _stop_workers, self._conns, self._procs, False)
         try:
             for k, (_first, m) in enumerate(self.blocks):
                 parent, child = ctx.Pipe()
@@ -447,30 +473,16 @@ class SubprocParallelVecEnv(VecEnv):
 
     # ----------------------------------------------------------------- misc VecEnv API
     def close(self) -> None:
-        """Stop every worker (closing its env copies); terminate any that does not exit."""
+        """Stop every worker (closing its env copies); terminate any that does not exit.
+
+        Also runs when the VecEnv is garbage-collected or at interpreter exit.
+        """
         if self._closed:
             return
         self._closed = True
-        for conn, proc in zip(self._conns, self._procs, strict=True):
-            try:
-                if self._waiting and proc.is_alive() and conn.poll(_CLOSE_TIMEOUT_S):
-                    conn.recv()   # the pending step's reply
-                if proc.is_alive():
-                    conn.send(("close", None))
-            except (BrokenPipeError, EOFError, OSError):
-                pass
+        self._finalizer.detach()
+        _stop_workers(self._conns, self._procs, self._waiting)
         self._waiting = False
-        for conn, proc in zip(self._conns, self._procs, strict=True):
-            try:
-                if proc.is_alive() and conn.poll(_CLOSE_TIMEOUT_S):
-                    conn.recv()
-            except (EOFError, OSError):
-                pass
-            proc.join(timeout=_CLOSE_TIMEOUT_S)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(timeout=_CLOSE_TIMEOUT_S)
-            conn.close()
 
     def states(self) -> np.ndarray:
         """Global ``env.state()`` of every copy, stacked in copy order."""
