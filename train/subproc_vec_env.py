@@ -23,8 +23,8 @@ Cost (measured on a 2-core VM, ``formation-marl bench --workers``): per vector s
 pays its copies' env steps plus pickling their infos (~0.04 ms per agent), and the main
 process a pipe round trip and unpickling (~0.03 ms per agent). With ~0.4 ms per env step at 2
 followers this overhead is ~30 % of the compute, so 2 workers on 2 cores only break even
-(0.55-1.1x in-process, best with >= 4 copies per worker); it pays with more cores than 2, a
-heavier env step, or a main process busy with the learner.
+(0.55-1.1x in-process, best with >= 4 copies per worker); it should pay with more cores than
+2 or a heavier env step (not measured here).
 
 Processes start with the ``"forkserver"`` method (``"spawn"`` where it is unavailable or when
 asked); ``"fork"`` is refused, since forking a process that runs torch threads can deadlock.
