@@ -376,8 +376,7 @@ class FormationEnv(ParallelEnv):
         self._cycle += 1
         self._read_world(first=False)
 
-        collisions_this_step = world.collisions_this_step
-        collided = [bool(collisions_this_step(n)) for n in names]
+        collided = self._readout.collided
         w_f, w_c, w_i, w_e = self._w
         e_d, e_b, clear, torque = self._e_d, self._e_b, self._clear, self._torque_l
         rewards, term_dicts = {}, []
@@ -496,11 +495,8 @@ class FormationEnv(ParallelEnv):
         Q = world.poses(self._robot_names)  # a fresh array each step: rows reused in the infos
         q = Q.tolist()
         vw = world.body_velocities(self._robot_names).tolist()
-        if first:
-            comms = [True] * len(names)
-        else:
-            comms_up = world.comms_up
-            comms = [bool(comms_up(n)) for n in names]
+        readout = world.follower_readout()  # comms, torques, clearances, contacts
+        comms = [True] * len(names) if first else readout.comms
         held_wp, held_wpv = self._held_wp_l, self._held_wpv_l
         b_r, inv_r, wrap = self._b, self._inv_r, _wrap
         prev, path = self._prev_q, self._path
@@ -533,10 +529,9 @@ class FormationEnv(ParallelEnv):
         self._Q, self._q, self._mid = Q, q, mid
         self._comms = comms
         self._wp_true, self._e_d, self._e_b = wp_true, e_d, e_b
-        applied_torque = world.applied_torque
-        self._torque = [applied_torque(n) for n in names]  # fresh arrays: reused in the infos
-        self._torque_l = [t.tolist() for t in self._torque]
-        self._clear = world.min_clearances(names).tolist()
+        self._torque_l = readout.torque
+        self._clear = readout.clearance
+        self._readout = readout
         self._prev_q = q
         if self.render_mode is not None:
             self._poses = dict(zip(self._robot_names, Q, strict=True))
@@ -628,8 +623,9 @@ class FormationEnv(ParallelEnv):
         # pose: rows of the fresh poses array; every other array is made here, per agent
         # (on these sizes np.array per agent is as cheap as rows of one batched array)
         wp_true, mid = self._wp_true, self._mid
-        collision_count, nearest = world.collision_count, world.nearest_obstacle
-        clear, torque = self._clear, self._torque
+        readout = self._readout
+        collisions, nearest = readout.collisions, readout.nearest
+        clear, torque = self._clear, self._torque_l
         e_d, e_b, path, comms = self._e_d, self._e_b, self._path, self._comms
         infos = {}
         for i, name in enumerate(self.possible_agents):
@@ -638,16 +634,16 @@ class FormationEnv(ParallelEnv):
                 "bearing_error": e_b[i],
                 "min_clearance": clear[i],
                 "collision": collided[i],
-                "collisions": int(collision_count(name)),
+                "collisions": collisions[i],
                 "path_length": path[i],
                 "comms": comms[i],
                 "reward_terms": terms[i],
                 "pose": Q[i + 1],
                 "waypoint": np.array(wp_true[i]),
                 "wheel_velocity": np.array(mid[i][5:7]),
-                "torque": torque[i],
+                "torque": np.array(torque[i]),
                 "time": t,
-                "nearest_obstacle": int(nearest(name)),
+                "nearest_obstacle": nearest[i],
                 "leader_pose": leader_pose.copy(),
             }
         return infos

@@ -219,6 +219,14 @@ def test_batched_accessors_equal_the_per_robot_ones():
     np.testing.assert_array_equal(w.body_velocities(),
                                   np.array([w.body_velocity(n) for n in w.names]))
     np.testing.assert_array_equal(w.min_clearances(), [w.min_clearance(n) for n in w.followers])
+    ro = w.follower_readout()
+    assert ro.comms == [w.comms_up(n) for n in w.followers]
+    assert [list(t) for t in ro.torque] == [w.applied_torque(n).tolist() for n in w.followers]
+    assert ro.clearance == [w.min_clearance(n) for n in w.followers]
+    assert ro.nearest == [w.nearest_obstacle(n) for n in w.followers]
+    assert ro.collided == [w.collisions_this_step(n) for n in w.followers]
+    assert ro.collisions == [w.collision_count(n) for n in w.followers]
+    assert any(ro.collided) and not all(ro.collided)  # both kinds of follower present
     assert w.poses(["follower_1"]).shape == (1, 3)
     with pytest.raises(KeyError, match="unknown robot"):
         w.poses(["nobody"])

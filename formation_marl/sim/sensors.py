@@ -101,15 +101,22 @@ class RangeFinder:
                 ranges[i] = alpha * R
         return ranges
 
+    def reach2(self, rho: float) -> float:
+        """Squared distance (m^2) beyond which a circle of radius ``rho`` is out of every ray's
+        reach: ``(max_range + rho + PREFILTER_MARGIN_M)^2``."""
+        far = self.max_range + (rho + PREFILTER_MARGIN_M)
+        return far * far
+
     def candidate_rays(self, x: float, y: float, heading: float, circles: Iterable,
                        bounds: tuple[float, float, float, float] | None) -> list[int]:
         """Ascending indices of the rays that may hit a circle of ``circles`` or a wall.
 
         ``circles``: ``(cx, cy, rho)`` tuples (m) enclosing every shape a ray can hit other
         than the walls, whose box ``(xmin, xmax, ymin, ymax)`` is ``bounds`` (``None``: no
-        walls). Conservative (a superset): every shape is grown by :data:`PREFILTER_MARGIN_M`
-        and every angular sector by :data:`PREFILTER_MARGIN_RAD`, so rounding never drops a ray
-        that a ``segment_query_first`` would report as a hit.
+        walls); a 4th element, if present, must be :meth:`reach2` of ``rho`` (precomputed by
+        callers that reuse circles). Conservative (a superset): every shape is grown by
+        :data:`PREFILTER_MARGIN_M` and every angular sector by :data:`PREFILTER_MARGIN_RAD`, so
+        rounding never drops a ray that a ``segment_query_first`` would report as a hit.
 
         Sector form (cost per nearby shape, not per ray x shape): a circle whose centre lies
         at distance ``D`` in ``(rho, R + rho)`` is met only by rays within ``asin(rho / D)`` of
@@ -128,13 +135,16 @@ class RangeFinder:
                     if g <= 0.0:
                         return list(range(self.n_rays))
                     sectors.append((bearing, math.acos(g / R)))
-        for cx, cy, rho in circles:
+        for circle in circles:
+            cx, cy, rho = circle[0], circle[1], circle[2]
             dx, dy = cx - x, cy - y
             d2 = dx * dx + dy * dy
-            reach = rho + eps
-            far = R + reach
-            if d2 >= far * far:
+            if len(circle) > 3:
+                if d2 >= circle[3]:
+                    continue
+            elif d2 >= self.reach2(rho):
                 continue
+            reach = rho + eps
             if d2 <= reach * reach:
                 return list(range(self.n_rays))
             sectors.append((math.atan2(dy, dx), math.asin(reach / math.sqrt(d2))))

@@ -26,8 +26,12 @@ Physics model (``docs/scenarios.md`` has the derivation):
   ``O(d (w h)^3)`` per substep (tested below 1e-3 m/s).
 * **Velocity limits.** With ``enforce_velocity_limits`` each follower's ``(v, w)`` is clipped to
   ``(v_max, w_max)`` after the projection (a motor speed limit).
-* **Leader and moving obstacles** are kinematic bodies placed on their trajectories at every
-  substep (chord velocity in between, so pymunk's contact solver sees their motion). The leader's
+* **Leader and moving obstacles** are kinematic bodies placed on their trajectories at the
+  start of every control period, with the chord velocity to their pose one period later (pymunk
+  integrates them through the substeps, so its contact solver sees their motion). Between
+  control instants they move on the chord: at most ``a_max dt^2 / 8`` off the curve (2.4e-6 m
+  for eq. (42) at dt = 0.02 s), up to ``v dt / 2`` in the one period containing a corner of a
+  piecewise path. The leader's
   initial heading is its reference's tangent (the paper lists ``(0, 0, 0)`` for eq. (42), whose
   tangent at t = 0 is 35 degrees). Kinematic bodies do not collide with static or other kinematic
   bodies in pymunk, so the scripted leader's contacts are only with followers.
@@ -42,6 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pymunk
@@ -74,6 +79,18 @@ _set_velocity = _cp.set_velocity
 _set_angular_velocity = _cp.set_angular_velocity
 _apply_force = _cp.apply_force_at_local_point
 _OBSTACLE_FRICTION = 0.5
+
+
+class FollowerReadout(NamedTuple):
+    """Per-step data of every follower (:attr:`World.followers` order) from one call of
+    :meth:`World.follower_readout`; each field equals the per-robot accessor's value."""
+
+    comms: list[bool]                    # comms_up
+    torque: list[tuple[float, float]]    # applied_torque (N m, right, left)
+    clearance: list[float]               # min_clearance (m)
+    nearest: list[int]                   # nearest_obstacle
+    collided: list[bool]                 # collisions_this_step
+    collisions: list[int]                # collision_count
 
 
 @dataclass(eq=False)
@@ -370,16 +387,18 @@ class World:
             else:
                 static.append((float(st.position[0]), float(st.position[1]), rho))
         self._ray_static = np.array(static, dtype=float).reshape(-1, 3)
-        self._ray_moving = moving
+        reach2 = self.range_finder.reach2
+        self._ray_moving = [(st, rho, reach2(rho)) for st, rho in moving]
+        self._ray_robot_reach2 = reach2(self._radius)
         #: side (m) of the static-obstacle grid cells of the ray prefilter
         self._ray_cell_m = max(self.range_finder.max_range, 0.25)
-        self._ray_grid: dict[tuple[int, int], list[tuple[float, float, float]]] = {}
-        self._ray_dyn: list[tuple[float, float, float]] = []  # moving obstacles, then robots
+        self._ray_grid: dict[tuple[int, int], list[tuple[float, ...]]] = {}
+        self._ray_dyn: list[tuple[float, ...]] = []  # moving obstacles, then robots
         self._ray_dyn_step = -1
         self._ray_robot_list = [self._robots[name] for name in self.names]
         self._name_index = {name: k for k, name in enumerate(self.names)}
 
-    def _static_ray_circles(self, i: int, j: int) -> list[tuple[float, float, float]]:
+    def _static_ray_circles(self, i: int, j: int) -> list[tuple[float, ...]]:
         """Static obstacles' bounding circles that a ray cast from anywhere in grid cell
         ``(i, j)`` (``[i G, (i + 1) G] x [j G, (j + 1) G]``, ``G`` = :attr:`_ray_cell_m`) may
         reach: centre within ``max_range + rho`` of the cell (grown by 1 mm), cached per cell."""
@@ -392,19 +411,21 @@ class World:
             dy = np.maximum(np.maximum(y0 - S[:, 1], S[:, 1] - y1), 0.0)
             reach = self.range_finder.max_range + S[:, 2] + pad
             keep = dx * dx + dy * dy < reach * reach
-            cell = [tuple(row) for row in S[keep].tolist()]
+            reach2 = self.range_finder.reach2
+            cell = [(cx, cy, rho, reach2(rho)) for cx, cy, rho in S[keep].tolist()]
             self._ray_grid[(i, j)] = cell
         return cell
 
-    def _ray_circles_for(self, name: str, x: float, y: float) -> list[tuple[float, float, float]]:
-        """Bounding circles ``(cx, cy, rho)`` that the rays of robot ``name`` at ``(x, y)`` may
-        hit: the static obstacles near its grid cell, every moving obstacle and every other
-        robot's hull (never its own), at their positions now."""
+    def _ray_circles_for(self, name: str, x: float, y: float) -> list[tuple[float, ...]]:
+        """Bounding circles ``(cx, cy, rho, reach2)`` (``RangeFinder.candidate_rays``) that the
+        rays of robot ``name`` at ``(x, y)`` may hit: the static obstacles near its grid cell,
+        every moving obstacle and every other robot's hull (never its own), at their positions
+        now."""
         if self._ray_dyn_step != self._step_index:
-            dyn = [(float(st.position[0]), float(st.position[1]), rho)
-                   for st, rho in self._ray_moving]
-            r = self._radius
-            dyn += [(*self._snapshot(rb)[:2], r) for rb in self._ray_robot_list]
+            dyn = [(float(st.position[0]), float(st.position[1]), rho, reach2)
+                   for st, rho, reach2 in self._ray_moving]
+            r, r2 = self._radius, self._ray_robot_reach2
+            dyn += [(*self._snapshot(rb)[:2], r, r2) for rb in self._ray_robot_list]
             self._ray_dyn = dyn
             self._ray_dyn_step = self._step_index
         g = self._ray_cell_m
@@ -581,6 +602,12 @@ class World:
             else:
                 if checked:
                     t_r, t_l = tau
+                elif (type(tau) is tuple and len(tau) == 2 and type(tau[0]) is float
+                      and type(tau[1]) is float):  # Python floats: what asarray would give
+                    t_r, t_l = tau
+                    if not (isfinite(t_r) and isfinite(t_l)):
+                        raise ValueError(f"torques[{rb.name!r}]: expected 2 finite values "
+                                         f"(right, left) N m, got {tau!r}")
                 else:
                     tau = np.asarray(tau, dtype=float).reshape(-1)
                     if tau.shape == (2,):
@@ -605,12 +632,12 @@ class World:
         # (angle, cos, sin, vx, vy, w) of each follower, read from pymunk once per step and then
         # carried from each no-slip projection (which sets the velocities) to the next substep
         states = [self._read_state(rb) for rb in robots]
-        place, apply, project = self._place_kinematic, self._apply_wheel_forces, \
-            self._project_no_slip
+        # kinematic bodies: on their trajectories at t0, chord velocity to t0 + dt; pymunk
+        # carries them through the substeps (module doc)
+        self._place_kinematic(t0, self._dt)
+        apply, project = self._apply_wheel_forces, self._project_no_slip
         space_step = self.space.step
-        for k in range(self._substeps):
-            tk = t0 + k * h
-            place(tk, h)
+        for _ in range(self._substeps):
             apply(states)
             space_step(h)
             states = project(h)
@@ -661,7 +688,8 @@ class World:
 
     def _place_kinematic(self, tk: float, h: float) -> None:
         """Put the leader and moving obstacles on their trajectories at ``tk`` with the chord
-        velocity that brings them to their ``tk + h`` position during the next pymunk step."""
+        velocity (and, for the leader, turn rate) that brings them to their ``tk + h`` pose
+        (``h``: one control period, run as ``substeps`` pymunk steps)."""
         lead = self._leader
         pos = self._leader_pos
         p0x, p0y = pos(tk)
@@ -935,12 +963,32 @@ class World:
                 best = min(best, (rb.body.position - p).length - 2.0 * self._radius)
         return NO_OBSTACLE_CLEARANCE if best == math.inf else best
 
+    def follower_readout(self) -> FollowerReadout:
+        """:class:`FollowerReadout` of the current step: the same values as calling
+        :meth:`comms_up`, :meth:`applied_torque`, :meth:`min_clearance`,
+        :meth:`nearest_obstacle`, :meth:`collisions_this_step` and :meth:`collision_count`
+        for every follower, as Python values, in one call."""
+        comms, torque, clearance, nearest, collided, collisions = [], [], [], [], [], []
+        clear_of, comms_of = self._clearance, self._comms_up
+        for rb in self._follower_list:
+            comms.append(comms_of(rb))
+            torque.append(rb.tau_f)
+            c, i = clear_of(rb.name)
+            clearance.append(c)
+            nearest.append(i)
+            collided.append(rb.touched_this_step)
+            collisions.append(sum(rb.counts.values()))
+        return FollowerReadout(comms, torque, clearance, nearest, collided, collisions)
+
     def comms_up(self, name: str) -> bool:
         """Whether follower ``name``'s link to its formation leader is up (range and scheduled
         loss of :class:`~formation_marl.sim.config.CommsConfig`); always true for the leader."""
-        rb = self._robot(name)
+        return self._comms_up(self._robot(name))
+
+    def _comms_up(self, rb: _Robot) -> bool:
         if rb.is_leader:
             return True
+        name = rb.name
         comms = self.scenario.comms
         if (comms.loss_start_s is not None and name in comms.loss_followers
                 and comms.loss_start_s <= self.t < comms.loss_end_s):
