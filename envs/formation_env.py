@@ -343,6 +343,9 @@ class FormationEnv(ParallelEnv):
         if self._sampler is not None:
             self._resample_scenario(int(self._rng.integers(0, 2 ** 31 - 1)))
         self.world = _make_world(self.scenario, self._rng)
+        if self.world.names != self._robot_names:  # robot_states() rows are in names order
+            raise RuntimeError(f"formation_v0: world robots {self.world.names} differ from "
+                               f"the env's {self._robot_names}")
         self.agents = list(self.possible_agents)
         F = len(self.possible_agents)
         self._cycle = 0
@@ -492,9 +495,8 @@ class FormationEnv(ParallelEnv):
         """
         world = self.world
         names = self.possible_agents
-        Q = world.poses(self._robot_names)  # a fresh array each step: rows reused in the infos
-        q = Q.tolist()
-        vw = world.body_velocities(self._robot_names).tolist()
+        q, vw = world.robot_states()  # rows in world.names order == self._robot_names
+        Q = np.array(q)  # a fresh array each step: rows reused in the infos
         readout = world.follower_readout()  # comms, torques, clearances, contacts
         comms = [True] * len(names) if first else readout.comms
         held_wp, held_wpv = self._held_wp_l, self._held_wpv_l

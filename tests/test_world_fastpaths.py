@@ -219,6 +219,9 @@ def test_batched_accessors_equal_the_per_robot_ones():
     np.testing.assert_array_equal(w.body_velocities(),
                                   np.array([w.body_velocity(n) for n in w.names]))
     np.testing.assert_array_equal(w.min_clearances(), [w.min_clearance(n) for n in w.followers])
+    poses, velocities = w.robot_states()
+    assert np.array(poses).tobytes() == w.poses().tobytes()
+    assert np.array(velocities).tobytes() == w.body_velocities().tobytes()
     ro = w.follower_readout()
     assert ro.comms == [w.comms_up(n) for n in w.followers]
     assert [list(t) for t in ro.torque] == [w.applied_torque(n).tolist() for n in w.followers]

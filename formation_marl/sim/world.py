@@ -855,6 +855,25 @@ class World:
                 out.append((self._forward_speed(snap), snap[7]))
         return np.array(out, dtype=float).reshape(-1, 2)
 
+    def robot_states(self) -> tuple[list[tuple[float, float, float]], list[tuple[float, float]]]:
+        """``(poses, velocities)`` of every robot in :attr:`names` order as Python floats:
+        row ``k`` of each equals :meth:`pose` and :meth:`body_velocity` of ``names[k]`` (one
+        call instead of two per robot)."""
+        snapshot, wrap = self._snapshot, _wrap
+        d, h = self._d_cog, self._h
+        cos, sin = math.cos, math.sin
+        poses, velocities = [], []
+        for rb in self._ray_robot_list:
+            x, y, a, c, s, vx, vy, w = snapshot(rb)
+            poses.append((x, y, wrap(a)))
+            if rb.is_leader:
+                velocities.append(self.leader_velocity())
+            else:  # _forward_speed, inlined
+                vmx, vmy = vx + d * w * s, vy - d * w * c
+                am = a + 0.5 * w * h
+                velocities.append((vmx * cos(am) + vmy * sin(am), w))
+        return poses, velocities
+
     def scans(self, names=None) -> np.ndarray:
         """:meth:`scan` of every robot in ``names`` (default :attr:`followers`), in that order
         (the same noise draws as calling :meth:`scan` one by one): ``(len, n_rays)``."""
