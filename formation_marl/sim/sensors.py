@@ -129,41 +129,46 @@ class RangeFinder:
         sectors = []  # (world bearing, half-width) (rad)
         if bounds is not None:
             xmin, xmax, ymin, ymax = bounds
-            for g, bearing in ((x - xmin - eps, math.pi), (xmax - eps - x, 0.0),
-                               (y - ymin - eps, -_HALF_PI), (ymax - eps - y, _HALF_PI)):
-                if g < R:
-                    if g <= 0.0:
-                        return list(range(self.n_rays))
-                    sectors.append((bearing, math.acos(g / R)))
+            g0, g1, g2, g3 = x - xmin - eps, xmax - eps - x, y - ymin - eps, ymax - eps - y
+            if g0 < R or g1 < R or g2 < R or g3 < R:
+                for g, bearing in ((g0, math.pi), (g1, 0.0), (g2, -_HALF_PI), (g3, _HALF_PI)):
+                    if g < R:
+                        if g <= 0.0:
+                            return list(range(self.n_rays))
+                        sectors.append((bearing, math.acos(g / R)))
+        reach2 = self.reach2
         for circle in circles:
-            cx, cy, rho = circle[0], circle[1], circle[2]
-            dx, dy = cx - x, cy - y
+            dx = circle[0] - x
+            dy = circle[1] - y
             d2 = dx * dx + dy * dy
-            if len(circle) > 3:
-                if d2 >= circle[3]:
-                    continue
-            elif d2 >= self.reach2(rho):
+            if d2 >= (circle[3] if len(circle) > 3 else reach2(circle[2])):
                 continue
-            reach = rho + eps
+            reach = circle[2] + eps
             if d2 <= reach * reach:
                 return list(range(self.n_rays))
             sectors.append((math.atan2(dy, dx), math.asin(reach / math.sqrt(d2))))
         if not sectors:
             return []
-        angles, n = self._angle_list, self.n_rays
-        need: set[int] = set()
+        angles, n, pi = self._angle_list, self.n_rays, math.pi
+        need: set[int] | None = None if len(sectors) == 1 else set()
         for bearing, half in sectors:
             half += PREFILTER_MARGIN_RAD
-            if half >= math.pi:
+            if half >= pi:
                 return list(range(n))
-            lo = (bearing - heading - half + math.pi) % _TWO_PI - math.pi  # body frame, [-pi, pi]
+            lo = (bearing - heading - half + pi) % _TWO_PI - pi  # body frame, [-pi, pi]
             hi = lo + 2.0 * half
             i0 = bisect_left(angles, lo)
-            if hi < math.pi:
-                need.update(range(i0, bisect_right(angles, hi)))
-            else:  # the sector wraps past +pi: [lo, pi) and [-pi, hi - 2 pi]
+            if hi < pi:
+                rays = range(i0, bisect_right(angles, hi))
+                if need is None:
+                    return list(rays)
+                need.update(rays)
+            else:  # the sector wraps past +pi: [-pi, hi - 2 pi] and [lo, pi)
+                head = range(bisect_right(angles, hi - _TWO_PI))
+                if need is None:
+                    return [*head, *range(i0, n)]
+                need.update(head)
                 need.update(range(i0, n))
-                need.update(range(bisect_right(angles, hi - _TWO_PI)))
         return sorted(need)
 
     def corrupt(self, ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -64,6 +64,9 @@ from formation_marl.sim.sensors import RangeFinder
 
 #: pymunk collision slop (m): allowed overlap before contact correction, metre-scale worlds.
 COLLISION_SLOP = 0.005
+#: Ray prefilter: robots x (moving obstacles + robots) from which the step's dynamic circles
+#: are reduced per robot by one numpy distance test (below it a Python loop is cheaper).
+_NEAR_BATCH_MIN = 96
 #: Clearance (m) reported when there is no obstacle or wall at all.
 NO_OBSTACLE_CLEARANCE = 1000.0
 
@@ -398,6 +401,7 @@ class World:
         self._ray_grid: dict[tuple[int, int], list[tuple[float, ...]]] = {}
         self._ray_dyn: list[tuple[float, ...]] = []  # moving obstacles, then robots
         self._ray_dyn_step = -1
+        self._ray_dyn_near: list[list[int]] | None = None
         self._ray_robot_list = [self._robots[name] for name in self.names]
         self._name_index = {name: k for k, name in enumerate(self.names)}
 
@@ -425,17 +429,53 @@ class World:
         every moving obstacle and every other robot's hull (never its own), at their positions
         now."""
         if self._ray_dyn_step != self._step_index:
-            dyn = [(float(st.position[0]), float(st.position[1]), rho, reach2)
-                   for st, rho, reach2 in self._ray_moving]
-            r, r2 = self._radius, self._ray_robot_reach2
-            dyn += [(*self._snapshot(rb)[:2], r, r2) for rb in self._ray_robot_list]
-            self._ray_dyn = dyn
-            self._ray_dyn_step = self._step_index
+            self._refresh_dynamic_circles()
         g = self._ray_cell_m
         k = len(self._ray_moving) + self._name_index[name]
         dyn = self._ray_dyn
         return self._static_ray_circles(math.floor(x / g), math.floor(y / g)) + dyn[:k] \
             + dyn[k + 1:]
+
+    def _scan_circles(self, rb: _Robot, x: float, y: float) -> list[tuple[float, ...]]:
+        """:meth:`_ray_circles_for` robot ``rb`` at its own position ``(x, y)`` now, with the
+        moving obstacles and robots already reduced to those within ray reach when the step's
+        batch test ran (:meth:`_refresh_dynamic_circles`); the candidate rays are the same."""
+        if self._ray_dyn_step != self._step_index:
+            self._refresh_dynamic_circles()
+        near = self._ray_dyn_near
+        if near is None:
+            return self._ray_circles_for(rb.name, x, y)
+        g = self._ray_cell_m
+        dyn = self._ray_dyn
+        return self._static_ray_circles(math.floor(x / g), math.floor(y / g)) + \
+            [dyn[j] for j in near[self._name_index[rb.name]]]
+
+    def _refresh_dynamic_circles(self) -> None:
+        """This step's moving-obstacle and robot circles (:attr:`_ray_dyn`) and, when there
+        are many (robots x circles >= :data:`_NEAR_BATCH_MIN`), for every robot the indices
+        of those whose centre is within ray reach of it (one numpy test, a superset of the
+        exact ``d2 < reach2`` test of ``RangeFinder.candidate_rays``; own hull excluded)."""
+        dyn = [(float(st.position[0]), float(st.position[1]), rho, reach2)
+               for st, rho, reach2 in self._ray_moving]
+        r, r2 = self._radius, self._ray_robot_reach2
+        dyn += [(*self._snapshot(rb)[:2], r, r2) for rb in self._ray_robot_list]
+        self._ray_dyn = dyn
+        self._ray_dyn_step = self._step_index
+        n_rob, n_mov = len(self._ray_robot_list), len(self._ray_moving)
+        if n_rob * len(dyn) < _NEAR_BATCH_MIN:
+            self._ray_dyn_near = None
+            return
+        D = np.array(dyn)
+        dx = D[None, :, 0] - D[n_mov:, None, 0]
+        dy = D[None, :, 1] - D[n_mov:, None, 1]
+        near = dx * dx + dy * dy < D[None, :, 3] * (1.0 + 1e-9)
+        own = np.arange(n_rob)
+        near[own, n_mov + own] = False
+        lists: list[list[int]] = [[] for _ in range(n_rob)]
+        rows, cols = np.nonzero(near)
+        for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
+            lists[i].append(j)
+        self._ray_dyn_near = lists
 
     def _build_walls(self) -> None:
         arena = self.scenario.arena
@@ -927,7 +967,7 @@ class World:
             return cached[1]
         rb = self._robot(name)
         x, y, a = self._snapshot(rb)[:3]
-        rays = self.range_finder.candidate_rays(x, y, a, self._ray_circles_for(name, x, y),
+        rays = self.range_finder.candidate_rays(x, y, a, self._scan_circles(rb, x, y),
                                                 self._bounds)
         ranges = self.range_finder.scan(self.space, x, y, a, rb.ray_filter, self.rng, rays=rays,
                                         caster=rb.caster)
