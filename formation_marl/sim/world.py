@@ -269,9 +269,7 @@ class _Robot:
         self.shape = shape
         self.cfg = cfg
         self.is_leader = cfg is None
-        self.tau = np.zeros(2)
-        self.tau_d = np.zeros(2)
-        self.tau_f = (0.0, 0.0)  # tau and tau_d as Python floats
+        self.tau_f = (0.0, 0.0)  # tau and tau_d (N m, right, left) as Python floats
         self.tau_d_f = (0.0, 0.0)
         self.ray_filter = pymunk.ShapeFilter(group=group)
         self.caster = None  # fastcalls segment caster with ray_filter, made by the World
@@ -496,6 +494,7 @@ class World:
         self._obstacle_shapes: list[pymunk.Shape] = []
         self._moving: list[tuple[ObstacleState, pymunk.Body, object]] = []
         self._moving_fast: list[tuple[ObstacleState, pymunk.Body, object, object]] = []
+        self._moving_start: tuple[float, list] = (math.nan, [])  # (t, [pos(t)]) of each one
         for i, oc in enumerate(self.scenario.obstacles):
             centre = oc.centre(0.0)
             local = oc.local_vertices()
@@ -660,7 +659,7 @@ class World:
                                          f"(right, left) N m, got {tau!r}")
                 # np.clip(tau, -tau_max, tau_max) on Python floats (the same values)
                 t_r, t_l = min(max(t_r, -tm), tm), min(max(t_l, -tm), tm)
-            rb.tau[0], rb.tau[1] = rb.tau_f = t_r, t_l
+            rb.tau_f = (t_r, t_l)
             rb.touched_this_step = rb.touching > 0
         self._leader.touched_this_step = self._leader.touching > 0
         self._draw_disturbances()
@@ -687,9 +686,13 @@ class World:
             states = project(h, dv)
         self._step_index += 1
         t1 = self.t
+        starts = []
         for st, _body, pos, vel in self._moving_fast:
-            st.position[:] = pos(t1)
-            st.velocity[:] = vel(t1)
+            p, v = st.position, st.velocity  # item writes: ~5x cheaper than slice writes
+            p[0], p[1] = xy = pos(t1)
+            v[0], v[1] = vel(t1)
+            starts.append(xy)
+        self._moving_start = (t1, starts)  # pos(t1): where the next step's placement starts
         isfinite = math.isfinite
         step_index = self._step_index
         for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=True):
@@ -727,7 +730,6 @@ class World:
             draws = np.clip(self.rng.normal(0.0, dist.max_torque / 3.0, size=(n, 2)),
                             -dist.max_torque, dist.max_torque)
         for rb, d in zip(self._follower_list, draws.tolist(), strict=True):
-            rb.tau_d[:] = d
             rb.tau_d_f = (d[0], d[1])
 
     def _place_kinematic(self, tk: float, h: float) -> None:
@@ -750,8 +752,9 @@ class World:
         dth = (th1 - lead.theta + math.pi) % (2.0 * math.pi) - math.pi
         _set_angular_velocity(body, dth / h)
         lead.theta += dth
-        for _st, body, opos, _ in self._moving_fast:
-            q0x, q0y = opos(tk)
+        t_start, starts = self._moving_start
+        for i, (_st, body, opos, _) in enumerate(self._moving_fast):
+            q0x, q0y = starts[i] if t_start == tk else opos(tk)
             q1x, q1y = opos(tk + h)
             # the angle is never changed (w = 0, kinematic bodies ignore contacts)
             _set_position(body, (q0x, q0y))
@@ -935,11 +938,11 @@ class World:
 
     def applied_torque(self, name: str) -> np.ndarray:
         """Wheel torques (right, left) applied during the last step, after clipping (N m)."""
-        return self._robot(name).tau.copy()
+        return np.array(self._robot(name).tau_f)
 
     def disturbance_torque(self, name: str) -> np.ndarray:
         """Disturbance ``tau_d`` (right, left) of eq. (7) held during the last step (N m)."""
-        return self._robot(name).tau_d.copy()
+        return np.array(self._robot(name).tau_d_f)
 
     def leader_reference(self):
         """The leader's reference trajectory object (:mod:`formation_marl.core.trajectories`)."""
