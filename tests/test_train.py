@@ -221,6 +221,8 @@ def test_cli_train_runs(tmp_path, capsys):
     assert (out / "model.zip").is_file()
     assert main(["train", "--config", str(cfg_path), "--n-envs", "0"]) == 2
     assert "n_envs" in capsys.readouterr().err
+    assert main(["train", "--config", str(cfg_path), "--n-workers", "9"]) == 2
+    assert "n_workers" in capsys.readouterr().err
     assert main(["train", "--config", str(cfg_path), "--out", str(out),
                  "--resume", str(tmp_path / "missing.zip")]) == 2
     assert "missing.zip" in capsys.readouterr().err
@@ -233,7 +235,7 @@ def test_train_parser_defaults():
     cmd.add_arguments(parser)
     args = parser.parse_args([])
     assert args.config is None and args.resume is None and args.out == "runs/ppo"
-    assert (args.scenario, args.timesteps, args.seed, args.n_envs) == (None,) * 4
+    assert (args.scenario, args.timesteps, args.seed, args.n_envs, args.n_workers) == (None,) * 5
 
 
 @needs_formation

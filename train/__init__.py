@@ -6,6 +6,8 @@ Public API (``stable_baselines3`` / ``torch`` load only when the attribute is us
   :func:`with_overrides` (``formation_marl.train.config``)
 - :class:`ParallelEnvVecEnv`, :class:`FunctionPolicy`, :class:`AgentEndError`
   (``formation_marl.train.vec_env``)
+- :class:`SubprocParallelVecEnv`, :class:`SubprocWorkerError`
+  (``formation_marl.train.subproc_vec_env``)
 - :func:`train`, :func:`evaluate`, :func:`make_vec_env`, :func:`make_env_fn`
   (``formation_marl.train.ppo``)
 """
@@ -26,6 +28,8 @@ _LAZY = {
     "ParallelEnvVecEnv": "formation_marl.train.vec_env",
     "FunctionPolicy": "formation_marl.train.vec_env",
     "AgentEndError": "formation_marl.train.vec_env",
+    "SubprocParallelVecEnv": "formation_marl.train.subproc_vec_env",
+    "SubprocWorkerError": "formation_marl.train.subproc_vec_env",
     "train": "formation_marl.train.ppo",
     "evaluate": "formation_marl.train.ppo",
     "make_vec_env": "formation_marl.train.ppo",

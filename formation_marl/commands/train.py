@@ -21,6 +21,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=None, help="random seed")
     parser.add_argument("--n-envs", type=int, default=None, metavar="N",
                         help="number of env copies (each gives one slot per follower)")
+    parser.add_argument("--n-workers", type=int, default=None, metavar="N",
+                        help="worker processes stepping the env copies (1 = in-process; "
+                             "results are identical for any value, see docs/benchmarks.md "
+                             "for when it pays)")
     parser.add_argument("--max-cycles", type=int, default=None, metavar="N",
                         help="env steps per episode (overrides the scenario's)")
     parser.add_argument("--out", metavar="DIR", default="runs/ppo",
@@ -36,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
 
     config = load_train_config(args.config)
     config = with_overrides(config, scenario=args.scenario, total_timesteps=args.timesteps,
-                            seed=args.seed, n_envs=args.n_envs, max_cycles=args.max_cycles)
+                            seed=args.seed, n_envs=args.n_envs, n_workers=args.n_workers,
+                            max_cycles=args.max_cycles)
     from formation_marl.train.ppo import train
 
     model_path = train(config, args.out, resume=args.resume)
