@@ -10,15 +10,23 @@ since its rejection sampler cannot place 200 obstacles on the followers' paths).
   rewards and infos built);
 * ``world``: the same :class:`~formation_marl.sim.world.World` calls with no env around them
   (``World.step`` + one ``scan`` per follower);
-* ``world+q``: ``world`` plus every World query the env makes per step (poses, velocities,
-  comms, torques, clearance, contacts): the env's cost minus its own adapter code;
-* ``pymunk``: the bare floor, the same pymunk substeps (``space.step(h)`` x ``substeps``) and the
-  same ray queries (``segment_query_first`` per ray per follower) with no Python physics around.
+* ``world+q``: ``world`` plus the World queries the env makes per step (``robot_states``,
+  ``follower_readout``: poses, velocities, comms, torques, clearance, contacts): the env's cost
+  minus its own adapter code;
+* ``pymunk``: the bare floor of issue #3, the same pymunk substeps (``space.step(h)`` x
+  ``substeps``) and the same ray queries (``segment_query_first`` for every ray of every
+  follower) through pymunk's API, with no Python physics around;
+* ``min``: the least pymunk work the env's step needs: the same substeps and only the rays the
+  range finder's prefilter keeps (computed once: the followers of the floor world stay put), as
+  direct C queries (:mod:`formation_marl.sim.fastcalls`). ``env / min`` is the share of the
+  step spent outside pymunk's C code.
 
 It prints env-steps/s, agent-steps/s (= env-steps/s x followers) and the ratios
-``env / world+q`` (the adapter's own overhead), ``env / world`` and ``env / pymunk`` of the time
-per step. Timing interleaves the four loops and keeps the fastest round of each. ``--quick``
-runs a small grid briefly.
+``env / world+q`` (the adapter's own overhead), ``env / world``, ``env / pymunk`` and
+``env / min`` of the time per step. Timing interleaves the loops and keeps the fastest round of
+each (the reference machine's speed drifts by tens of percent within a minute: compare the
+ratios, which are measured side by side, rather than absolute numbers from different runs).
+``--quick`` runs a small grid briefly.
 
 ``--workers N`` adds a second table for the same cells: the aggregate agent-steps/s of the
 training VecEnv stepping zero actions over ``--copies`` env copies (default ``2 N``), in-process
@@ -30,7 +38,12 @@ processes, and the speed-up. Worker start-up is not timed.
 from __future__ import annotations
 
 import argparse
+import math
 import time
+
+#: Issue #3 targets: 5x waterworld_v4's ~2,000 agent-steps/s, env within 1.5x of the floor.
+TARGET_AGENT_STEPS = 10_000
+TARGET_FLOOR_RATIO = 1.5
 
 DEFAULT_FOLLOWERS = (2, 4, 8, 16)
 DEFAULT_OBSTACLES = (10, 50, 200)
@@ -148,7 +161,7 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
 
     world = World(cfg, np.random.default_rng(seed))
     names = world.followers
-    ztau = {n: np.zeros(2) for n in names}
+    ztau = {n: (0.0, 0.0) for n in names}  # the env passes Python float pairs
 
     def world_step():
         world.step(ztau)
@@ -157,22 +170,12 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
 
 
     qworld = World(cfg, np.random.default_rng(seed))
-    robots = qworld.names
 
     def world_queries_step():
         qworld.step(ztau)
-        for n in robots:
-            qworld.pose(n)
-        qworld.leader_velocity()
-        for n in names:
-            qworld.scan(n)
-            qworld.body_velocity(n)
-            qworld.comms_up(n)
-            qworld.applied_torque(n)
-            qworld.min_clearance(n)
-            qworld.nearest_obstacle(n)
-            qworld.collisions_this_step(n)
-            qworld.collision_count(n)
+        qworld.robot_states()
+        qworld.follower_readout()
+        qworld.scans(names)
 
     floor_world = World(cfg, np.random.default_rng(seed))
     space = floor_world.space
@@ -194,15 +197,38 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
             for i in range(len(angles)):
                 query((x, y), (float(ex[i]), float(ey[i])), 0.0, filt)
 
+    from formation_marl.sim.fastcalls import CALLS
+
+    min_world = World(cfg, np.random.default_rng(seed))
+    min_space = min_world.space
+    rays = []  # (caster, start, end) of every ray the prefilter keeps, followers at rest
+    rf = min_world.range_finder
+    for n in names:
+        rb = min_world._robots[n]  # noqa: SLF001 - the floor needs the bodies and filters
+        x, y = rb.body.position
+        a = rb.body.angle
+        caster = CALLS.segment_caster(min_space, rb.ray_filter)
+        for i in rf.candidate_rays(x, y, a, min_world._ray_circles_for(n, x, y),  # noqa: SLF001
+                                   min_world._bounds):  # noqa: SLF001
+            rays.append((caster, (x, y), (x + R * math.cos(a + angles[i]),
+                                          y + R * math.sin(a + angles[i]))))
+
+    def min_step():
+        for _ in range(substeps):
+            min_space.step(h)
+        for caster, start, end in rays:
+            caster(start, end)
+
     t = _time_interleaved({"env": lambda: env.step(zero), "world+queries": world_queries_step,
-                           "world": world_step, "pymunk": pymunk_step}, steps)
-    t_env, t_world, t_pymunk = t["env"], t["world"], t["pymunk"]
+                           "world": world_step, "pymunk": pymunk_step, "min": min_step}, steps)
+    t_env, t_world, t_pymunk, t_min = t["env"], t["world"], t["pymunk"], t["min"]
     t_query = t["world+queries"]
     return {"followers": n_followers, "obstacles": n_obs_actual, "rays": n_rays,
             "env_s": t_env, "world_queries_s": t_query, "world_s": t_world,
             "pymunk_s": t_pymunk, "env_over_world_queries": t_env / t_query,
             "env_steps_per_s": 1.0 / t_env, "agent_steps_per_s": n_followers / t_env,
-            "env_over_world": t_env / t_world, "env_over_pymunk": t_env / t_pymunk}
+            "env_over_world": t_env / t_world, "env_over_pymunk": t_env / t_pymunk,
+            "min_s": t_min, "min_rays": len(rays), "env_over_min": t_env / t_min}
 
 
 def bench_workers_cell(n_followers: int, n_obstacles: int, n_workers: int, n_copies: int,
@@ -267,7 +293,8 @@ def run(args: argparse.Namespace) -> int:
           f"random_clutter(seed={args.seed})")
     header = (f"{'foll':>4} {'obst':>4} {'env step/s':>11} {'agent step/s':>13} "
               f"{'world+q step/s':>15} {'world step/s':>13} {'pymunk step/s':>14} "
-              f"{'env/world+q':>11} {'env/world':>9} {'env/pymunk':>10}")
+              f"{'env/world+q':>11} {'env/world':>9} {'env/pymunk':>10} {'min rays':>8} "
+              f"{'env/min':>7}")
     print(header)
     print("-" * len(header))
     rows = []
@@ -279,7 +306,12 @@ def run(args: argparse.Namespace) -> int:
                   f"{r['agent_steps_per_s']:>13.0f} {1 / r['world_queries_s']:>15.0f} "
                   f"{1 / r['world_s']:>13.0f} {1 / r['pymunk_s']:>14.0f} "
                   f"{r['env_over_world_queries']:>11.2f} {r['env_over_world']:>9.2f} "
-                  f"{r['env_over_pymunk']:>10.2f}", flush=True)
+                  f"{r['env_over_pymunk']:>10.2f} {r['min_rays']:>8} "
+                  f"{r['env_over_min']:>7.2f}", flush=True)
+    print(f"targets (issue #3): agent-steps/s >= {TARGET_AGENT_STEPS:,} in "
+          f"{sum(r['agent_steps_per_s'] >= TARGET_AGENT_STEPS for r in rows)}/{len(rows)} "
+          f"cells; env/pymunk <= {TARGET_FLOOR_RATIO} in "
+          f"{sum(r['env_over_pymunk'] <= TARGET_FLOOR_RATIO for r in rows)}/{len(rows)} cells")
     if workers is not None:
         _print_workers_table(followers, obstacles, workers, copies, args.rays, steps, args.seed)
     return 0
