@@ -38,12 +38,15 @@ def test_native_is_the_default_table():
     assert fastcalls.NATIVE is True and fastcalls.CALLS.native is True
 
 
-def test_body_getters_and_setters_match_public_api():
+def test_body_getters_setters_and_forces_match_public_api():
     space_a, body_a, _ = scene()
     space_b, body_b, _ = scene()
     ha, hb = NATIVE.body_handle(body_a), PUBLIC.body_handle(body_b)
     rng = np.random.default_rng(0)
     for _ in range(50):
+        f, p = tuple(rng.normal(size=2)), tuple(0.1 * rng.normal(size=2))
+        NATIVE.apply_force_at_local_point(ha, f, p)
+        PUBLIC.apply_force_at_local_point(hb, f, p)
         space_a.step(0.005)
         space_b.step(0.005)
         for name in ("get_angle", "get_angular_velocity", "get_velocity", "get_position"):
@@ -56,7 +59,7 @@ def test_body_getters_and_setters_match_public_api():
     NATIVE.set_angle(ha, -0.3)  # before the position: pymunk rotates about the COG
     NATIVE.set_position(ha, (1.5, -2.0))
     assert (body_a.position, body_a.angle) == ((1.5, -2.0), -0.3)
-    assert body_a.velocity == body_b.velocity
+    assert body_a.velocity == body_b.velocity and body_a.force == body_b.force
 
 
 def test_segment_and_nearest_queries_match_public_api():
@@ -101,6 +104,7 @@ def test_world_is_bit_identical_on_the_public_table(monkeypatch):
     for name in ("get_angle", "get_angular_velocity", "get_velocity", "get_position",
                  "set_position", "set_angle", "set_velocity", "set_angular_velocity"):
         monkeypatch.setattr(world_mod, "_" + name, getattr(PUBLIC, name))
+    monkeypatch.setattr(world_mod, "_apply_force", PUBLIC.apply_force_at_local_point)
     monkeypatch.setattr(world_mod, "_cp", PUBLIC)
     monkeypatch.setattr(fastcalls, "CALLS", PUBLIC)
     assert run() == native

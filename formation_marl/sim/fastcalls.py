@@ -29,7 +29,8 @@ __all__ = ["NATIVE", "CALLS", "native_calls", "public_calls"]
 
 _NEEDED = ("cpBodyGetAngle", "cpBodyGetAngularVelocity", "cpBodyGetVelocity",
            "cpBodyGetPosition", "cpBodySetPosition", "cpBodySetAngle", "cpBodySetVelocity",
-           "cpBodySetAngularVelocity", "cpSpaceSegmentQueryFirst", "cpSpacePointQueryNearest")
+           "cpBodySetAngularVelocity", "cpBodyApplyForceAtLocalPoint",
+           "cpSpaceSegmentQueryFirst", "cpSpacePointQueryNearest")
 
 
 def public_calls() -> SimpleNamespace:
@@ -74,6 +75,7 @@ def public_calls() -> SimpleNamespace:
         set_angle=pymunk.Body.angle.fset,
         set_velocity=pymunk.Body.velocity.fset,
         set_angular_velocity=pymunk.Body.angular_velocity.fset,
+        apply_force_at_local_point=pymunk.Body.apply_force_at_local_point,
         segment_caster=segment_caster,
         nearest_query=nearest_query,
     )
@@ -146,6 +148,7 @@ def native_calls() -> SimpleNamespace | None:
         set_angle=lib.cpBodySetAngle,
         set_velocity=lib.cpBodySetVelocity,
         set_angular_velocity=lib.cpBodySetAngularVelocity,
+        apply_force_at_local_point=lib.cpBodyApplyForceAtLocalPoint,
         segment_caster=segment_caster,
         nearest_query=nearest_query,
     )

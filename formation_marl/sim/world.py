@@ -11,13 +11,9 @@ Physics model (``docs/scenarios.md`` has the derivation):
   body x axis and the moment about it is ``I - m (m_c d / m)^2``, so the inertia about M is the
   paper's ``I`` of eq. (7). The collision hull is a circle of ``robot.body_radius`` centred on M.
 * **Wheel forces.** Each wheel torque ``tau_i`` becomes a forward force at its wheel (local
-  ``(0, -b)`` right, ``(0, +b)`` left), applied as the velocity change it causes over the
-  substep (``F h / m`` at the COG, ``b (F_1 - F_2) h / I_cog`` in yaw), added after the pymunk
-  step together with the no-slip projection: where pymunk's own step would add a force's
-  (after the position update), without a force call per wheel. A
-  rigid body cannot hold the wheels' spin inertia, so each substep the wheel accelerations
-  ``dv/dt`` of eq. (7) are computed (:func:`formation_marl.core.robot.wheel_acceleration`) and
-  the force is
+  ``(0, -b)`` right, ``(0, +b)`` left). A rigid body cannot hold the wheels' spin inertia, so each
+  substep the wheel accelerations ``dv/dt`` of eq. (7) are computed with
+  :func:`formation_marl.core.robot.wheel_acceleration` and the force is
   ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r``, where ``Mbar_rigid`` is eq. (7)'s matrix
   without the wheel-spin term; with ``core.robot``'s ``Mbar`` this is exactly
   ``F_i = (tau_i - tau_d,i - I_w dv_i/dt) / r``. The rigid body (COG offset + no-slip constraint)
@@ -84,6 +80,7 @@ _set_position = _cp.set_position
 _set_angle = _cp.set_angle
 _set_velocity = _cp.set_velocity
 _set_angular_velocity = _cp.set_angular_velocity
+_apply_force = _cp.apply_force_at_local_point
 _OBSTACLE_FRICTION = 0.5
 
 
@@ -672,18 +669,17 @@ class World:
             t_r, t_l = rb.tau_f
             rb.u = (t_r - d_r, t_l - d_l)
         # (angle, cos, sin, vx, vy, w) of each follower, read from pymunk once per step and then
-        # carried from each no-slip projection (which writes the velocities) to the next
-        # substep's wheel forces
+        # carried from each no-slip projection (which sets the velocities) to the next substep
         states = [self._read_state(rb) for rb in robots]
         # kinematic bodies: on their trajectories at t0, chord velocity to t0 + dt; pymunk
         # carries them through the substeps (module doc)
         self._place_kinematic(t0, self._dt)
-        kicks, project = self._wheel_force_kicks, self._project_no_slip
+        apply, project = self._apply_wheel_forces, self._project_no_slip
         space_step = self.space.step
         for _ in range(self._substeps):
-            dv = kicks(states)
+            apply(states)
             space_step(h)
-            states = project(h, dv)
+            states = project(h)
         self._step_index += 1
         t1 = self.t
         starts = []
@@ -767,21 +763,15 @@ class World:
         vx, vy = _get_velocity(h)
         return a, math.cos(a), math.sin(a), vx, vy, _get_angular_velocity(h)
 
-    def _wheel_force_kicks(self, states) -> list[tuple[float, float, float]]:
-        """Wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` (module doc) of
-        every follower over the next substep ``h``, as the velocity change they cause
-        ``(dvx, dvy, dw)``: the COG gains ``(F_1 + F_2) h / m`` along the body x axis and the
-        yaw rate ``b (F_1 - F_2) h / I_cog`` (forward forces at the wheels, ``(0, -b)`` right
-        and ``(0, +b)`` left of M). ``states[i]`` is :meth:`_read_state` of follower ``i`` at
-        the start of the substep; :meth:`_project_no_slip` adds the change after the pymunk
-        step, where pymunk itself would have added a force's (its velocity update follows the
-        position update)."""
+    def _apply_wheel_forces(self, states) -> None:
+        """Wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` (module doc) on
+        every follower; ``states[i]`` is :meth:`_read_state` of follower ``i``'s body now."""
         d, h = self._d_cog, self._h
         b, r = self._b, self._r
         coupling = self._coupling
         k11, k12, k21, k22 = self._K
-        lin, ang = h * self._inv_m, b * h * self._inv_i
-        out = []
+        apply = _apply_force
+        right, left = (0.0, -b), (0.0, b)
         for rb, (a, c, s, vx, vy, w) in zip(self._follower_list, states, strict=True):
             vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
             am = a + 0.5 * w * h
@@ -792,28 +782,25 @@ class World:
             g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
             f1 = (u1 - (k11 * g1 + k12 * g2)) / r
             f2 = (u2 - (k21 * g1 + k22 * g2)) / r
-            dv = (f1 + f2) * lin
-            out.append((dv * c, dv * s, (f1 - f2) * ang))
-        return out
+            body = rb.h
+            apply(body, (f1, 0.0), right)
+            apply(body, (f2, 0.0), left)
 
-    def _project_no_slip(self, h: float, kicks) -> list[tuple[float, ...]]:
-        """After a pymunk step: add each follower's wheel-force velocity change ``kicks[i]``
-        (:meth:`_wheel_force_kicks`), then enforce constraint (3) by removing M's lateral
-        velocity with an impulse at M (see module doc); writes the velocities to pymunk.
+    def _project_no_slip(self, h: float) -> list[tuple[float, ...]]:
+        """Constraint (3): remove M's lateral velocity of every follower by an impulse at M
+        (see module doc).
 
-        Returns the new :meth:`_read_state` of each follower."""
+        Returns the new :meth:`_read_state` of each follower (velocities as set here)."""
         d, inv_m, inv_i = self._d_cog, self._inv_m, self._inv_i
         limits = self._limits
         cos, sin = math.cos, math.sin
         out = []
-        for rb, (dvx, dvy, dw) in zip(self._follower_list, kicks, strict=True):
+        for rb in self._follower_list:
             body = rb.h
             a = _get_angle(body)
             c, s = cos(a), sin(a)
-            w = _get_angular_velocity(body) + dw
+            w = _get_angular_velocity(body)
             vx, vy = _get_velocity(body)
-            vx += dvx
-            vy += dvy
             vmx, vmy = vx + d * w * s, vy - d * w * c
             am = a + 0.5 * w * h
             ex, ey = cos(am), sin(am)
