@@ -10,7 +10,7 @@ import pymunk
 import pytest
 
 from formation_marl.commands.bench import clutter_scenario
-from formation_marl.sim import fastcalls
+from formation_marl.sim import fastcalls, sensors
 from formation_marl.sim import world as world_mod
 from formation_marl.sim.world import World
 
@@ -107,5 +107,6 @@ def test_world_is_bit_identical_on_the_public_table(monkeypatch):
     monkeypatch.setattr(world_mod, "_apply_force", PUBLIC.apply_force_at_local_point)
     monkeypatch.setattr(world_mod, "_cp", PUBLIC)
     monkeypatch.setattr(fastcalls, "CALLS", PUBLIC)
+    monkeypatch.setattr(sensors, "CALLS", PUBLIC)  # RangeFinder.cast without a caster
     assert run() == native
     assert any(s != native[0][1] for _, s, _, _ in native)  # the scans really changed

@@ -149,9 +149,33 @@ def test_bad_torque_inputs_rejected():
         w.step(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="follower_0.*finite"):
         w.step(np.array([[0.0, np.nan]]))
-    with pytest.raises(ValueError, match="not numeric"):
+    with pytest.raises(ValueError, match="not real numbers"):
         w.step(np.array([["a", "b"]]))
     assert w.step_count == 0  # nothing was stepped by the rejected calls
+    # odd inputs: a clear ValueError naming the follower, never a raw TypeError/OverflowError
+    for bad in ("ab", (1 + 2j, 0.0), {"a": 1}, (10**400, 0.0), (True, False),
+                np.array([1 + 1j, 0]), np.ma.masked_array([1.0, 2.0], mask=[True, False]),
+                [1.0, [2.0, 3.0]]):
+        with pytest.raises(ValueError, match="follower_0"):
+            w.step({"follower_0": bad})
+    with pytest.raises(ValueError, match="mapping follower"):
+        w.step([(0.0, 0.0)])
+    with pytest.raises(ValueError, match="not real numbers"):
+        w.step(np.array([[1 + 1j, 0.0]]))
+    assert w.step_count == 0
+
+
+def test_rejected_torques_change_no_state():
+    """A bad torque for a later follower leaves every follower's applied torque untouched."""
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": FAR},
+                         {"l": 1.2, "beta": 1.0, "initial_pose": [12.0, 10.0, 0.0]}])
+    w = world(sc)
+    w.step({"follower_0": (0.1, 0.2), "follower_1": (0.3, 0.4)})
+    before = (w.applied_torque("follower_0").tolist(), w.follower_readout())
+    with pytest.raises(ValueError, match="follower_1"):
+        w.step({"follower_0": (0.5, -0.5), "follower_1": (float("nan"), 0.0)})
+    assert (w.applied_torque("follower_0").tolist(), w.follower_readout()) == before
+    assert w.step_count == 1
 
 
 def test_array_and_mapping_torques_step_identically():
@@ -251,6 +275,29 @@ def test_contact_with_wall_registers():
     # pushed against the wall: the hull stops at the wall (within the collision slop)
     assert w.pose("follower_0")[0] == pytest.approx(9.5 - 0.2, abs=0.02)
     assert w.collisions_this_step("follower_0")  # still touching
+
+
+@pytest.mark.parametrize("obstacle", [None, {"shape": "circle", "position": [1.0, 0.0],
+                                             "radius": 0.3},
+                                      {"shape": "box", "position": [1.0, 0.0], "size": [0.4, 1.0]}])
+def test_robot_pushing_into_a_wall_or_obstacle_comes_to_rest(obstacle):
+    """Full torque into a wall / obstacle: the contact solver cancels the push, so the robot
+    settles at rest (no phantom speed in its wheel velocities) and sinks no deeper than the
+    collision slop."""
+    from formation_marl.sim.world import COLLISION_SLOP
+
+    kw = ({"obstacles": [obstacle]} if obstacle else
+          {"arena": {"bounds": [-5.0, 1.0, -5.0, 5.0], "walls": True}})
+    sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [0.0, 0.0, 0.0]}],
+              leader={"v_max": 0.6, "trajectory": {"kind": "static", "x0": -4.0, "y0": -4.0}},
+              **kw)
+    w = world(sc)
+    for _ in range(400):
+        w.step({"follower_0": np.array([3.0, 3.0])})
+    assert w.collisions_this_step("follower_0")
+    assert np.abs(w.body_velocity("follower_0")).max() < 1e-6
+    assert np.abs(w.wheel_velocity("follower_0")).max() < 1e-5
+    assert w.min_clearance("follower_0") >= -COLLISION_SLOP - 1e-6
 
 
 def test_contact_with_static_obstacle_and_clearance():
@@ -373,3 +420,13 @@ def test_moving_obstacle_pushes_a_resting_robot():
     assert w.collision_counts("follower_0")["obstacle"] == 1
     pose = w.pose("follower_0")
     assert np.hypot(pose[0] - 6.0, pose[1]) > 0.05 or abs(pose[2]) > 0.05  # shoved
+
+
+def test_world_copy_and_pickle_give_a_clear_error():
+    import copy
+    import pickle
+
+    w = world(make())
+    for fn in (copy.deepcopy, copy.copy, pickle.dumps):
+        with pytest.raises(TypeError, match="build another World"):
+            fn(w)

@@ -116,7 +116,9 @@ class RangeFinder:
         walls); a 4th element, if present, must be :meth:`reach2` of ``rho`` (precomputed by
         callers that reuse circles). Conservative (a superset): every shape is grown by
         :data:`PREFILTER_MARGIN_M` and every angular sector by :data:`PREFILTER_MARGIN_RAD`, so
-        rounding never drops a ray that a ``segment_query_first`` would report as a hit.
+        rounding never drops a ray that a ``segment_query_first`` would report as a hit (for
+        ``|heading|`` below ~1e8 rad: beyond that the float bearing differences lose more than
+        the angular margin; a World's headings would need years of spinning to get there).
 
         Sector form (cost per nearby shape, not per ray x shape): a circle whose centre lies
         at distance ``D`` in ``(rho, R + rho)`` is met only by rays within ``asin(rho / D)`` of

@@ -37,14 +37,16 @@ Physics model (``docs/scenarios.md`` has the derivation):
   bodies in pymunk, so the scripted leader's contacts are only with followers.
 * **Contacts** robot-obstacle, robot-robot and robot-wall are detected by ``space.on_collision``
   ``begin`` callbacks (``process_collision`` stays true); counts are per kind.
-* **Range finder** (Section 2.3): one ``segment_query_first`` per ray from M, with a
-  ``ShapeFilter`` group per robot so a robot's rays skip its own hull; optional noise/dropout are
-  drawn from the env's generator.
+* **Range finder** (Section 2.3): one ``segment_query_first`` (its C call,
+  ``sim/fastcalls.py``) per ray from M that the prefilter keeps (``RangeFinder.candidate_rays``;
+  the others provably miss and read ``max_range``), with a ``ShapeFilter`` group per robot so a
+  robot's rays skip its own hull; optional noise/dropout are drawn from the env's generator.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -366,6 +368,14 @@ class World:
         self._build_ray_circles()
         self.state_size = 1 + 6 * len(self.names) + 5 * len(self.obstacles)
 
+    def __reduce_ex__(self, protocol):
+        raise TypeError("World cannot be pickled or copied: it owns a pymunk space and direct C "
+                        "handles into it (sim/fastcalls.py); build another World from the same "
+                        "scenario and seed instead: World(scenario, np.random.default_rng(seed))")
+
+    def __deepcopy__(self, memo):
+        return self.__reduce_ex__(0)
+
     # ------------------------------------------------------------------ construction
     def _build_ray_circles(self) -> None:
         """Bounding circles ``(cx, cy, rho)`` (m) of every shape a ray can hit but the walls
@@ -624,39 +634,24 @@ class World:
         wheel forces of eq. (7), no-slip projection, velocity limits. Disturbances ``tau_d``
         are drawn once per call.
         """
-        tm = self._tau_max
-        checked = isinstance(torques, np.ndarray)
-        if checked:
+        # validate every follower's torques before changing any state
+        if isinstance(torques, np.ndarray):
             rows = self._torque_rows(torques)
-        else:
+        elif isinstance(torques, Mapping):
             for name in torques:
                 if name not in self._robots or name == "leader":
                     raise KeyError(f"torques: unknown follower {name!r}; followers: "
                                    f"{list(self.followers)}")
-            rows = [torques.get(rb.name) for rb in self._follower_list]
-        isfinite = math.isfinite
-        for rb, tau in zip(self._follower_list, rows, strict=True):
-            if tau is None:
-                t_r = t_l = 0.0
-            else:
-                if checked:
-                    t_r, t_l = tau
-                elif (type(tau) is tuple and len(tau) == 2 and type(tau[0]) is float
-                      and type(tau[1]) is float):  # Python floats: what asarray would give
-                    t_r, t_l = tau
-                    if not (isfinite(t_r) and isfinite(t_l)):
-                        raise ValueError(f"torques[{rb.name!r}]: expected 2 finite values "
-                                         f"(right, left) N m, got {tau!r}")
-                else:
-                    tau = np.asarray(tau, dtype=float).reshape(-1)
-                    if tau.shape == (2,):
-                        t_r, t_l = tau.tolist()
-                    if tau.shape != (2,) or not (isfinite(t_r) and isfinite(t_l)):
-                        raise ValueError(f"torques[{rb.name!r}]: expected 2 finite values "
-                                         f"(right, left) N m, got {tau!r}")
-                # np.clip(tau, -tau_max, tau_max) on Python floats (the same values)
-                t_r, t_l = min(max(t_r, -tm), tm), min(max(t_l, -tm), tm)
-            rb.tau_f = (t_r, t_l)
+            pair = self._torque_pair
+            rows = [pair(rb.name, torques.get(rb.name)) for rb in self._follower_list]
+        else:
+            raise ValueError(f"torques: expected a mapping follower -> (right, left) N m or an "
+                             f"array of shape ({len(self._follower_list)}, 2), got "
+                             f"{type(torques).__name__}")
+        tm = self._tau_max
+        for rb, (t_r, t_l) in zip(self._follower_list, rows, strict=True):
+            # np.clip(tau, -tau_max, tau_max) on Python floats (the same values)
+            rb.tau_f = (min(max(t_r, -tm), tm), min(max(t_l, -tm), tm))
             rb.touched_this_step = rb.touching > 0
         self._leader.touched_this_step = self._leader.touching > 0
         self._draw_disturbances()
@@ -699,16 +694,43 @@ class World:
             rb.snap = (x, y, a, c, s, vx, vy, w)
             rb.snap_step = step_index
 
+    @staticmethod
+    def _torque_pair(name: str, tau) -> tuple[float, float]:
+        """One follower's ``(right, left)`` torques (N m) as finite Python floats; ``None``
+        (not in the mapping) is zero torque. Anything but 2 finite real numbers is an error
+        naming the follower."""
+        if tau is None:
+            return 0.0, 0.0
+        if type(tau) is tuple and len(tau) == 2 and type(tau[0]) is float \
+                and type(tau[1]) is float:  # Python floats: what asarray would give
+            t_r, t_l = tau
+        else:
+            try:
+                if isinstance(tau, np.ma.MaskedArray) and np.ma.is_masked(tau):
+                    raise ValueError("masked values")
+                arr = np.asarray(tau)
+                if arr.dtype.kind not in "iuf" or arr.size != 2:
+                    raise ValueError(f"dtype {arr.dtype}, shape {arr.shape}")
+                t_r, t_l = arr.astype(float).reshape(-1).tolist()
+            except (TypeError, ValueError, OverflowError):
+                raise ValueError(f"torques[{name!r}]: expected 2 finite real values (right, "
+                                 f"left) N m, got {tau!r}") from None
+        if not (math.isfinite(t_r) and math.isfinite(t_l)):
+            raise ValueError(f"torques[{name!r}]: expected 2 finite values (right, left) N m, "
+                             f"got {tau!r}")
+        return t_r, t_l
+
     def _torque_rows(self, torques: np.ndarray) -> list[tuple[float, float]]:
         """Rows of a ``(n_followers, 2)`` torque array as checked float pairs (N m)."""
         n = len(self._follower_list)
         if torques.shape != (n, 2):
             raise ValueError(f"torques: array of shape {torques.shape}, expected ({n}, 2) "
                              f"(right, left) N m per follower in order {list(self.followers)}")
-        try:
-            values = torques.astype(float, copy=False)
-        except (TypeError, ValueError):
-            raise ValueError(f"torques: array of dtype {torques.dtype} is not numeric") from None
+        if torques.dtype.kind not in "iuf" or (isinstance(torques, np.ma.MaskedArray)
+                                               and np.ma.is_masked(torques)):
+            raise ValueError(f"torques: array of dtype {torques.dtype} is not real numbers "
+                             f"(masked entries are not allowed either)")
+        values = np.asarray(torques, dtype=float)
         if not np.isfinite(values).all():
             bad = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
             raise ValueError(f"torques[{self.followers[bad]!r}]: expected 2 finite values "
