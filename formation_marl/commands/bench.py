@@ -125,7 +125,7 @@ def clutter_scenario(n_followers: int, n_obstacles: int, n_rays: int, seed: int 
     return cfg.with_overrides(**{"sensor.n_rays": n_rays})
 
 
-def _time_interleaved(fns: dict, steps: int, reps: int = 5, warmup: int = 5) -> dict:
+def _time_interleaved(fns: dict, steps: int, reps: int = 10, warmup: int = 5) -> dict:
     """Seconds per call of each function: ``reps`` rounds, each timing ``steps // reps`` calls
     of every function in turn; the minimum over rounds (robust to other load on the machine)."""
     for fn in fns.values():
