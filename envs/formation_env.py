@@ -32,7 +32,6 @@ REWARD_TERMS = ("formation", "collision", "intrusion", "effort")
 #: Observation block names, in layout order.
 OBS_BLOCKS = ("ranges", "error", "waypoint_velocity", "wheel_velocity", "comms", "neighbours")
 
-_PI32 = float(np.float32(np.pi))
 #: Up to this many followers the neighbour block is built with Python floats (bit-identical
 #: to the numpy form, cheaper for small teams).
 _SCALAR_NEIGHBOURS_MAX = 6

@@ -911,19 +911,13 @@ class World:
         """``(poses, velocities)`` of every robot in :attr:`names` order as Python floats:
         row ``k`` of each equals :meth:`pose` and :meth:`body_velocity` of ``names[k]`` (one
         call instead of two per robot)."""
-        snapshot, wrap = self._snapshot, _wrap
-        d, h = self._d_cog, self._h
-        cos, sin = math.cos, math.sin
+        snapshot, wrap, forward = self._snapshot, _wrap, self._forward_speed
         poses, velocities = [], []
         for rb in self._ray_robot_list:
-            x, y, a, c, s, vx, vy, w = snapshot(rb)
-            poses.append((x, y, wrap(a)))
-            if rb.is_leader:
-                velocities.append(self.leader_velocity())
-            else:  # _forward_speed, inlined
-                vmx, vmy = vx + d * w * s, vy - d * w * c
-                am = a + 0.5 * w * h
-                velocities.append((vmx * cos(am) + vmy * sin(am), w))
+            snap = snapshot(rb)
+            poses.append((snap[0], snap[1], wrap(snap[2])))
+            velocities.append(self.leader_velocity() if rb.is_leader
+                              else (forward(snap), snap[7]))
         return poses, velocities
 
     def scans(self, names=None) -> np.ndarray:
