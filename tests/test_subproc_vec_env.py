@@ -384,3 +384,33 @@ def test_bench_workers_table(capsys):
     row = lines[start + 3].split()
     assert row[:3] == ["2", "0", "3"] and float(row[3]) > 0 and float(row[4]) > 0
     assert float(row[5]) == pytest.approx(float(row[4]) / float(row[3]), rel=0.02)
+
+
+def test_workers_start_from_a_directory_holding_a_shadowing_checkout(tmp_path):
+    """Run from a directory whose formation_marl/ folder lacks the mapped subpackages (a
+    source checkout next to a non-editable install): the fork server must still import the
+    installed package (the caller's directory is restored after starting it). Fails without
+    the fix only for a non-editable install (`pip install .`, as CI runs it): an editable
+    install's import hook finds formation_marl.train even under the shadowing folder."""
+    import subprocess
+    import sys
+
+    shadow = tmp_path / "checkout"
+    (shadow / "formation_marl").mkdir(parents=True)
+    (shadow / "formation_marl" / "__init__.py").write_text("")  # no train/ inside
+    script = tmp_path / "run.py"
+    script.write_text(
+        "import functools, os\n"
+        "from test_vec_env import ToyParallelEnv\n"
+        "from formation_marl.train.subproc_vec_env import SubprocParallelVecEnv\n"
+        "if __name__ == '__main__':\n"
+        "    v = SubprocParallelVecEnv(functools.partial(ToyParallelEnv, max_cycles=3), 2,\n"
+        "                              n_workers=2)\n"
+        "    v.seed(0); obs = v.reset()\n"
+        f"    print('ok', obs.shape[0], os.getcwd() == {str(shadow)!r})\n"
+        "    v.close()\n")
+    env = {**os.environ, "PYTHONPATH": os.path.dirname(os.path.abspath(__file__))}
+    out = subprocess.run([sys.executable, str(script)], cwd=shadow, env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "ok 6 True" in out.stdout  # 2 copies x 3 toy agents; the caller's directory restored

@@ -54,6 +54,7 @@ VecEnv is unusable except for :meth:`SubprocParallelVecEnv.close`, which stops e
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import pickle
 import sys
 import traceback
@@ -194,6 +195,22 @@ def _preload_forkserver(ctx) -> None:
     current = list(getattr(server, "_preload_modules", None) or ["__main__"])
     if __name__ not in current:
         ctx.set_forkserver_preload([*current, __name__])
+    # Start the server now, from the directory holding the formation_marl package this process
+    # imported: the server runs ``python -c ...``, which puts its current directory first on
+    # sys.path (Python <= 3.12 ignores the sys_path it is given). Started from a source
+    # checkout, whose formation_marl/ folder lacks the package-dir-mapped subpackages (train/,
+    # envs/, ...), it would import that folder instead of the installed package and every
+    # worker would inherit it. Workers still run in the caller's directory (multiprocessing
+    # chdirs each child to it).
+    import formation_marl
+
+    home = os.path.dirname(os.path.dirname(os.path.abspath(formation_marl.__file__)))
+    cwd = os.getcwd()
+    os.chdir(home)
+    try:
+        forkserver.ensure_running()
+    finally:
+        os.chdir(cwd)
 
 
 def _stop_workers(conns: list, procs: list, pending: bool) -> None:
