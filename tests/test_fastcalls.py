@@ -110,3 +110,53 @@ def test_world_is_bit_identical_on_the_public_table(monkeypatch):
     monkeypatch.setattr(sensors, "CALLS", PUBLIC)  # RangeFinder.cast without a caster
     assert run() == native
     assert any(s != native[0][1] for _, s, _, _ in native)  # the scans really changed
+
+
+def test_space_stepper_matches_space_step_with_deferred_work():
+    """The native stepper equals ``Space.step``: contacts, callbacks, an object removed from a
+    ``begin`` callback, a post-step callback, and a body added between steps."""
+
+    def build():
+        space = pymunk.Space()
+        space.collision_slop = 0.005
+        wall = pymunk.Segment(space.static_body, (-2.0, 0.0), (2.0, 0.0), 0.0)
+        wall.collision_type = 1
+        balls = []
+        for i in range(3):
+            body = pymunk.Body(1.0, 0.01)
+            body.position = (-1.0 + i, 0.15 + 0.05 * i)
+            body.velocity = (0.1 * i, -1.0)
+            ball = pymunk.Circle(body, 0.1)
+            ball.collision_type = 2
+            space.add(body, ball)
+            balls.append(ball)
+        space.add(wall)
+        log = []
+
+        def begin(arbiter, space_, data):
+            ball = arbiter.shapes[1] if arbiter.shapes[0] is wall else arbiter.shapes[0]
+            log.append(("begin", balls.index(ball)))
+            if ball is balls[0] and ball in space_.shapes:
+                space_.remove(ball, ball.body)  # deferred until the step's end
+                space_.add_post_step_callback(lambda s, key: log.append(("post", key)), "k")
+
+        space.on_collision(1, 2, begin=begin)
+        return space, balls, log
+
+    space_a, balls_a, log_a = build()
+    space_b, balls_b, log_b = build()
+    step_native, step_public = NATIVE.space_stepper(space_a), PUBLIC.space_stepper(space_b)
+    for k in range(120):
+        if k == 60:  # a body added between steps: checked on the next step, as Space.step does
+            for space in (space_a, space_b):
+                body = pymunk.Body(1.0, 0.01)
+                body.position = (0.5, 0.5)
+                space.add(body, pymunk.Circle(body, 0.1))
+        step_native(0.005)
+        step_public(0.005)
+        assert [(b.body.position, b.body.velocity) for b in balls_a] == \
+            [(b.body.position, b.body.velocity) for b in balls_b]
+        assert len(space_a.shapes) == len(space_b.shapes)
+    assert log_a == log_b
+    assert ("post", "k") in log_a and balls_a[0] not in space_a.shapes  # the deferred work ran
+    assert not space_a._locked  # noqa: SLF001

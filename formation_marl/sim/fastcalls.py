@@ -7,6 +7,9 @@ In the World's inner loops (every substep for every follower, every ray, every c
 wrapping costs more than the C call (measured on the 2-core reference machine: segment query
 6.5 us vs 1.7 us, nearest-point query 8.6 vs 1.3 us, velocity read 2.1 vs 0.8 us).
 
+``Space.step`` is ``cpSpaceStep`` plus bookkeeping for objects added or removed from collision
+callbacks; :func:`native_calls`' ``space_stepper`` skips that bookkeeping when there is none.
+
 The functions here make exactly the C calls the public methods make, with the same arguments,
 and return plain floats: every value is bit-identical to the public API's
 (``tests/test_fastcalls.py`` checks each function against it). They use pymunk's private cffi
@@ -63,6 +66,9 @@ def public_calls() -> SimpleNamespace:
         p = body.position
         return p.x, p.y
 
+    def space_stepper(space: pymunk.Space) -> Callable[[float], None]:
+        return space.step
+
     return SimpleNamespace(
         native=False,
         body_handle=lambda body: body,
@@ -78,7 +84,29 @@ def public_calls() -> SimpleNamespace:
         apply_force_at_local_point=pymunk.Body.apply_force_at_local_point,
         segment_caster=segment_caster,
         nearest_query=nearest_query,
+        space_stepper=space_stepper,
     )
+
+
+#: private ``pymunk.Space`` attributes ``Space.step`` uses (the native stepper checks them)
+_SPACE_STEP_STATE = ("_space", "_locked", "threaded", "_bodies_to_check", "_add_later",
+                     "_remove_later", "_post_step_callbacks", "_removed_shapes", "_remove")
+
+
+def _finish_step(space: pymunk.Space) -> None:
+    """The end of pymunk 7's ``Space.step``: objects added or removed during the step (from
+    collision callbacks), then post-step callbacks."""
+    space.add(*space._add_later)  # noqa: SLF001 - the rest of Space.step, as pymunk does it
+    space._add_later.clear()  # noqa: SLF001
+    removed = set()
+    while space._remove_later:  # noqa: SLF001
+        obj, _ = space._remove_later.popitem()  # noqa: SLF001
+        if obj not in removed:
+            removed.add(obj)
+            space._remove(obj)  # noqa: SLF001
+    for key in space._post_step_callbacks:  # noqa: SLF001
+        space._post_step_callbacks[key](space)  # noqa: SLF001
+    space._post_step_callbacks.clear()  # noqa: SLF001
 
 
 def native_calls() -> SimpleNamespace | None:
@@ -136,6 +164,30 @@ def native_calls() -> SimpleNamespace | None:
 
         return nearest
 
+    def space_stepper(space: pymunk.Space) -> Callable[[float], None]:
+        """``step(dt)``: ``space.step(dt)``. Calls ``cpSpaceStep`` directly, with the same
+        lock, unless the space has bodies still to check or is threaded (then
+        ``Space.step`` itself runs); work deferred during the step (objects added or removed
+        from callbacks, post-step callbacks) is done as ``Space.step`` does it."""
+        if not all(hasattr(space, name) for name in _SPACE_STEP_STATE):  # pragma: no cover
+            return space.step
+        cp_space, c_step, public = space._space, lib.cpSpaceStep, space.step  # noqa: SLF001
+
+        def step(dt: float) -> None:
+            if space._bodies_to_check or space.threaded:  # noqa: SLF001
+                public(dt)
+                return
+            space._locked = True  # noqa: SLF001 - callbacks defer adds / removes
+            try:
+                c_step(cp_space, dt)
+                space._removed_shapes.clear()  # noqa: SLF001
+            finally:
+                space._locked = False  # noqa: SLF001
+            if space._add_later or space._remove_later or space._post_step_callbacks:  # noqa: SLF001
+                _finish_step(space)
+
+        return step
+
     return SimpleNamespace(
         native=True,
         body_handle=lambda body: body._body,  # noqa: SLF001 - the pointer pymunk passes
@@ -151,6 +203,7 @@ def native_calls() -> SimpleNamespace | None:
         apply_force_at_local_point=lib.cpBodyApplyForceAtLocalPoint,
         segment_caster=segment_caster,
         nearest_query=nearest_query,
+        space_stepper=space_stepper,
     )
 
 

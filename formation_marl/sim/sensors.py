@@ -58,6 +58,9 @@ class RangeFinder:
         # the same values as Python floats (scalar end points of the few rays actually cast)
         self._cs = tuple(zip(self._cos.tolist(), self._sin.tolist(), strict=True))
         self._angle_list = self.angles.tolist()
+        self._n = len(self._angle_list)
+        #: whether :meth:`corrupt` changes anything (noise or dropout configured)
+        self.noisy = config.noise_std > 0.0 or config.dropout_prob > 0.0
 
     @property
     def n_rays(self) -> int:
@@ -76,27 +79,33 @@ class RangeFinder:
         indices already computed; then ``circles`` and ``bounds`` are not used. ``caster``
         (optional) is a :mod:`~formation_marl.sim.fastcalls` ``segment_caster(space,
         shape_filter)`` to reuse (the same query, bit-identical ranges)."""
-        R = self.max_range
-        ranges = np.full(self.n_rays, R)
         if rays is None:
             if circles is None:
                 # Cheap early out: nothing (other than filtered shapes) within R of the origin.
-                if space.point_query_nearest((x, y), R, shape_filter) is None:
-                    return ranges
-                rays = range(self.n_rays)
+                if space.point_query_nearest((x, y), self.max_range, shape_filter) is None:
+                    return np.full(self._n, self.max_range)
+                rays = range(self._n)
             else:
                 rays = self.candidate_rays(x, y, heading, circles, bounds)
+        return self.cast_rays(x, y, heading, rays,
+                              caster or CALLS.segment_caster(space, shape_filter))
+
+    def cast_rays(self, x: float, y: float, heading: float, rays: Iterable[int],
+                  caster) -> np.ndarray:
+        """:meth:`cast` of the rays ``rays`` only (the others read ``max_range``) with the
+        :mod:`~formation_marl.sim.fastcalls` ``segment_caster`` ``caster``."""
+        R = self.max_range
+        ranges = np.full(self._n, R)
         if not rays:
             return ranges
         c, s = math.cos(heading), math.sin(heading)
-        alpha_of = caster or CALLS.segment_caster(space, shape_filter)
         start = (x, y)
         cs = self._cs
         for i in rays:
             # the ray's end point, x + R (c cos a_i - s sin a_i) etc. in Python floats (the
             # same IEEE operations, hence the same bits, as the numpy form)
             ci, si = cs[i]
-            alpha = alpha_of(start, (x + R * (c * ci - s * si), y + R * (s * ci + c * si)))
+            alpha = caster(start, (x + R * (c * ci - s * si), y + R * (s * ci + c * si)))
             if alpha is not None:
                 ranges[i] = alpha * R
         return ranges
@@ -127,31 +136,35 @@ class RangeFinder:
         the other three walls. A sensor inside a grown circle or beyond a wall needs every
         ray. The sectors become index ranges by bisection of the ascending body angles.
         """
-        R, eps = self.max_range, PREFILTER_MARGIN_M
+        R, eps, n = self.max_range, PREFILTER_MARGIN_M, self._n
         sectors = []  # (world bearing, half-width) (rad)
         if bounds is not None:
             xmin, xmax, ymin, ymax = bounds
             g0, g1, g2, g3 = x - xmin - eps, xmax - eps - x, y - ymin - eps, ymax - eps - y
             if g0 < R or g1 < R or g2 < R or g3 < R:
-                for g, bearing in ((g0, math.pi), (g1, 0.0), (g2, -_HALF_PI), (g3, _HALF_PI)):
-                    if g < R:
-                        if g <= 0.0:
-                            return list(range(self.n_rays))
-                        sectors.append((bearing, math.acos(g / R)))
-        reach2 = self.reach2
+                if g0 <= 0.0 or g1 <= 0.0 or g2 <= 0.0 or g3 <= 0.0:
+                    return list(range(n))
+                if g0 < R:
+                    sectors.append((math.pi, math.acos(g0 / R)))
+                if g1 < R:
+                    sectors.append((0.0, math.acos(g1 / R)))
+                if g2 < R:
+                    sectors.append((-_HALF_PI, math.acos(g2 / R)))
+                if g3 < R:
+                    sectors.append((_HALF_PI, math.acos(g3 / R)))
         for circle in circles:
             dx = circle[0] - x
             dy = circle[1] - y
             d2 = dx * dx + dy * dy
-            if d2 >= (circle[3] if len(circle) > 3 else reach2(circle[2])):
+            if d2 >= (circle[3] if len(circle) > 3 else self.reach2(circle[2])):
                 continue
             reach = circle[2] + eps
             if d2 <= reach * reach:
-                return list(range(self.n_rays))
+                return list(range(n))
             sectors.append((math.atan2(dy, dx), math.asin(reach / math.sqrt(d2))))
         if not sectors:
             return []
-        angles, n, pi = self._angle_list, self.n_rays, math.pi
+        angles, pi = self._angle_list, math.pi
         need: set[int] | None = None if len(sectors) == 1 else set()
         for bearing, half in sectors:
             half += PREFILTER_MARGIN_RAD
@@ -192,5 +205,6 @@ class RangeFinder:
              bounds: tuple[float, float, float, float] | None = None,
              rays: list[int] | None = None, caster=None) -> np.ndarray:
         """:meth:`cast` followed by :meth:`corrupt`: ``(n_rays,)`` float64 in ``[0, max_range]``."""
-        return self.corrupt(self.cast(space, x, y, heading, shape_filter, circles=circles,
-                                      bounds=bounds, rays=rays, caster=caster), rng)
+        ranges = self.cast(space, x, y, heading, shape_filter, circles=circles, bounds=bounds,
+                           rays=rays, caster=caster)
+        return self.corrupt(ranges, rng) if self.noisy else ranges

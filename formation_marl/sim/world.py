@@ -328,6 +328,7 @@ class World:
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.space.collision_slop = COLLISION_SLOP
+        self._space_step = _cp.space_stepper(self.space)  # space.step (sim/fastcalls.py)
 
         self.names: tuple[str, ...] = ("leader",) + scenario.follower_names
         self.followers: tuple[str, ...] = scenario.follower_names
@@ -460,10 +461,17 @@ class World:
         are many (robots x circles >= :data:`_NEAR_BATCH_MIN`), for every robot the indices
         of those whose centre is within ray reach of it (one numpy test, a superset of the
         exact ``d2 < reach2`` test of ``RangeFinder.candidate_rays``; own hull excluded)."""
-        dyn = [(float(st.position[0]), float(st.position[1]), rho, reach2)
-               for st, rho, reach2 in self._ray_moving]
+        t_start, starts = self._moving_start
+        if t_start == self.t:  # the positions World.step just wrote (the same floats)
+            dyn = [(x, y, rho, reach2)
+                   for (x, y), (_st, rho, reach2) in zip(starts, self._ray_moving, strict=True)]
+        else:
+            dyn = [(float(st.position[0]), float(st.position[1]), rho, reach2)
+                   for st, rho, reach2 in self._ray_moving]
         r, r2 = self._radius, self._ray_robot_reach2
-        dyn += [(*self._snapshot(rb)[:2], r, r2) for rb in self._ray_robot_list]
+        snapshot, step = self._snapshot, self._step_index
+        dyn += [(*(rb.snap if rb.snap_step == step else snapshot(rb))[:2], r, r2)
+                for rb in self._ray_robot_list]
         self._ray_dyn = dyn
         self._ray_dyn_step = self._step_index
         n_rob, n_mov = len(self._ray_robot_list), len(self._ray_moving)
@@ -648,33 +656,28 @@ class World:
             raise ValueError(f"torques: expected a mapping follower -> (right, left) N m or an "
                              f"array of shape ({len(self._follower_list)}, 2), got "
                              f"{type(torques).__name__}")
+        self._draw_disturbances()  # (no draw depends on the torques)
         tm = self._tau_max
-        for rb, (t_r, t_l) in zip(self._follower_list, rows, strict=True):
+        robots = self._follower_list
+        for rb, (t_r, t_l) in zip(robots, rows, strict=True):
             # np.clip(tau, -tau_max, tau_max) on Python floats (the same values)
-            rb.tau_f = (min(max(t_r, -tm), tm), min(max(t_l, -tm), tm))
+            rb.tau_f = (t_r, t_l) = (min(max(t_r, -tm), tm), min(max(t_l, -tm), tm))
+            d_r, d_l = rb.tau_d_f
+            rb.u = (t_r - d_r, t_l - d_l)
             rb.touched_this_step = rb.touching > 0
         self._leader.touched_this_step = self._leader.touching > 0
-        self._draw_disturbances()
 
-        h = self._h
         t0 = self.t
-        robots = self._follower_list
-        for rb in robots:
-            d_r, d_l = rb.tau_d_f
-            t_r, t_l = rb.tau_f
-            rb.u = (t_r - d_r, t_l - d_l)
-        # (angle, cos, sin, vx, vy, w) of each follower, read from pymunk once per step and then
-        # carried from each no-slip projection (which sets the velocities) to the next substep
-        states = [self._read_state(rb) for rb in robots]
+        # (angle, cos, sin, vx, vy, w) of each follower: the end-of-step snapshot of the last
+        # step (the World owns its bodies: nothing moves them between steps; these are the
+        # values the last no-slip projection set), read from pymunk only before the first step
+        step_index = self._step_index
+        states = [rb.snap[2:] if rb.snap_step == step_index else self._read_state(rb)
+                  for rb in robots]
         # kinematic bodies: on their trajectories at t0, chord velocity to t0 + dt; pymunk
         # carries them through the substeps (module doc)
         self._place_kinematic(t0, self._dt)
-        apply, project = self._apply_wheel_forces, self._project_no_slip
-        space_step = self.space.step
-        for _ in range(self._substeps):
-            apply(states)
-            space_step(h)
-            states = project(h)
+        states = self._run_substeps(states)
         self._step_index += 1
         t1 = self.t
         starts = []
@@ -785,67 +788,73 @@ class World:
         vx, vy = _get_velocity(h)
         return a, math.cos(a), math.sin(a), vx, vy, _get_angular_velocity(h)
 
-    def _apply_wheel_forces(self, states) -> None:
-        """Wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` (module doc) on
-        every follower; ``states[i]`` is :meth:`_read_state` of follower ``i``'s body now."""
+    def _run_substeps(self, states: list[tuple[float, ...]]) -> list[tuple[float, ...]]:
+        """The control period's ``substeps`` pymunk steps of ``h`` (module doc).
+
+        Each substep: wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` on
+        every follower from its state, ``space.step(h)``, then constraint (3): M's lateral
+        velocity removed by an impulse at M (and the velocity limits). ``states[i]`` is
+        :meth:`_read_state` of follower ``i``'s body now; returns the same after the last
+        substep (velocities as the last projection set them). One method with the constants
+        hoisted: this loop is the World's hot path."""
+        robots = self._follower_list
         d, h = self._d_cog, self._h
         b, r = self._b, self._r
         coupling = self._coupling
         k11, k12, k21, k22 = self._K
-        apply = _apply_force
-        right, left = (0.0, -b), (0.0, b)
-        for rb, (a, c, s, vx, vy, w) in zip(self._follower_list, states, strict=True):
-            vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
-            am = a + 0.5 * w * h
-            v = vmx * math.cos(am) + vmy * math.sin(am)
-            v1, v2 = (v + b * w) / r, (v - b * w) / r  # eq. (2)
-            u1, u2 = rb.u
-            cw = coupling * w  # Vbar = [[0, c w], [-c w, 0]]
-            g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
-            f1 = (u1 - (k11 * g1 + k12 * g2)) / r
-            f2 = (u2 - (k21 * g1 + k22 * g2)) / r
-            body = rb.h
-            apply(body, (f1, 0.0), right)
-            apply(body, (f2, 0.0), left)
-
-    def _project_no_slip(self, h: float) -> list[tuple[float, ...]]:
-        """Constraint (3): remove M's lateral velocity of every follower by an impulse at M
-        (see module doc).
-
-        Returns the new :meth:`_read_state` of each follower (velocities as set here)."""
-        d, inv_m, inv_i = self._d_cog, self._inv_m, self._inv_i
+        inv_m, inv_i = self._inv_m, self._inv_i
         limits = self._limits
+        apply, space_step = _apply_force, self._space_step
+        get_angle, get_w, get_v = _get_angle, _get_angular_velocity, _get_velocity
+        set_v, set_w = _set_velocity, _set_angular_velocity
         cos, sin = math.cos, math.sin
-        out = []
-        for rb in self._follower_list:
-            body = rb.h
-            a = _get_angle(body)
-            c, s = cos(a), sin(a)
-            w = _get_angular_velocity(body)
-            vx, vy = _get_velocity(body)
-            vmx, vmy = vx + d * w * s, vy - d * w * c
-            am = a + 0.5 * w * h
-            ex, ey = cos(am), sin(am)
-            nx, ny = -ey, ex
-            rx, ry = -d * c, -d * s  # M - COG
-            rxn = rx * ny - ry * nx
-            v_lat = vmx * nx + vmy * ny
-            j = -v_lat / (inv_m + rxn * rxn * inv_i)
-            vx += j * nx * inv_m
-            vy += j * ny * inv_m
-            w += rxn * j * inv_i
-            if limits:
-                vmx, vmy = vx - w * ry, vy + w * rx
-                v = vmx * ex + vmy * ey
-                f = rb.cfg
-                if abs(v) > f.v_max or abs(w) > f.w_max:
-                    v = min(max(v, -f.v_max), f.v_max)
-                    w = min(max(w, -f.w_max), f.w_max)
-                    vx, vy = v * ex + w * ry, v * ey - w * rx
-            _set_velocity(body, (vx, vy))
-            _set_angular_velocity(body, w)
-            out.append((a, c, s, vx, vy, w))
-        return out
+        right, left = (0.0, -b), (0.0, b)
+        for _ in range(self._substeps):
+            for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=True):
+                # wheel speeds of eq. (2) from M's forward speed along the mid-substep heading
+                vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
+                am = a + 0.5 * w * h
+                v = vmx * cos(am) + vmy * sin(am)
+                v1, v2 = (v + b * w) / r, (v - b * w) / r  # eq. (2)
+                u1, u2 = rb.u
+                cw = coupling * w  # Vbar = [[0, c w], [-c w, 0]]
+                g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
+                body = rb.h
+                apply(body, ((u1 - (k11 * g1 + k12 * g2)) / r, 0.0), right)
+                apply(body, ((u2 - (k21 * g1 + k22 * g2)) / r, 0.0), left)
+            space_step(h)
+            states = []
+            for rb in robots:
+                # constraint (3): j = -v_lat / (1/m + (r x n)^2 / I_cog) along the body y axis
+                # at the mid-heading of the next position update (module doc)
+                body = rb.h
+                a = get_angle(body)
+                c, s = cos(a), sin(a)
+                w = get_w(body)
+                vx, vy = get_v(body)
+                vmx, vmy = vx + d * w * s, vy - d * w * c
+                am = a + 0.5 * w * h
+                ex, ey = cos(am), sin(am)
+                nx, ny = -ey, ex
+                rx, ry = -d * c, -d * s  # M - COG
+                rxn = rx * ny - ry * nx
+                v_lat = vmx * nx + vmy * ny
+                j = -v_lat / (inv_m + rxn * rxn * inv_i)
+                vx += j * nx * inv_m
+                vy += j * ny * inv_m
+                w += rxn * j * inv_i
+                if limits:
+                    vmx, vmy = vx - w * ry, vy + w * rx
+                    v = vmx * ex + vmy * ey
+                    f = rb.cfg
+                    if abs(v) > f.v_max or abs(w) > f.w_max:
+                        v = min(max(v, -f.v_max), f.v_max)
+                        w = min(max(w, -f.w_max), f.w_max)
+                        vx, vy = v * ex + w * ry, v * ey - w * rx
+                set_v(body, (vx, vy))
+                set_w(body, w)
+                states.append((a, c, s, vx, vy, w))
+        return states
 
     def _snapshot(self, rb: _Robot) -> tuple[float, ...]:
         """``(x, y, angle, cos, sin, vx, vy, w)`` of a robot's body now (COG velocity), cached
@@ -968,16 +977,19 @@ class World:
 
     def _scan_ref(self, name: str) -> np.ndarray:
         """The cached scan array itself (callers must not modify it)."""
+        step = self._step_index
         cached = self._scan_cache.get(name)
-        if cached is not None and cached[0] == self._step_index:
+        if cached is not None and cached[0] == step:
             return cached[1]
-        rb = self._robot(name)
-        x, y, a = self._snapshot(rb)[:3]
-        rays = self.range_finder.candidate_rays(x, y, a, self._scan_circles(rb, x, y),
-                                                self._bounds)
-        ranges = self.range_finder.scan(self.space, x, y, a, rb.ray_filter, self.rng, rays=rays,
-                                        caster=rb.caster)
-        self._scan_cache[name] = (self._step_index, ranges)
+        rb = self._robots.get(name) or self._robot(name)
+        x, y, a = (rb.snap if rb.snap_step == step else self._snapshot(rb))[:3]
+        rf = self.range_finder
+        # RangeFinder.scan with the prefiltered rays and the robot's own caster
+        ranges = rf.cast_rays(x, y, a, rf.candidate_rays(x, y, a, self._scan_circles(rb, x, y),
+                                                         self._bounds), rb.caster)
+        if rf.noisy:
+            rf.corrupt(ranges, self.rng)
+        self._scan_cache[name] = (step, ranges)
         return ranges
 
     def collisions_this_step(self, name: str) -> bool:
