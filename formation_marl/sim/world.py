@@ -268,6 +268,10 @@ class _Robot:
         self.shape = shape
         self.cfg = cfg
         self.is_leader = cfg is None
+        #: velocity limits (m/s, rad/s) as Python floats (followers)
+        self.vw_max = (0.0, 0.0) if cfg is None else (float(cfg.v_max), float(cfg.w_max))
+        self.n_contacts = 0  # contacts begun since reset, all kinds (= sum of counts)
+        self.near_d = math.inf  # distance (m) to the nearest obstacle at the last clearance
         self.tau_f = (0.0, 0.0)  # tau and tau_d (N m, right, left) as Python floats
         self.tau_d_f = (0.0, 0.0)
         self.ray_filter = pymunk.ShapeFilter(group=group)
@@ -612,6 +616,7 @@ class World:
             rb = self._shape_robot.get(shape)
             if rb is not None:
                 rb.counts[kind] += 1
+                rb.n_contacts += 1
                 rb.touching += 1
                 rb.touched_this_step = True
 
@@ -691,8 +696,8 @@ class World:
         step_index = self._step_index
         for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=True):
             x, y = _get_position(rb.h)
-            if not (isfinite(x) and isfinite(y) and isfinite(a) and isfinite(vx)
-                    and isfinite(vy) and isfinite(w)):
+            # z * 0.0 is 0.0 for finite z and NaN for inf / NaN: one test for all six
+            if not isfinite(x * 0.0 + y * 0.0 + a * 0.0 + vx * 0.0 + vy * 0.0 + w * 0.0):
                 raise FloatingPointError(f"{rb.name}: non-finite state at t = {t1:.3f} s")
             rb.snap = (x, y, a, c, s, vx, vy, w)
             rb.snap_step = step_index
@@ -809,13 +814,18 @@ class World:
         set_v, set_w = _set_velocity, _set_angular_velocity
         cos, sin = math.cos, math.sin
         right, left = (0.0, -b), (0.0, b)
+        # common subexpressions, the same IEEE values: d w s is (d w) s, and 0.5 w h equals
+        # w (0.5 h) exactly (scaling by 0.5 is exact)
+        half_h = 0.5 * h
         for _ in range(self._substeps):
             for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=True):
                 # wheel speeds of eq. (2) from M's forward speed along the mid-substep heading
-                vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
-                am = a + 0.5 * w * h
+                dw = d * w
+                vmx, vmy = vx + dw * s, vy - dw * c  # v_M = v_cog + w x (M - COG)
+                am = a + w * half_h
                 v = vmx * cos(am) + vmy * sin(am)
-                v1, v2 = (v + b * w) / r, (v - b * w) / r  # eq. (2)
+                bw = b * w
+                v1, v2 = (v + bw) / r, (v - bw) / r  # eq. (2)
                 u1, u2 = rb.u
                 cw = coupling * w  # Vbar = [[0, c w], [-c w, 0]]
                 g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
@@ -832,8 +842,9 @@ class World:
                 c, s = cos(a), sin(a)
                 w = get_w(body)
                 vx, vy = get_v(body)
-                vmx, vmy = vx + d * w * s, vy - d * w * c
-                am = a + 0.5 * w * h
+                dw = d * w
+                vmx, vmy = vx + dw * s, vy - dw * c
+                am = a + w * half_h
                 ex, ey = cos(am), sin(am)
                 nx, ny = -ey, ex
                 rx, ry = -d * c, -d * s  # M - COG
@@ -846,10 +857,11 @@ class World:
                 if limits:
                     vmx, vmy = vx - w * ry, vy + w * rx
                     v = vmx * ex + vmy * ey
-                    f = rb.cfg
-                    if abs(v) > f.v_max or abs(w) > f.w_max:
-                        v = min(max(v, -f.v_max), f.v_max)
-                        w = min(max(w, -f.w_max), f.w_max)
+                    v_max, w_max = rb.vw_max
+                    # |v| > v_max or |w| > w_max (a non-finite state fails World.step after)
+                    if not (-v_max <= v <= v_max and -w_max <= w <= w_max):
+                        v = min(max(v, -v_max), v_max)
+                        w = min(max(w, -w_max), w_max)
                         vx, vy = v * ex + w * ry, v * ey - w * rx
                 set_v(body, (vx, vy))
                 set_w(body, w)
@@ -921,9 +933,10 @@ class World:
         row ``k`` of each equals :meth:`pose` and :meth:`body_velocity` of ``names[k]`` (one
         call instead of two per robot)."""
         snapshot, wrap, forward = self._snapshot, _wrap, self._forward_speed
+        step = self._step_index
         poses, velocities = [], []
         for rb in self._ray_robot_list:
-            snap = snapshot(rb)
+            snap = rb.snap if rb.snap_step == step else snapshot(rb)
             poses.append((snap[0], snap[1], wrap(snap[2])))
             velocities.append(self.leader_velocity() if rb.is_leader
                               else (forward(snap), snap[7]))
@@ -998,40 +1011,47 @@ class World:
 
     def collision_count(self, name: str) -> int:
         """Contacts begun since reset (all kinds)."""
-        return sum(self._robot(name).counts.values())
+        return self._robot(name).n_contacts
 
     def collision_counts(self, name: str) -> dict[str, int]:
         """Contacts begun since reset per kind: ``{"obstacle", "robot", "wall"}``."""
         return dict(self._robot(name).counts)
 
-    def _nearest_obstacle_at(self, x: float, y: float) -> tuple[float, int]:
+    def _nearest_obstacle_at(self, x: float, y: float, hint: float = 0.0) -> tuple[float, int]:
         """``(distance, index)`` of the obstacle surface nearest to ``(x, y)`` (m; negative
         inside), ``(inf, -1)`` without obstacles.
 
         Uses pymunk's spatial index (``point_query_nearest``) within :attr:`_near_radius`
-        first and, only when nothing is that close, an unbounded query: both evaluate
-        ``cpShapePointQuery`` like a loop over every shape, so distances are bit-identical
-        to the brute-force minimum (on an exact tie the index may be another tied obstacle).
+        plus ``hint`` (m, e.g. the distance found from a nearby point) first and, only when
+        nothing is that close, an unbounded query. Any hit within a radius is the global
+        nearest, and both evaluate ``cpShapePointQuery`` like a loop over every shape, so
+        distances are bit-identical to the brute-force minimum whatever the radius (on an
+        exact tie the index may be another tied obstacle).
         """
         if not self._obstacle_shapes:
             return math.inf, -1
         query = self._nearest
-        hit = query((x, y), self._near_radius)
+        hit = query((x, y), self._near_radius + hint) if hint < math.inf else None
         if hit is None:
             hit = query((x, y), math.inf)
         return hit[0], self._obstacle_index[hit[1]]
 
     def _clearance(self, name: str) -> tuple[float, int]:
+        step = self._step_index
         cached = self._clear_cache.get(name)
-        if cached is not None and cached[0] == self._step_index:
+        if cached is not None and cached[0] == step:
             return cached[1], cached[2]
-        x, y = self._snapshot(self._robot(name))[:2]
-        best, best_i = self._nearest_obstacle_at(x, y)
+        rb = self._robots.get(name) or self._robot(name)
+        x, y = (rb.snap if rb.snap_step == step else self._snapshot(rb))[:2]
+        # first search radius: the last distance found plus _near_radius, so that in free
+        # space a single bounded query finds the nearest obstacle again
+        best, best_i = self._nearest_obstacle_at(x, y, max(rb.near_d, 0.0))
+        rb.near_d = best
         if self._bounds is not None:
             xmin, xmax, ymin, ymax = self._bounds
             best = min(best, x - xmin, xmax - x, y - ymin, ymax - y)
         clear = NO_OBSTACLE_CLEARANCE if best == math.inf else best - self._radius
-        self._clear_cache[name] = (self._step_index, clear, best_i)
+        self._clear_cache[name] = (step, clear, best_i)
         return clear, best_i
 
     def min_clearance(self, name: str) -> float:
@@ -1067,7 +1087,7 @@ class World:
             clearance.append(c)
             nearest.append(i)
             collided.append(rb.touched_this_step)
-            collisions.append(sum(rb.counts.values()))
+            collisions.append(rb.n_contacts)
         return FollowerReadout(comms, torque, clearance, nearest, collided, collisions)
 
     def comms_up(self, name: str) -> bool:
@@ -1084,8 +1104,10 @@ class World:
                 and comms.loss_start_s <= self.t < comms.loss_end_s):
             return False
         # (other - position).length of pymunk's Vec2d on the per-step snapshot positions
-        ox, oy = self._snapshot(self._robots[rb.cfg.leader])[:2]
-        x, y = self._snapshot(rb)[:2]
+        step = self._step_index
+        lead = self._robots[rb.cfg.leader]
+        ox, oy = (lead.snap if lead.snap_step == step else self._snapshot(lead))[:2]
+        x, y = (rb.snap if rb.snap_step == step else self._snapshot(rb))[:2]
         dx, dy = ox - x, oy - y
         return math.sqrt(dx**2 + dy**2) <= comms.range_m
 
