@@ -344,6 +344,7 @@ class World:
         self._leader_uni: tuple[int, tuple[float, float]] = (-1, (0.0, 0.0))
         self._b, self._r = float(p.b), float(p.r)
         self._limits = bool(scenario.enforce_velocity_limits)
+        self._disturbed = scenario.disturbance.max_torque > 0.0  # tau_d drawn every step
 
         self._build_walls()
         self._build_obstacles()
@@ -650,18 +651,21 @@ class World:
         # validate every follower's torques before changing any state
         if isinstance(torques, np.ndarray):
             rows = self._torque_rows(torques)
-        elif isinstance(torques, Mapping):
+        elif type(torques) is dict or isinstance(torques, Mapping):
             for name in torques:
                 if name not in self._robots or name == "leader":
                     raise KeyError(f"torques: unknown follower {name!r}; followers: "
                                    f"{list(self.followers)}")
             pair = self._torque_pair
-            rows = [pair(rb.name, torques.get(rb.name)) for rb in self._follower_list]
+            rows = []
+            for rb in self._follower_list:
+                rows.append(pair(rb.name, torques.get(rb.name)))
         else:
             raise ValueError(f"torques: expected a mapping follower -> (right, left) N m or an "
                              f"array of shape ({len(self._follower_list)}, 2), got "
                              f"{type(torques).__name__}")
-        self._draw_disturbances()  # (no draw depends on the torques)
+        if self._disturbed:
+            self._draw_disturbances()  # (no draw depends on the torques)
         tm = self._tau_max
         robots = self._follower_list
         for rb, (t_r, t_l) in zip(robots, rows, strict=True):
@@ -672,19 +676,20 @@ class World:
             rb.touched_this_step = rb.touching > 0
         self._leader.touched_this_step = self._leader.touching > 0
 
-        t0 = self.t
+        step_index = self._step_index
+        t0 = step_index * self._dt  # self.t
         # (angle, cos, sin, vx, vy, w) of each follower: the end-of-step snapshot of the last
         # step (the World owns its bodies: nothing moves them between steps; these are the
         # values the last no-slip projection set), read from pymunk only before the first step
-        step_index = self._step_index
-        states = [rb.snap[2:] if rb.snap_step == step_index else self._read_state(rb)
-                  for rb in robots]
+        states = []
+        for rb in robots:
+            states.append(rb.snap[2:] if rb.snap_step == step_index else self._read_state(rb))
         # kinematic bodies: on their trajectories at t0, chord velocity to t0 + dt; pymunk
         # carries them through the substeps (module doc)
         self._place_kinematic(t0, self._dt)
         states = self._run_substeps(states)
-        self._step_index += 1
-        t1 = self.t
+        self._step_index = step_index = step_index + 1
+        t1 = step_index * self._dt  # self.t
         starts = []
         for st, _body, pos, vel in self._moving_fast:
             p, v = st.position, st.velocity  # item writes: ~5x cheaper than slice writes
@@ -693,7 +698,6 @@ class World:
             starts.append(xy)
         self._moving_start = (t1, starts)  # pos(t1): where the next step's placement starts
         isfinite = math.isfinite
-        step_index = self._step_index
         for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=True):
             x, y = _get_position(rb.h)
             # z * 0.0 is 0.0 for finite z and NaN for inf / NaN: one test for all six
@@ -932,14 +936,18 @@ class World:
         """``(poses, velocities)`` of every robot in :attr:`names` order as Python floats:
         row ``k`` of each equals :meth:`pose` and :meth:`body_velocity` of ``names[k]`` (one
         call instead of two per robot)."""
-        snapshot, wrap, forward = self._snapshot, _wrap, self._forward_speed
-        step = self._step_index
+        snapshot, wrap, cos, sin = self._snapshot, _wrap, math.cos, math.sin
+        step, d, h = self._step_index, self._d_cog, self._h
         poses, velocities = [], []
         for rb in self._ray_robot_list:
             snap = rb.snap if rb.snap_step == step else snapshot(rb)
-            poses.append((snap[0], snap[1], wrap(snap[2])))
-            velocities.append(self.leader_velocity() if rb.is_leader
-                              else (forward(snap), snap[7]))
+            x, y, a, c, s, vx, vy, w = snap
+            poses.append((x, y, wrap(a)))
+            if rb.is_leader:
+                velocities.append(self.leader_velocity())
+            else:  # _forward_speed(snap), inlined
+                am = a + 0.5 * w * h
+                velocities.append(((vx + d * w * s) * cos(am) + (vy - d * w * c) * sin(am), w))
         return poses, velocities
 
     def scans(self, names=None) -> np.ndarray:
