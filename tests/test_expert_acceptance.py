@@ -7,8 +7,8 @@ reproduce``, ``docs/reproduction.md``): episodes are played with
 ``|distance error| < 5 % of l`` and ``|bearing error| < 0.1 rad``, held 1 s, not avoiding) and
 the Table 1 cells from :func:`formation_marl.evaluation.reproduction.table1` over
 :func:`~formation_marl.evaluation.reproduction.obstacle_groups` -- with the seeds ``reproduce``
-uses (``paper_static``: seeds 0, 1, 2; every other scenario: seed 0). No metric is
-re-implemented here.
+uses (``paper_static``: seeds 0-9, ``TABLE1_EPISODES``; every other scenario: seed 0). No
+metric is re-implemented here.
 
 Criteria:
 
@@ -25,7 +25,7 @@ Criteria:
 * leader link cut (Case 2) over the rectangles of ``paper_static``: no collision, and GOACM ran
   while the link was down.
 
-All episodes run once per module, on up to 2 worker processes (about 2-3 min on 2 cores).
+All episodes run once per module, on up to 2 worker processes (about 3-4 min on 2 cores).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import numpy as np
 import pytest
 
 from formation_marl.evaluation.metrics import DEFAULT_THRESHOLDS, agent_metrics
-from formation_marl.evaluation.reproduction import obstacle_groups, table1
+from formation_marl.evaluation.reproduction import TABLE1_EPISODES, obstacle_groups, table1
 from formation_marl.sim.scenarios import load_scenario
 
 pytestmark = pytest.mark.slow
@@ -48,8 +48,8 @@ REGAIN_TIME_S = 10.0
 
 PAPER = ("paper_static", "paper_dynamic", "paper_dynamic_maneuver", "paper_shared_obstacle")
 EXPERIMENT = ("experiment_static", "experiment_dynamic")
-#: ``formation-marl reproduce`` defaults: 3 Table 1 episodes (seeds 0, 1, 2), 1 elsewhere.
-TABLE1_SEEDS = (0, 1, 2)
+#: ``formation-marl reproduce`` defaults: TABLE1_EPISODES Table 1 episodes (seeds 0-9), 1 elsewhere.
+TABLE1_SEEDS = tuple(range(TABLE1_EPISODES))
 
 #: Leader link of both followers cut from 5 s to 20 s: over the rectangles of paper_static.
 COMMS_CUT = (("comms.loss_start_s", 5.0), ("comms.loss_end_s", 20.0),

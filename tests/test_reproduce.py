@@ -19,6 +19,7 @@ from formation_marl.evaluation.metrics import AgentTrace, EpisodeRecord
 from formation_marl.evaluation.reproduction import (
     PAPER_SCENARIOS,
     PAPER_TABLE1,
+    TABLE1_EPISODES,
     _side_at_closest,
     git_state,
     group_episode_metrics,
@@ -158,7 +159,8 @@ def _parse(argv):
 
 def test_command_defaults_and_command_line():
     a = _parse([])
-    assert a.scenarios is None and a.episodes == 1 and a.table_episodes == 3 and a.seed == 0
+    assert a.scenarios is None and a.episodes == 1 and a.seed == 0
+    assert a.table_episodes == cmd.TABLE1_EPISODES == TABLE1_EPISODES == 10
     assert a.out == Path("out/reproduce") and a.report_dir == Path("docs")
     assert cmd.command_line(a) == "formation-marl reproduce"
     a = _parse(["--scenarios", "paper_static", "--seed", "4", "--jobs", "2"])

@@ -30,6 +30,8 @@ from pathlib import Path
 # that building the CLI parser stays cheap)
 _DEFAULT_SCENARIOS = ("paper_static", "paper_dynamic", "paper_dynamic_maneuver",
                       "paper_shared_obstacle", "experiment_static", "experiment_dynamic")
+# kept in sync with formation_marl.evaluation.reproduction.TABLE1_EPISODES (tested)
+TABLE1_EPISODES = 10
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,9 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=1, metavar="N",
                         help="episodes per scenario and policy, >= 1 (default: 1; the "
                              "scenarios are deterministic given the seed)")
-    parser.add_argument("--table-episodes", type=int, default=3, metavar="N",
+    parser.add_argument("--table-episodes", type=int, default=TABLE1_EPISODES, metavar="N",
                         help="episodes of paper_static for Table 1, >= 1; at least --episodes "
-                             "are run (default: 3, for bootstrap CIs over disturbance seeds)")
+                             f"are run (default: {TABLE1_EPISODES}, for bootstrap CIs over the "
+                             "seeds)")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="base seed >= 0; episode k uses seed S+k (default: 0)")
     parser.add_argument("--out", type=Path, default=Path("out/reproduce"), metavar="DIR",
@@ -68,7 +71,7 @@ def command_line(args: argparse.Namespace) -> str:
     parts = ["formation-marl", "reproduce"]
     if args.scenarios:
         parts += ["--scenarios", *args.scenarios]
-    for name, default in (("episodes", 1), ("table_episodes", 3), ("seed", 0),
+    for name, default in (("episodes", 1), ("table_episodes", TABLE1_EPISODES), ("seed", 0),
                           ("max_cycles", None), ("jobs", None)):
         v = getattr(args, name)
         if v != default and not (name == "jobs"):

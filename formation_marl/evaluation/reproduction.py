@@ -57,6 +57,7 @@ __all__ = [
     "PAPER_TABLE1",
     "PAPER_FOLLOWER",
     "TABLE1_SCENARIO",
+    "TABLE1_EPISODES",
     "TABLE1_COLUMNS",
     "PAPER_FIGURES",
     "PaperFigures",
@@ -88,6 +89,11 @@ POLICY_LABELS: dict[str, str] = {"expert": "GOACM (expert)", "apfm": "APFM"}
 
 #: Table 1 is measured on this scenario (Section 5.1, Figs. 11 and 16)
 TABLE1_SCENARIO = "paper_static"
+#: Default episodes (seeds 0..9) of :data:`TABLE1_SCENARIO` behind Table 1. With 3 the means of
+#: single cells moved by more than the expert-APFM gap under rounding-level physics changes
+#: (APFM's follower_1 avoids both its obstacles in one segment in some seeds); over 10 every
+#: cell keeps a margin (docs/reproduction.md shows the bootstrap CIs).
+TABLE1_EPISODES = 10
 #: Table 1 columns (our key -> the paper's column header)
 TABLE1_COLUMNS: dict[str, str] = {"rectangle": "rectangular obstacle",
                                   "circles": "multi-circular obstacles / circle"}
@@ -907,7 +913,7 @@ def _jsonable(obj):
 
 
 def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str] = POLICIES,
-              episodes: int = 1, table_episodes: int = 3, seed: int = 0,
+              episodes: int = 1, table_episodes: int = TABLE1_EPISODES, seed: int = 0,
               out_dir: str | Path = "out/reproduce", report_dir: str | Path = "docs",
               max_cycles: int | None = None, jobs: int | None = None,
               save_timeseries: bool = True, quiet: bool = False,
