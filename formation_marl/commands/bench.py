@@ -16,10 +16,10 @@ since its rejection sampler cannot place 200 obstacles on the followers' paths).
 * ``pymunk``: the bare floor of issue #3, the same pymunk substeps (``space.step(h)`` x
   ``substeps``) and the same ray queries (``segment_query_first`` for every ray of every
   follower) through pymunk's API, with no Python physics around;
-* ``min``: the least pymunk work the env's step needs: the same substeps and only the rays the
-  range finder's prefilter keeps (computed once: the followers of the floor world stay put), as
-  direct C queries (:mod:`formation_marl.sim.fastcalls`). ``env / min`` is the share of the
-  step spent outside pymunk's C code.
+* ``min``: the least pymunk work the env's step needs: the same substeps (``cpSpaceStep``) and
+  only the rays the range finder's prefilter keeps (computed once: the followers of the floor
+  world stay put), as direct C calls (:mod:`formation_marl.sim.fastcalls`). ``env / min`` is
+  the share of the step spent outside pymunk's C code.
 
 It prints env-steps/s, agent-steps/s (= env-steps/s x followers) and the ratios
 ``env / world+q`` (the adapter's own overhead), ``env / world``, ``env / pymunk`` and
@@ -27,6 +27,14 @@ It prints env-steps/s, agent-steps/s (= env-steps/s x followers) and the ratios
 each (the reference machine's speed drifts by tens of percent within a minute: compare the
 ratios, which are measured side by side, rather than absolute numbers from different runs).
 ``--quick`` runs a small grid briefly.
+
+``--waterworld PYTHON`` measures the issue's reference in the same run: PettingZoo's
+``waterworld_v4`` (sisl; 2 pursuers, 30 sensors, zero actions), which PettingZoo 1.28 no longer
+ships, run by another interpreter ``PYTHON`` whose environment has it (docs/benchmarks.md shows
+how to make one). It is timed right before every cell, the same way (fastest round), and each
+cell shows its agent-steps/s as a multiple of that; the targets line then also counts the cells
+at >= 5x waterworld_v4. The machine's speed drifts, so this ratio, not the absolute rate, is
+the comparable figure across runs.
 
 ``--workers N`` adds a second table for the same cells: the aggregate agent-steps/s of the
 training VecEnv stepping zero actions over ``--copies`` env copies (default ``2 N``), in-process
@@ -39,11 +47,40 @@ from __future__ import annotations
 
 import argparse
 import math
+import subprocess
 import time
 
 #: Issue #3 targets: 5x waterworld_v4's ~2,000 agent-steps/s, env within 1.5x of the floor.
 TARGET_AGENT_STEPS = 10_000
+TARGET_WATERWORLD_RATIO = 5.0
 TARGET_FLOOR_RATIO = 1.5
+
+#: ``--waterworld``: the reference timing, run as ``PYTHON -c`` (PettingZoo <= 1.24 with sisl):
+#: the default waterworld_v4 parallel env, zero actions, fastest of ``rounds`` rounds of
+#: ``steps`` steps after a warm-up; prints its agent-steps/s on the last line.
+WATERWORLD_SCRIPT = """
+import sys, time
+try:
+    import numpy as np
+    from pettingzoo.sisl import waterworld_v4
+except Exception as exc:
+    print(f"IMPORT-ERROR {type(exc).__name__}: {exc}")
+    sys.exit(3)
+rounds, steps = int(sys.argv[1]), int(sys.argv[2])
+env = waterworld_v4.parallel_env()
+env.reset(seed=0)
+zero = {a: np.zeros(2, dtype=np.float32) for a in env.possible_agents}
+best = float("inf")
+for k in range(rounds + 1):
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        if not env.agents:
+            env.reset(seed=0)
+        env.step(zero)
+    if k:  # round 0 warms up
+        best = min(best, (time.perf_counter() - t0) / steps)
+print("AGENT-STEPS-PER-S", len(env.possible_agents) / best)
+"""
 
 DEFAULT_FOLLOWERS = (2, 4, 8, 16)
 DEFAULT_OBSTACLES = (10, 50, 200)
@@ -65,6 +102,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=None,
                         help="also time the training VecEnv with this many worker processes "
                              "against in-process (second table)")
+    parser.add_argument("--waterworld", metavar="PYTHON", default=None,
+                        help="Python interpreter with PettingZoo <= 1.24 (sisl waterworld_v4): "
+                             "time it before every cell and show agent-steps/s as a multiple "
+                             "of it (docs/benchmarks.md)")
     parser.add_argument("--copies", type=int, default=None,
                         help="env copies of the --workers table (default 2 x --workers)")
 
@@ -142,6 +183,34 @@ def _time_interleaved(fns: dict, steps: int, reps: int = 10, warmup: int = 5) ->
     return best
 
 
+def waterworld_agent_steps(python: str, steps: int = 100, rounds: int = 5,
+                           timeout_s: float = 300.0) -> float:
+    """Agent-steps/s of PettingZoo's ``waterworld_v4`` (:data:`WATERWORLD_SCRIPT`) run by the
+    interpreter ``python`` now. Raises ``ValueError`` naming ``--waterworld`` when it cannot
+    be run or has no ``pettingzoo.sisl.waterworld_v4``."""
+    try:
+        proc = subprocess.run([python, "-c", WATERWORLD_SCRIPT, str(rounds), str(steps)],
+                              capture_output=True, text=True, timeout=timeout_s, check=False)
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise ValueError(f"--waterworld: cannot run {python!r}: {exc}") from None
+    lines = proc.stdout.strip().splitlines()
+    last = lines[-1] if lines else ""
+    if last.startswith("IMPORT-ERROR"):
+        raise ValueError(f"--waterworld: {python!r} has no pettingzoo.sisl.waterworld_v4 "
+                         f"({last[len('IMPORT-ERROR '):]}); it needs PettingZoo <= 1.24 with "
+                         f"pymunk 6 and numpy < 2 (docs/benchmarks.md)")
+    try:
+        tag, value = last.split()
+        rate = float(value)
+        if tag != "AGENT-STEPS-PER-S" or not (math.isfinite(rate) and rate > 0.0):
+            raise ValueError
+    except ValueError:
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise ValueError(f"--waterworld: {python!r} did not report a rate (exit status "
+                         f"{proc.returncode}: {tail})") from None
+    return rate
+
+
 def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int = 300,
                seed: int = 0) -> dict:
     """Seconds per step of env, world and pymunk floor for one grid cell (see module doc)."""
@@ -213,9 +282,11 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
             rays.append((caster, (x, y), (x + R * math.cos(a + angles[i]),
                                           y + R * math.sin(a + angles[i]))))
 
+    min_space_step = CALLS.space_stepper(min_space)  # cpSpaceStep, as the World calls it
+
     def min_step():
         for _ in range(substeps):
-            min_space.step(h)
+            min_space_step(h)
         for caster, start, end in rays:
             caster(start, end)
 
@@ -289,29 +360,41 @@ def run(args: argparse.Namespace) -> int:
     if workers is not None and copies < workers:
         raise ValueError(f"--copies: {copies} must be >= --workers {workers} (each worker "
                          "holds at least one env copy)")
+    ww = args.waterworld
+    if ww is not None:
+        waterworld_agent_steps(ww, steps=5, rounds=1)  # fail fast, before the grid
     print(f"formation_v0 bench: {args.rays} rays, {steps} timed steps per cell, zero torques, "
-          f"random_clutter(seed={args.seed})")
+          f"random_clutter(seed={args.seed})"
+          + (f"; waterworld_v4 ({ww}) timed before each cell" if ww else ""))
     header = (f"{'foll':>4} {'obst':>4} {'env step/s':>11} {'agent step/s':>13} "
               f"{'world+q step/s':>15} {'world step/s':>13} {'pymunk step/s':>14} "
               f"{'env/world+q':>11} {'env/world':>9} {'env/pymunk':>10} {'min rays':>8} "
-              f"{'env/min':>7}")
+              f"{'env/min':>7}" + (f" {'ww agent/s':>10} {'x ww':>5}" if ww else ""))
     print(header)
     print("-" * len(header))
     rows = []
     for f in followers:
         for o in obstacles:
+            ww_rate = waterworld_agent_steps(ww) if ww else None
             r = bench_cell(f, o, args.rays, steps, args.seed)
+            if ww_rate is not None:
+                r["waterworld_agent_steps_per_s"] = ww_rate
+                r["x_waterworld"] = r["agent_steps_per_s"] / ww_rate
             rows.append(r)
             print(f"{r['followers']:>4} {r['obstacles']:>4} {r['env_steps_per_s']:>11.0f} "
                   f"{r['agent_steps_per_s']:>13.0f} {1 / r['world_queries_s']:>15.0f} "
                   f"{1 / r['world_s']:>13.0f} {1 / r['pymunk_s']:>14.0f} "
                   f"{r['env_over_world_queries']:>11.2f} {r['env_over_world']:>9.2f} "
                   f"{r['env_over_pymunk']:>10.2f} {r['min_rays']:>8} "
-                  f"{r['env_over_min']:>7.2f}", flush=True)
+                  f"{r['env_over_min']:>7.2f}"
+                  + (f" {ww_rate:>10.0f} {r['x_waterworld']:>5.1f}" if ww else ""), flush=True)
     print(f"targets (issue #3): agent-steps/s >= {TARGET_AGENT_STEPS:,} in "
           f"{sum(r['agent_steps_per_s'] >= TARGET_AGENT_STEPS for r in rows)}/{len(rows)} "
           f"cells; env/pymunk <= {TARGET_FLOOR_RATIO} in "
-          f"{sum(r['env_over_pymunk'] <= TARGET_FLOOR_RATIO for r in rows)}/{len(rows)} cells")
+          f"{sum(r['env_over_pymunk'] <= TARGET_FLOOR_RATIO for r in rows)}/{len(rows)} cells"
+          + (f"; agent-steps/s >= {TARGET_WATERWORLD_RATIO:g}x waterworld_v4 (same run) in "
+             f"{sum(r['x_waterworld'] >= TARGET_WATERWORLD_RATIO for r in rows)}/{len(rows)} "
+             f"cells" if ww else ""))
     if workers is not None:
         _print_workers_table(followers, obstacles, workers, copies, args.rays, steps, args.seed)
     return 0
