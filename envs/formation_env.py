@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import struct
 from collections.abc import Mapping
 from math import atan2, cos, floor, hypot, isfinite, sin
 from typing import Any
@@ -264,6 +265,7 @@ class FormationEnv(ParallelEnv):
         F = len(self.possible_agents)
         specs = [self._specs[a] for a in self.possible_agents]
         self._tau_max_l = [s.tau_max for s in specs]
+        self._all_false = dict.fromkeys(self.possible_agents, False)
         self._inv_rd = np.array([1.0 / s.r_d for s in specs])[:, None]
         self._comms_r2 = np.array([s.comms_range ** 2 for s in specs])[:, None]
         self._comms_r2_l = self._comms_r2[:, 0].tolist()
@@ -291,6 +293,16 @@ class FormationEnv(ParallelEnv):
         self._obs_rest = self._obs[:, sl["ranges"].stop:]
         self._obs_mid = self._obs[:, sl["error"].start:sl["comms"].stop]
         self._obs_nb = self._obs[:, sl["neighbours"]]
+        # The block after the ranges is written from Python floats with struct.pack_into (the
+        # exact float64 bits, no numpy sequence coercion): byte offset of each follower's block.
+        n_rest = self._obs_size - sl["ranges"].stop
+        self._pack_rest = struct.Struct(f"{n_rest}d").pack_into
+        self._rest_offsets = [(i * self._obs_size + sl["ranges"].stop) * 8 for i in range(F)]
+        # infos arrays of every follower from two packed float64 buffers per step:
+        # (3 F, 3) rows pose_i, true waypoint_i, leader pose (one copy per follower) and
+        # (2 F, 2) rows wheel_velocity_i, torque_i
+        self._pack_infos3 = struct.Struct(f"{9 * F}d").pack_into
+        self._pack_infos2 = struct.Struct(f"{4 * F}d").pack_into
 
     # ------------------------------------------------------------------ PettingZoo API
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -364,42 +376,28 @@ class FormationEnv(ParallelEnv):
         return obs, infos
 
     def step(self, actions: Mapping[str, Any]):
+        # Hot path: zip(strict=False) on lists that are parallel by construction (strict=True
+        # costs a raised and caught StopIteration on every call).
         if self.world is None:
             raise RuntimeError("formation_v0: call reset() before step()")
         if not self.agents:
             raise RuntimeError("formation_v0: the episode has ended (agents is empty); "
                                "call reset()")
-        act = self._check_actions(actions)
-        world = self.world
+        torques = self._check_actions(actions)
         names = self.possible_agents
-        # tau = a * tau_max (N m), a already clipped into [-1, 1]
-        world.step({name: (a_r * tau_max, a_l * tau_max) for name, (a_r, a_l), tau_max
-                    in zip(names, act, self._tau_max_l, strict=True)})
+        self.world.step(torques)
         self._cycle += 1
         self._read_world(first=False)
 
         collided = self._readout.collided
-        w_f, w_c, w_i, w_e = self._w
-        e_d, e_b, clear, torque = self._e_d, self._e_b, self._clear, self._torque_l
-        rewards, term_dicts = {}, []
-        for i, (l, r_p, body_radius, inv_2tau2) in enumerate(self._reward_consts):
-            # unweighted reward terms (class docstring)
-            formation = -(abs(e_d[i]) + l * abs(e_b[i]))
-            collision = -1.0 if collided[i] else 0.0
-            # distance from M (the sensor origin) to the nearest obstacle / wall surface
-            intrusion = min(0.0, clear[i] + body_radius - r_p) / r_p
-            t_r, t_l = torque[i]
-            effort = 0.0 - (t_r * t_r + t_l * t_l) * inv_2tau2
-            term_dicts.append({"formation": formation, "collision": collision,
-                               "intrusion": intrusion, "effort": effort})
-            rewards[names[i]] = w_f * formation + w_c * collision + w_i * intrusion + w_e * effort
-
+        rewards = dict(zip(names, self._rewards, strict=False))
         terminated = bool(self.scenario.terminate_on_collision and any(collided))
         truncated = (not terminated) and self._cycle >= self.max_cycles
         obs = self._make_obs()
-        infos = self._make_infos(term_dicts, collided)
-        terminations = dict.fromkeys(names, terminated)
-        truncations = dict.fromkeys(names, truncated)
+        infos = self._make_infos(self._terms, collided)
+        all_false = self._all_false  # agent -> False (a copy per dict: callers may mutate)
+        terminations = dict.fromkeys(names, True) if terminated else all_false.copy()
+        truncations = dict.fromkeys(names, True) if truncated else all_false.copy()
         if terminated or truncated:
             self.agents = []
         if self.render_mode is not None:
@@ -436,14 +434,17 @@ class FormationEnv(ParallelEnv):
         return "formation_v0"
 
     # ------------------------------------------------------------------ internals
-    def _check_actions(self, actions: Mapping[str, Any]) -> list[tuple[float, float]]:
-        """Validate ``actions`` (class docstring) and return every agent's ``(right, left)``
-        clipped into ``[-1, 1]``, as Python floats in ``possible_agents`` order.
+    def _check_actions(self, actions: Mapping[str, Any]) -> dict[str, tuple[float, float]]:
+        """Validate ``actions`` (class docstring) and return the World's torque mapping: agent
+        -> ``(tau_R, tau_L) = a * tau_max`` (N m) with ``a`` clipped into ``[-1, 1]``, as Python
+        floats in ``possible_agents`` order.
 
         The common case, a float ndarray of shape ``(2,)``, is read with ``tolist()`` (the
         exact float64 values ``np.asarray(a, dtype=float)`` would give); anything else goes
-        through ``np.asarray(a, dtype=float)``."""
-        if not isinstance(actions, Mapping):
+        through ``np.asarray(a, dtype=float)``. The clip is written as comparisons: what
+        ``min(max(a, -1.0), 1.0)`` returns (NaN and ``-0.0`` included) without two builtin
+        calls."""
+        if type(actions) is not dict and not isinstance(actions, Mapping):
             raise ValueError(f"actions: expected a dict agent -> action of shape (2,) in "
                              f"[-1, 1], got {type(actions).__name__}")
         specs = self._specs
@@ -453,15 +454,16 @@ class FormationEnv(ParallelEnv):
             unknown = sorted(str(a) for a in actions if a not in specs)
             if unknown:
                 raise ValueError(f"actions: unknown agent(s) {unknown}; agents: {self.agents}")
-        out = []
+        out = {}
         first_bad = None  # the first agent with NaN / inf, reported after every shape check
-        for name in self.possible_agents:
+        ndarray = np.ndarray
+        for name, tau_max in zip(self.possible_agents, self._tau_max_l, strict=False):
             try:
                 a = actions[name]
             except KeyError:
                 raise ValueError(f"actions: missing action for agent {name!r}; every live "
                                  f"agent needs an action of shape (2,) in [-1, 1]") from None
-            if a.__class__ is np.ndarray and a.shape == (2,) and a.dtype.char in "efd":
+            if a.__class__ is ndarray and a.shape == (2,) and a.dtype.char in "efd":
                 a_r, a_l = a.tolist()
             else:
                 try:
@@ -473,10 +475,13 @@ class FormationEnv(ParallelEnv):
                     raise ValueError(f"actions[{name!r}]: shape {arr.shape}, expected shape "
                                      f"(2,) with values in [-1, 1] (right, left wheel torque)")
                 a_r, a_l = arr.tolist()
-            if first_bad is None and not (isfinite(a_r) and isfinite(a_l)):
-                first_bad = name
-            # np.clip(a, -1, 1) on Python floats (the same values)
-            out.append((min(max(a_r, -1.0), 1.0), min(max(a_l, -1.0), 1.0)))
+            if not (-1.0 <= a_r <= 1.0 and -1.0 <= a_l <= 1.0):  # NaN fails the comparisons
+                if first_bad is None and not (isfinite(a_r) and isfinite(a_l)):
+                    first_bad = name
+                # np.clip(a, -1, 1) on Python floats (the same values)
+                a_r = -1.0 if a_r < -1.0 else 1.0 if a_r > 1.0 else a_r
+                a_l = -1.0 if a_l < -1.0 else 1.0 if a_l > 1.0 else a_l
+            out[name] = (a_r * tau_max, a_l * tau_max)  # tau = a * tau_max (N m)
         if first_bad is not None:
             raise ValueError(f"actions[{first_bad!r}]: {actions[first_bad]!r} contains NaN or "
                              f"inf; expected finite values of shape (2,) in [-1, 1]")
@@ -494,23 +499,29 @@ class FormationEnv(ParallelEnv):
         """
         world = self.world
         names = self.possible_agents
+        F = len(names)
         q, vw = world.robot_states()  # rows in world.names order == self._robot_names
-        Q = np.array(q)  # a fresh array each step: rows reused in the infos
         readout = world.follower_readout()  # comms, torques, clearances, contacts
-        comms = [True] * len(names) if first else readout.comms
+        comms = [True] * F if first else readout.comms
+        torque, clear, collided = readout.torque, readout.clearance, readout.collided
         held_wp, held_wpv = self._held_wp_l, self._held_wpv_l
         b_r, inv_r, wrap = self._b, self._inv_r, _wrap
+        w_f, w_c, w_i, w_e = self._w
         prev, path = self._prev_q, self._path
-        wp_true, e_d, e_b, mid = [], [], [], []
-        for i, (k, l, beta, l_sin_beta) in enumerate(self._formation_consts):
+        wp_true, e_d, e_b, mid, rewards, terms = [], [], [], [], [], []
+        poses, waypoints, wheels_torques = [], [], []  # flat float args of the infos arrays
+        for i, ((k, l, beta, l_sin_beta), (_, r_p, body_radius, inv_2tau2)) in enumerate(
+                zip(self._formation_consts, self._reward_consts, strict=False)):
             xl, yl, thl = q[k]
-            x, y, th = q[i + 1]
+            x, y, th = pose = q[i + 1]
             a = beta + thl
             wp = (xl - l * cos(a), yl - l * sin(a), wrap(thl))  # eq. (8)
             wp_true.append(wp)
             dx, dy = xl - x, yl - y
-            e_d.append(hypot(dx, dy) - l)
-            e_b.append(wrap(wrap(atan2(dy, dx) - thl) - beta))
+            ed = hypot(dx, dy) - l
+            eb = wrap(wrap(atan2(dy, dx) - thl) - beta)
+            e_d.append(ed)
+            e_b.append(eb)
             up = comms[i]
             if up:
                 held_wp[i] = wp
@@ -521,48 +532,82 @@ class FormationEnv(ParallelEnv):
             ex, ey = hx - x, hy - y
             v, w = vw[i + 1]
             hv, hw = held_wpv[i]
-            # E_q of eq. (24), waypoint inputs, wheel speeds of eq. (2), comms flag
-            mid.append((c * ex + s * ey, -s * ex + c * ey, wrap(hth - th), hv, hw,
-                        (v + b_r * w) * inv_r, (v - b_r * w) * inv_r, 1.0 if up else 0.0))
+            w_r, w_lw = (v + b_r * w) * inv_r, (v - b_r * w) * inv_r  # wheel speeds, eq. (2)
+            # E_q of eq. (24), waypoint inputs, wheel speeds, comms flag
+            mid.append((c * ex + s * ey, -s * ex + c * ey, wrap(hth - th), hv, hw, w_r, w_lw,
+                        1.0 if up else 0.0))
+            t_r, t_l = tq = torque[i]
+            poses += pose
+            waypoints += wp
+            wheels_torques += (w_r, w_lw, *tq)
             if prev is not None:
                 px, py, _ = prev[i + 1]
                 path[i] += hypot(x - px, y - py)
-        self._Q, self._q, self._mid = Q, q, mid
+            if not first:
+                # unweighted reward terms (class docstring)
+                formation = -(abs(ed) + l * abs(eb))
+                collision = -1.0 if collided[i] else 0.0
+                # distance from M (the sensor origin) to the nearest obstacle / wall surface
+                intrusion = min(0.0, clear[i] + body_radius - r_p) / r_p
+                effort = 0.0 - (t_r * t_r + t_l * t_l) * inv_2tau2
+                terms.append({"formation": formation, "collision": collision,
+                              "intrusion": intrusion, "effort": effort})
+                rewards.append(w_f * formation + w_c * collision + w_i * intrusion
+                               + w_e * effort)
+        # Fresh arrays each step whose rows are the infos' arrays: P3 rows 0 : F the
+        # followers' poses (also the neighbour block's headings), F : 2 F the true waypoints,
+        # 2 F : 3 F the leader pose (one copy per follower); P2 rows 2 i, 2 i + 1 follower i's
+        # wheel speeds and applied torque.
+        P3 = np.empty((3 * F, 3))
+        self._pack_infos3(P3, 0, *poses, *waypoints, *(q[0] * F))
+        P2 = np.empty((2 * F, 2))
+        self._pack_infos2(P2, 0, *wheels_torques)
+        self._P3, self._P2, self._q, self._mid = P3, P2, q, mid
         self._comms = comms
         self._wp_true, self._e_d, self._e_b = wp_true, e_d, e_b
-        self._torque_l = readout.torque
-        self._clear = readout.clearance
+        self._rewards, self._terms = rewards, terms
+        self._clear = clear
         self._readout = readout
         self._prev_q = q
         if self.render_mode is not None:
-            self._poses = dict(zip(self._robot_names, Q, strict=True))
+            self._poses = dict(zip(self._robot_names, np.array(q), strict=True))
 
     def _make_obs(self) -> dict[str, np.ndarray]:
+        """Observations of every follower (class docstring) as rows of one fresh float32 array.
+
+        Built in the reused float64 buffer ``_obs``, clipped there in float64, then cast: the
+        ranges by one numpy multiply, the rest of each row (8-wide block and neighbours) from
+        Python floats with one ``struct.pack_into`` per follower (the exact float64 bits)."""
         names = self.possible_agents
         F = len(names)
         buf = self._obs
         np.multiply(self.world.scans(names), self._inv_rd, out=self._obs_ranges)
         mid = self._mid
-        if F == 1:
-            self._obs_rest[:] = mid
-        elif F <= _SCALAR_NEIGHBOURS_MAX:
-            # the 8-wide block and the neighbours, row by row, in one assignment
-            nb = self._neighbours_scalar(self._Q[1:])
-            self._obs_rest[:] = [[*m, *row] for m, row in zip(mid, nb, strict=True)]
+        if F <= _SCALAR_NEIGHBOURS_MAX:
+            if F == 1:
+                rows = mid
+            else:
+                th = self._P3[:F, 2]  # the followers' headings
+                rows = self._neighbour_rows(self._q[1:], np.cos(th).tolist(),
+                                            np.sin(th).tolist(), mid)
+            pack = self._pack_rest
+            for off, row in zip(self._rest_offsets, rows, strict=False):
+                pack(buf, off, *row)
         else:
             self._obs_mid[:] = mid
-            self._obs_nb[:] = self._neighbours_numpy(self._Q[1:])
+            self._obs_nb[:] = self._neighbours_numpy(self._P3[:F])
         # np.clip(buf, lo, hi) (NaN propagates through both), without clip's dispatch overhead
         np.minimum(np.maximum(buf, self._lo, out=buf), self._hi, out=buf)
         # The World raises on a non-finite state; belt and braces. After the clip every entry
-        # is NaN or inside the finite bounds, so one sum is finite unless some entry is NaN.
-        if not isfinite(buf.sum()):
+        # is NaN or inside the finite bounds, so the dot product (one BLAS call, cheaper than
+        # a sum) is finite unless some entry is NaN.
+        if not isfinite(_vdot(buf, buf)):
             bad = self.possible_agents[int(np.flatnonzero(~np.isfinite(buf).all(axis=1))[0])]
             raise FloatingPointError(f"formation_v0: non-finite observation for {bad!r} at "
                                      f"t = {self.world.t:.3f} s")
         obs32 = buf.astype(np.float32)  # a fresh array each step: rows are the observations
         self._obs32 = obs32
-        return dict(zip(names, obs32, strict=True))
+        return dict(zip(names, obs32, strict=False))
 
     def _neighbours_numpy(self, P: np.ndarray) -> np.ndarray:
         """``neighbours`` block (class docstring) of every follower, ``(F, 4 (F - 1))``, from
@@ -594,42 +639,45 @@ class FormationEnv(ParallelEnv):
         call, and absent neighbours multiplied by 0.0 (keeping the sign of zero), so the
         values are bit-identical."""
         th = P[:, 2]
-        cs, sn = np.cos(th).tolist(), np.sin(th).tolist()
-        q = P.tolist()
+        return self._neighbour_rows(P.tolist(), np.cos(th).tolist(), np.sin(th).tolist(),
+                                    [()] * len(P))
+
+    def _neighbour_rows(self, q, cs: list[float], sn: list[float], heads) -> list[list[float]]:
+        """Row ``i``: ``heads[i]`` followed by follower ``i``'s neighbour block, from the
+        followers' poses ``q`` (x, y, theta) and the headings' cos ``cs`` / sin ``sn``."""
         r2 = self._comms_r2_l
         pi, two_pi = np.pi, TWO_PI
         out = []
         for i, (xi, yi, ti) in enumerate(q):
-            c, s = cs[i], sn[i]
-            row: list[float] = []
+            c, s, r2i = cs[i], sn[i], r2[i]
+            row = [*heads[i]]
             for j, (xj, yj, tj) in enumerate(q):
                 if j == i:
                     continue
                 dx, dy = xj - xi, yj - yi
                 dth = tj - ti  # in (-2 pi, 2 pi): one wrap step
-                vals = (c * dx + s * dy, c * dy - s * dx,
-                        dth - two_pi * floor((dth + pi) / two_pi))
-                if dx * dx + dy * dy <= r2[i]:
-                    row += (*vals, 1.0)
+                u, v = c * dx + s * dy, c * dy - s * dx
+                w = dth - two_pi * floor((dth + pi) / two_pi)
+                if dx * dx + dy * dy <= r2i:
+                    row += (u, v, w, 1.0)
                 else:
-                    row += (vals[0] * 0.0, vals[1] * 0.0, vals[2] * 0.0, 0.0)
+                    row += (u * 0.0, v * 0.0, w * 0.0, 0.0)
             out.append(row)
         return out
 
     def _make_infos(self, terms: list[dict], collided: list[bool]) -> dict[str, dict]:
-        world = self.world
-        t = float(world.t)
-        Q = self._Q
-        leader_pose = Q[0]
-        # pose: rows of the fresh poses array; every other array is made here, per agent
-        # (on these sizes np.array per agent is as cheap as rows of one batched array)
-        wp_true, mid = self._wp_true, self._mid
+        t = float(self.world.t)
+        names = self.possible_agents
+        F = len(names)
+        # every array is a row of P3 / P2 (_read_world): rows never overlap, so no two infos
+        # arrays share memory, and both are fresh each step
+        P3, P2 = self._P3, self._P2
         readout = self._readout
         collisions, nearest = readout.collisions, readout.nearest
-        clear, torque = self._clear, self._torque_l
+        clear = self._clear
         e_d, e_b, path, comms = self._e_d, self._e_b, self._path, self._comms
         infos = {}
-        for i, name in enumerate(self.possible_agents):
+        for i, name in enumerate(names):
             infos[name] = {
                 "distance_error": e_d[i],
                 "bearing_error": e_b[i],
@@ -639,13 +687,13 @@ class FormationEnv(ParallelEnv):
                 "path_length": path[i],
                 "comms": comms[i],
                 "reward_terms": terms[i],
-                "pose": Q[i + 1],
-                "waypoint": np.array(wp_true[i]),
-                "wheel_velocity": np.array(mid[i][5:7]),
-                "torque": np.array(torque[i]),
+                "pose": P3[i],
+                "waypoint": P3[F + i],
+                "wheel_velocity": P2[2 * i],
+                "torque": P2[2 * i + 1],
                 "time": t,
                 "nearest_obstacle": nearest[i],
-                "leader_pose": leader_pose.copy(),
+                "leader_pose": P3[2 * F + i],
             }
         return infos
 
@@ -668,6 +716,7 @@ class FormationEnv(ParallelEnv):
 
 # ---------------------------------------------------------------------- helpers
 _wrap = wrap_angle_scalar
+_vdot = np.vdot
 
 
 def _layout(n_rays: int, n_followers: int) -> dict[str, slice]:
