@@ -469,7 +469,7 @@ class World:
         t_start, starts = self._moving_start
         if t_start == self.t:  # the positions World.step just wrote (the same floats)
             dyn = [(x, y, rho, reach2)
-                   for (x, y), (_st, rho, reach2) in zip(starts, self._ray_moving, strict=True)]
+                   for (x, y), (_st, rho, reach2) in zip(starts, self._ray_moving, strict=False)]
         else:
             dyn = [(float(st.position[0]), float(st.position[1]), rho, reach2)
                    for st, rho, reach2 in self._ray_moving]
@@ -668,7 +668,8 @@ class World:
             self._draw_disturbances()  # (no draw depends on the torques)
         tm = self._tau_max
         robots = self._follower_list
-        for rb, (t_r, t_l) in zip(robots, rows, strict=True):
+        # hot-path zips: equal lengths by construction (strict=True costs ~1.5k instructions)
+        for rb, (t_r, t_l) in zip(robots, rows, strict=False):
             # np.clip(tau, -tau_max, tau_max) on Python floats (the same values)
             rb.tau_f = (t_r, t_l) = (min(max(t_r, -tm), tm), min(max(t_l, -tm), tm))
             d_r, d_l = rb.tau_d_f
@@ -698,7 +699,7 @@ class World:
             starts.append(xy)
         self._moving_start = (t1, starts)  # pos(t1): where the next step's placement starts
         isfinite = math.isfinite
-        for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=True):
+        for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=False):
             x, y = _get_position(rb.h)
             # z * 0.0 is 0.0 for finite z and NaN for inf / NaN: one test for all six
             if not isfinite(x * 0.0 + y * 0.0 + a * 0.0 + vx * 0.0 + vy * 0.0 + w * 0.0):
@@ -759,7 +760,7 @@ class World:
         else:
             draws = np.clip(self.rng.normal(0.0, dist.max_torque / 3.0, size=(n, 2)),
                             -dist.max_torque, dist.max_torque)
-        for rb, d in zip(self._follower_list, draws.tolist(), strict=True):
+        for rb, d in zip(self._follower_list, draws.tolist(), strict=False):
             rb.tau_d_f = (d[0], d[1])
 
     def _place_kinematic(self, tk: float, h: float) -> None:
@@ -822,7 +823,7 @@ class World:
         # w (0.5 h) exactly (scaling by 0.5 is exact)
         half_h = 0.5 * h
         for _ in range(self._substeps):
-            for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=True):
+            for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=False):  # same length
                 # wheel speeds of eq. (2) from M's forward speed along the mid-substep heading
                 dw = d * w
                 vmx, vmy = vx + dw * s, vy - dw * c  # v_M = v_cog + w x (M - COG)
