@@ -227,11 +227,12 @@ def test_full_default_run(tmp_path):
         assert (tmp_path / "docs" / "figures" / f"{scen}_apfm_trajectories.png").is_file()
     rows = res.data["table1"]
     # every Table 1 cell of the expert has a value (the group was avoided in at least one of
-    # the 3 episodes; with the disturbance a follower can be off its path and miss one)
+    # the TABLE1_EPISODES episodes; with the disturbance a follower can be off its path and
+    # miss one)
     for r in rows:
         ci = r["ours"]["expert"]["path_length_m"]
-        assert 1 <= ci["n"] <= 3 and ci["mean"] > 0, (r["follower"], r["column"])
-        assert len(r["episodes"]["expert"]) == 3
+        assert 1 <= ci["n"] <= TABLE1_EPISODES and ci["mean"] > 0, (r["follower"], r["column"])
+        assert len(r["episodes"]["expert"]) == TABLE1_EPISODES
     assert "Shortened episodes" not in text
     json.dumps(res.data, allow_nan=False, default=str)
 
