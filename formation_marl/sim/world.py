@@ -875,7 +875,9 @@ class World:
 
     def _snapshot(self, rb: _Robot) -> tuple[float, ...]:
         """``(x, y, angle, cos, sin, vx, vy, w)`` of a robot's body now (COG velocity), cached
-        per step (the World owns its bodies: nothing else moves them between steps)."""
+        per step (the World owns its bodies: nothing else moves them between steps). Hot
+        paths read ``rb.snap if rb.snap_step == self._step_index else self._snapshot(rb)``
+        (the same value without a call when it is cached)."""
         if rb.snap_step != self._step_index:
             x, y = _get_position(rb.h)
             rb.snap = (x, y, *self._read_state(rb))
@@ -937,18 +939,14 @@ class World:
         """``(poses, velocities)`` of every robot in :attr:`names` order as Python floats:
         row ``k`` of each equals :meth:`pose` and :meth:`body_velocity` of ``names[k]`` (one
         call instead of two per robot)."""
-        snapshot, wrap, cos, sin = self._snapshot, _wrap, math.cos, math.sin
-        step, d, h = self._step_index, self._d_cog, self._h
+        snapshot, wrap, forward = self._snapshot, _wrap, self._forward_speed
+        step = self._step_index
         poses, velocities = [], []
         for rb in self._ray_robot_list:
             snap = rb.snap if rb.snap_step == step else snapshot(rb)
-            x, y, a, c, s, vx, vy, w = snap
-            poses.append((x, y, wrap(a)))
-            if rb.is_leader:
-                velocities.append(self.leader_velocity())
-            else:  # _forward_speed(snap), inlined
-                am = a + 0.5 * w * h
-                velocities.append(((vx + d * w * s) * cos(am) + (vy - d * w * c) * sin(am), w))
+            poses.append((snap[0], snap[1], wrap(snap[2])))
+            velocities.append(self.leader_velocity() if rb.is_leader
+                              else (forward(snap), snap[7]))
         return poses, velocities
 
     def scans(self, names=None) -> np.ndarray:
