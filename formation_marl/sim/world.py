@@ -751,9 +751,8 @@ class World:
         return [(r, left) for r, left in values.tolist()]
 
     def _draw_disturbances(self) -> None:
+        """Draw this step's ``tau_d`` of every follower (called only when :attr:`_disturbed`)."""
         dist = self.scenario.disturbance
-        if dist.max_torque <= 0.0:
-            return
         n = len(self._follower_list)
         if dist.kind == "uniform":
             draws = self.rng.uniform(-dist.max_torque, dist.max_torque, size=(n, 2))
