@@ -30,7 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("formation_marl.commands.bench",
               "env throughput (env-steps/s, agent-steps/s) against the bare pymunk floor"),
     "render": ("formation_marl.commands.render",
-               "roll out a policy and save the episode as a GIF or PNG frames"),
+               "roll out a policy and save the episode as an MP4 video, a GIF or PNG frames"),
 }
 
 

@@ -156,9 +156,11 @@ def test_bench_command_quick_cell_runs(capsys):
     out = capsys.readouterr().out
     assert "env step/s" in out and "agent step/s" in out and "pymunk step/s" in out
     lines = out.strip().splitlines()
-    row = lines[-2].split()
-    assert row[:2] == ["2", "10"] and all(float(v) > 0 for v in row[2:-2])
-    assert int(row[-2]) >= 0 and float(row[-1]) > 1.0  # the env is slower than pymunk's C work
+    row = lines[3].split()
+    assert row[:2] == ["2", "10"] and all(float(v) > 0 for v in row[2:9])
+    assert int(row[-2]) >= 0
+    if row[-1] != bench.UNTRUSTED:  # on a busy machine the floor ratios are withheld
+        assert float(row[-1]) > 1.0  # the env is slower than pymunk's C work
     assert lines[-1].startswith("targets (issue #3): agent-steps/s >= 10,000 in ")
-    assert lines[-1].endswith("/1 cells")
+    assert "cells with a trustworthy floor" in lines[-1]
     assert len(bench.clutter_scenario(2, 60, 8).obstacles) == 60

@@ -365,6 +365,31 @@ def test_schema_lists_every_agent_metric(tmp_path):
     assert set(doc["metrics"]["agents"]["follower_0"]) == set(agent_props)
 
 
+def test_mixed_team_obstacle_rows_name_each_followers_own_policy(tmp_path):
+    # issue #14 item 6: both rows used to say "random,tracker"
+    md = (_evaluate(tmp_path, episodes=1, max_cycles=30).out_dir / "summary.md").read_text()
+    section = md.split("## Path length while avoiding each obstacle (Table 1)")[1]
+    rows = [ln for ln in section.splitlines() if ln.startswith("| follower_")]
+    assert len(rows) == 4  # two tables (until regained / flag only) x two followers
+    for ln in rows:
+        follower, policy = [c.strip() for c in ln.strip("|").split("|")][:2]
+        assert policy == {"follower_0": "tracker", "follower_1": "random"}[follower], ln
+
+
+def test_obstacle_labels_name_followers_by_agent_name():
+    # issue #14 item 6: labels said "follower 1/2" beside the agent names follower_0/1
+    import re
+
+    from formation_marl.sim.scenarios import list_scenarios, load_scenario
+
+    for name in list_scenarios():
+        cfg = load_scenario(name)
+        agents = set(cfg.follower_names)
+        for ob in cfg.obstacles:
+            for word in re.findall(r"follower\S*", ob.label or ""):
+                assert word.rstrip(",)") in agents, (name, ob.label)
+
+
 # ---------------------------------------------------------------------------------------------
 # report and plots
 

@@ -29,8 +29,8 @@ followers:
   - {leader: leader, l: 0.3, beta: 1.5707963267948966, initial_pose: [0.0, 0.3, 0.0],
      v_max: 0.1, w_max: 1.5707963267948966, r_p: 0.08, r_s: 0.08}
 obstacles:
-  - {shape: circle, position: [1.625, 0.6735], radius: 0.04, label: "circle (follower 1, ~70 s)"}
-  - {shape: circle, position: [0.3357, -0.1175], radius: 0.04, label: "circle (follower 2, ~25 s)"}
+  - {shape: circle, position: [1.625, 0.6735], radius: 0.04, label: "circle (follower_0, ~70 s)"}
+  - {shape: circle, position: [0.3357, -0.1175], radius: 0.04, label: "circle (follower_1, ~25 s)"}
 arena: {bounds: [-0.2, 2.05, -0.575, 1.275], walls: true}
 disturbance: {kind: uniform, max_torque: 0.0}
 comms: {range_m: 100.0}

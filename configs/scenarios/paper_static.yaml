@@ -35,14 +35,14 @@ followers:
      v_max: 0.7, w_max: 1.5707963267948966, r_p: 0.35, r_s: 0.35}
 obstacles:
   # follower_0, t ~ 9 s: nominal waypoint (2.857, 2.558), leader heading -0.035 rad
-  - {shape: box, position: [2.857, 2.558], size: [0.6, 0.4], angle: -0.035, label: "rectangle (follower 1)"}
+  - {shape: box, position: [2.857, 2.558], size: [0.6, 0.4], angle: -0.035, label: "rectangle (follower_0)"}
   # follower_0, t ~ 26 s: nominal waypoint (9.304, -0.446); two circles 0.42 m apart along the path
-  - {shape: circle, position: [9.094, -0.361], radius: 0.2, label: "cluster A (follower 1)"}
-  - {shape: circle, position: [9.514, -0.451], radius: 0.2, label: "cluster B (follower 1)"}
+  - {shape: circle, position: [9.094, -0.361], radius: 0.2, label: "cluster A (follower_0)"}
+  - {shape: circle, position: [9.514, -0.451], radius: 0.2, label: "cluster B (follower_0)"}
   # follower_1, t ~ 14 s: nominal waypoint (4.281, 0.274), leader heading -0.524 rad
-  - {shape: box, position: [4.281, 0.274], size: [0.6, 0.4], angle: -0.524, label: "rectangle (follower 2)"}
+  - {shape: box, position: [4.281, 0.274], size: [0.6, 0.4], angle: -0.524, label: "rectangle (follower_1)"}
   # follower_1, t ~ 28 s: nominal waypoint (10.287, -2.567)
-  - {shape: circle, position: [10.287, -2.567], radius: 0.3, label: "circle (follower 2)"}
+  - {shape: circle, position: [10.287, -2.567], radius: 0.3, label: "circle (follower_1)"}
 arena: {bounds: null, walls: false}
 disturbance: {kind: uniform, max_torque: 3.0}
 comms: {range_m: 100.0}

@@ -166,21 +166,64 @@ def clutter_scenario(n_followers: int, n_obstacles: int, n_rays: int, seed: int 
     return cfg.with_overrides(**{"sensor.n_rays": n_rays})
 
 
-def _time_interleaved(fns: dict, steps: int, reps: int = 10, warmup: int = 5) -> dict:
-    """Seconds per call of each function: ``reps`` rounds, each timing ``steps // reps`` calls
-    of every function in turn; the minimum over rounds (robust to other load on the machine)."""
+#: a timed loop is trusted when the median of its rounds is within this factor of the fastest
+#: (the fastest round is what is reported; a larger spread means the machine's load changed
+#: during the cell, so two loops' fastest rounds may come from different load and their ratio
+#: is not a measurement)
+MAX_ROUND_SPREAD = 1.3
+#: printed instead of a floor ratio that cannot be trusted (see :func:`floor_verdict`)
+UNTRUSTED = "n/a*"
+
+
+def _time_rounds(fns: dict, steps: int, reps: int = 10, warmup: int = 5) -> dict:
+    """Seconds per call of each function in each of ``reps`` rounds (``name -> list``); every
+    round times ``steps // reps`` calls of every function in turn (interleaved, so all
+    functions see the same load)."""
     for fn in fns.values():
         for _ in range(warmup):
             fn()
     chunk = max(1, steps // reps)
-    best = dict.fromkeys(fns, float("inf"))
+    rounds: dict = {name: [] for name in fns}
     for _ in range(reps):
         for name, fn in fns.items():
             t0 = time.perf_counter()
             for _ in range(chunk):
                 fn()
-            best[name] = min(best[name], (time.perf_counter() - t0) / chunk)
-    return best
+            rounds[name].append((time.perf_counter() - t0) / chunk)
+    return rounds
+
+
+def round_spread(rounds) -> float:
+    """Median over fastest round time (1.0 = every round as fast as the best)."""
+    ordered = sorted(rounds)
+    n = len(ordered)
+    median = ordered[n // 2] if n % 2 else 0.5 * (ordered[n // 2 - 1] + ordered[n // 2])
+    return median / ordered[0]
+
+
+def _time_interleaved(fns: dict, steps: int, reps: int = 10, warmup: int = 5) -> dict:
+    """Seconds per call of each function: the minimum over the rounds of :func:`_time_rounds`
+    (robust to other load on the machine)."""
+    return {name: min(r) for name, r in _time_rounds(fns, steps, reps, warmup).items()}
+
+
+def floor_verdict(cell: dict, max_spread: float = MAX_ROUND_SPREAD) -> str | None:
+    """Why the cell's floor ratios (``env/pymunk``, ``env/min``) cannot be trusted, or None.
+
+    Untrustworthy when the rounds of the env or of a floor loop spread by more than
+    ``max_spread`` (median / fastest: the load changed during the cell), or when the env looks
+    faster than ``min``, which does a strict subset of the env's pymunk work."""
+    spreads = cell.get("round_spread", {})
+    loose = {k: v for k, v in spreads.items() if k in ("env", "pymunk", "min")
+             and v > max_spread}
+    if loose:
+        worst = max(loose, key=loose.get)
+        return (f"the timing rounds of {', '.join(sorted(loose))} spread up to "
+                f"{loose[worst]:.2f}x (median / fastest; limit {max_spread:g}x)")
+    if cell.get("env_over_min", math.inf) < 1.0:
+        return (f"env/min {cell['env_over_min']:.2f} < 1: the env cannot be faster than a "
+                "subset of its own pymunk work")
+    return None
 
 
 def waterworld_agent_steps(python: str, steps: int = 100, rounds: int = 5,
@@ -290,8 +333,9 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
         for caster, start, end in rays:
             caster(start, end)
 
-    t = _time_interleaved({"env": lambda: env.step(zero), "world+queries": world_queries_step,
+    rounds = _time_rounds({"env": lambda: env.step(zero), "world+queries": world_queries_step,
                            "world": world_step, "pymunk": pymunk_step, "min": min_step}, steps)
+    t = {name: min(r) for name, r in rounds.items()}
     t_env, t_world, t_pymunk, t_min = t["env"], t["world"], t["pymunk"], t["min"]
     t_query = t["world+queries"]
     return {"followers": n_followers, "obstacles": n_obs_actual, "rays": n_rays,
@@ -299,7 +343,8 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
             "pymunk_s": t_pymunk, "env_over_world_queries": t_env / t_query,
             "env_steps_per_s": 1.0 / t_env, "agent_steps_per_s": n_followers / t_env,
             "env_over_world": t_env / t_world, "env_over_pymunk": t_env / t_pymunk,
-            "min_s": t_min, "min_rays": len(rays), "env_over_min": t_env / t_min}
+            "min_s": t_min, "min_rays": len(rays), "env_over_min": t_env / t_min,
+            "round_spread": {name: round_spread(r) for name, r in rounds.items()}}
 
 
 def bench_workers_cell(n_followers: int, n_obstacles: int, n_workers: int, n_copies: int,
@@ -380,18 +425,31 @@ def run(args: argparse.Namespace) -> int:
             if ww_rate is not None:
                 r["waterworld_agent_steps_per_s"] = ww_rate
                 r["x_waterworld"] = r["agent_steps_per_s"] / ww_rate
+            r["floor_untrusted"] = floor_verdict(r)
             rows.append(r)
+            bad = r["floor_untrusted"] is not None
             print(f"{r['followers']:>4} {r['obstacles']:>4} {r['env_steps_per_s']:>11.0f} "
                   f"{r['agent_steps_per_s']:>13.0f} {1 / r['world_queries_s']:>15.0f} "
                   f"{1 / r['world_s']:>13.0f} {1 / r['pymunk_s']:>14.0f} "
                   f"{r['env_over_world_queries']:>11.2f} {r['env_over_world']:>9.2f} "
-                  f"{r['env_over_pymunk']:>10.2f} {r['min_rays']:>8} "
-                  f"{r['env_over_min']:>7.2f}"
+                  + (f"{UNTRUSTED:>10}" if bad else f"{r['env_over_pymunk']:>10.2f}")
+                  + f" {r['min_rays']:>8} "
+                  + (f"{UNTRUSTED:>7}" if bad else f"{r['env_over_min']:>7.2f}")
                   + (f" {ww_rate:>10.0f} {r['x_waterworld']:>5.1f}" if ww else ""), flush=True)
+    trusted = [r for r in rows if r["floor_untrusted"] is None]
+    for r in rows:
+        if r["floor_untrusted"] is not None:
+            print(f"{UNTRUSTED} {r['followers']} followers / {r['obstacles']} obstacles: floor "
+                  f"ratios not trustworthy ({r['floor_untrusted']}; measured env/pymunk "
+                  f"{r['env_over_pymunk']:.2f}, env/min {r['env_over_min']:.2f}); the machine is "
+                  "busy: rerun when it is idle or with more --steps")
     print(f"targets (issue #3): agent-steps/s >= {TARGET_AGENT_STEPS:,} in "
           f"{sum(r['agent_steps_per_s'] >= TARGET_AGENT_STEPS for r in rows)}/{len(rows)} "
           f"cells; env/pymunk <= {TARGET_FLOOR_RATIO} in "
-          f"{sum(r['env_over_pymunk'] <= TARGET_FLOOR_RATIO for r in rows)}/{len(rows)} cells"
+          f"{sum(r['env_over_pymunk'] <= TARGET_FLOOR_RATIO for r in trusted)}/{len(trusted)} "
+          "cells with a trustworthy floor"
+          + (f" ({len(rows) - len(trusted)} of {len(rows)} not trustworthy)"
+             if len(trusted) < len(rows) else "")
           + (f"; agent-steps/s >= {TARGET_WATERWORLD_RATIO:g}x waterworld_v4 (same run) in "
              f"{sum(r['x_waterworld'] >= TARGET_WATERWORLD_RATIO for r in rows)}/{len(rows)} "
              f"cells" if ww else ""))

@@ -1,11 +1,17 @@
-"""``formation-marl render``: roll out a policy in ``formation_v0`` and save the frames.
+"""``formation-marl render``: roll out a policy in ``formation_v0`` and save the episode.
 
-``formation-marl render --scenario paper_static --steps 300 --policy random --out run.gif``
+``formation-marl render --scenario paper_static --steps 300 --policy expert --out run.mp4``
 
-The env renders in ``rgb_array`` mode (headless, ``SDL_VIDEODRIVER=dummy``). Output by suffix:
-``.gif`` (animated, needs Pillow), ``.png`` (the last frame, Pillow), or a directory / any other
-path: numbered PNG frames ``frame_00000.png`` ... in that directory (Pillow if available, else
-pygame's image writer). ``--every K`` keeps every K-th frame.
+The env renders in ``rgb_array`` mode (headless, ``SDL_VIDEODRIVER=dummy``). Output by suffix
+of ``--out``:
+
+* ``.mp4``: H.264 video (imageio with imageio-ffmpeg, the ``render`` extra);
+* ``.gif``: animated GIF (Pillow);
+* ``.png``: the last frame (Pillow);
+* no suffix (or an existing directory): numbered PNG frames ``frame_00000.png`` ... in that
+  directory.
+
+Any other suffix is rejected before the rollout. ``--every K`` keeps every K-th frame.
 """
 
 from __future__ import annotations
@@ -14,37 +20,88 @@ import argparse
 import math
 from pathlib import Path
 
+#: ``--out`` suffix -> what is written
+OUTPUT_KINDS = {".mp4": "H.264 video (imageio + imageio-ffmpeg)", ".gif": "animated GIF",
+                ".png": "the last frame"}
+DEFAULT_POLICY = "expert"
+DEFAULT_STEPS = 500
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default="paper_static",
-                        help="scenario name or YAML path (default paper_static)")
-    parser.add_argument("--steps", type=int, default=200, help="env steps to roll out")
-    parser.add_argument("--policy", default="zero",
-                        help="policy name from formation_marl.baselines (zero, random, expert, "
-                             "..., or ppo:PATH)")
-    parser.add_argument("--seed", type=int, default=0, help="reset / policy seed")
-    parser.add_argument("--out", default="formation.gif",
-                        help="output: .gif, .png (last frame) or a directory of PNG frames")
-    parser.add_argument("--every", type=int, default=2, help="keep every K-th frame (default 2)")
+    parser.add_argument("--scenario", default="paper_static", metavar="NAME|FILE",
+                        help="scenario name or YAML path (default: %(default)s)")
+    parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, metavar="N",
+                        help="env steps to roll out, >= 1; the episode may end earlier "
+                             "(default: %(default)s, 10 s of paper_static: the first "
+                             "obstacles)")
+    parser.add_argument("--policy", default=DEFAULT_POLICY, metavar="NAME",
+                        help="policy of every follower: expert, apfm, formation_only, random, "
+                             "zero, or ppo:PATH (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S",
+                        help="reset / policy seed, >= 0 (default: %(default)s)")
+    parser.add_argument("--out", default="formation.gif", metavar="PATH",
+                        help="output: .mp4 (video), .gif, .png (last frame) or a path without "
+                             "suffix for a directory of PNG frames (default: %(default)s)")
+    parser.add_argument("--every", type=int, default=2, metavar="K",
+                        help="keep every K-th frame, >= 1 (default: %(default)s)")
     parser.add_argument("--fps", type=float, default=None,
-                        help="GIF frame rate (default: real time given --every)")
+                        help="frame rate of the GIF / video (default: real time given --every)")
+
+
+def output_kind(out: Path) -> str:
+    """``".mp4"``, ``".gif"``, ``".png"`` or ``"frames"`` (a directory) for ``--out``; a
+    ValueError naming the allowed suffixes for anything else."""
+    suffix = out.suffix.lower()
+    if suffix in OUTPUT_KINDS:
+        return suffix
+    if not suffix or out.is_dir():
+        return "frames"
+    allowed = ", ".join(f"{k} ({v})" for k, v in OUTPUT_KINDS.items())
+    raise ValueError(f"--out {out}: unknown extension {out.suffix!r}; allowed: {allowed}, or a "
+                     "path without extension for a directory of PNG frames")
+
+
+def _imageio():
+    try:
+        import imageio.v2 as imageio
+        import imageio_ffmpeg  # noqa: F401 - the ffmpeg binary imageio writes .mp4 with
+    except ImportError:
+        raise ValueError("--out .mp4 needs imageio and imageio-ffmpeg (pip install "
+                         "'formation-marl[render]'); .gif or a frame directory work without "
+                         "them") from None
+    return imageio
+
+
+def _write_mp4(frames, out: Path, fps: float, imageio) -> str:
+    import numpy as np
+
+    h, w = frames[0].shape[:2]
+    pad = ((0, h % 2), (0, w % 2), (0, 0))  # H.264 / yuv420p needs even sizes
+    with imageio.get_writer(out, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                            pixelformat="yuv420p", macro_block_size=1,
+                            ffmpeg_log_level="error") as writer:
+        for f in frames:
+            writer.append_data(np.pad(f, pad, mode="edge") if any(p[1] for p in pad) else f)
+    return f"MP4 video with {len(frames)} frames at {fps:g} fps (imageio-ffmpeg)"
 
 
 def _save_frames(frames, out: Path, fps: float) -> str:
+    kind = output_kind(out)
+    if kind == ".mp4":
+        return _write_mp4(frames, out, fps, _imageio())
     try:
         from PIL import Image
     except ImportError:  # pragma: no cover - Pillow is usually present via matplotlib
         Image = None
-    suffix = out.suffix.lower()
-    if suffix in (".gif", ".png") and Image is None:
-        raise ValueError(f"--out {out}: writing {suffix} needs Pillow (pip install pillow); "
+    if kind in (".gif", ".png") and Image is None:
+        raise ValueError(f"--out {out}: writing {kind} needs Pillow (pip install pillow); "
                          f"pass a directory to get PNG frames instead")
-    if suffix == ".gif":
+    if kind == ".gif":
         images = [Image.fromarray(f) for f in frames]
         images[0].save(out, save_all=True, append_images=images[1:],
                        duration=max(20, int(round(1000.0 / fps))), loop=0, optimize=False)
         return f"GIF with {len(frames)} frames (Pillow)"
-    if suffix == ".png":
+    if kind == ".png":
         Image.fromarray(frames[-1]).save(out)
         return "last frame as PNG (Pillow)"
     out.mkdir(parents=True, exist_ok=True)
@@ -77,8 +134,11 @@ def run(args: argparse.Namespace) -> int:
     if args.policy not in names and not args.policy.startswith("ppo:"):
         raise ValueError(f"--policy: {args.policy!r} is not one of {names}")
     out = Path(args.out)
-    if out.suffix.lower() in (".gif", ".png") and not out.parent.exists():
+    kind = output_kind(out)
+    if kind != "frames" and not out.parent.exists():
         raise FileNotFoundError(f"--out: directory {out.parent} does not exist")
+    if kind == ".mp4":
+        _imageio()  # fail before the rollout when the video writer is missing
     env = parallel_env(scenario=args.scenario, render_mode="rgb_array",
                        max_cycles=args.steps)
     policy = make_policy(args.policy, env, env.possible_agents)

@@ -192,4 +192,25 @@ def run(args: argparse.Namespace) -> int:
           f"{s['rms_wheel_speed_error_last_rad_s']:.3f} rad/s; max |tau| "
           f"{s['max_abs_torque_nm']:.2f} N m. Wrote {out}/errors.png, timeseries.npz/.csv, "
           f"settings.yaml.")
+    print(result_hint(settings, result.diverged))
     return 1 if result.diverged else 0
+
+
+#: the section 5 robot's nominal control torque ``M_t dv_c`` (docs/controllers.md)
+NOMINAL_TORQUE_NM = 0.1
+
+
+def result_hint(settings: TrackSettings, diverged: bool) -> str:
+    """One line saying what the printed errors mean for these settings."""
+    if diverged:
+        return ("Hint: the torque loop went unstable; the paper's exact law (--paper-law) or a "
+                "long --dt can do that (docs/controllers.md, \"Safe control period\").")
+    if settings.disturbance_max > 0.0:
+        return (f"Hint: the error left is the noise floor of the |tau_d| <= "
+                f"{settings.disturbance_max:g} N m disturbance ({settings.disturbance}, about "
+                f"{settings.disturbance_max / NOMINAL_TORQUE_NM:.0f}x the ~{NOMINAL_TORQUE_NM:g} "
+                "N m nominal torque; "
+                "docs/controllers.md, \"The disturbance and the noise floor\"), not a tracking "
+                "failure; --disturbance 0 shows the controllers converging without it.")
+    return ("Hint: no disturbance, so the error left is the controllers' own; the paper's "
+            "section 5 runs add |tau_d| <= 3 N m (the default --disturbance 3).")

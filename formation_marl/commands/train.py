@@ -8,6 +8,8 @@ Loads a :class:`~formation_marl.train.config.TrainConfig` (default: the packaged
 from __future__ import annotations
 
 import argparse
+import shutil
+from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,16 +36,45 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="continue training from this SB3 checkpoint zip")
 
 
+def _check_resume(path: str) -> None:
+    """A clear error for a missing or unreadable ``--resume`` zip, before anything runs."""
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"--resume: checkpoint {path!r} does not exist")
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    try:
+        data, _, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
+    except Exception as exc:  # not a zip, a corrupt zip, pickled data that does not load
+        raise ValueError(f"--resume: {path!r} is not a valid SB3 checkpoint zip ({exc})") from None
+    if not data or "policy_class" not in data:
+        raise ValueError(f"--resume: {path!r} holds no SB3 model data (no 'data' entry with "
+                         "the policy class)")
+
+
 def run(args: argparse.Namespace) -> int:
     """Train and print the final model path."""
+    from formation_marl.sim.scenarios import load_scenario
     from formation_marl.train.config import load_train_config, with_overrides
 
     config = load_train_config(args.config)
     config = with_overrides(config, scenario=args.scenario, total_timesteps=args.timesteps,
                             seed=args.seed, n_envs=args.n_envs, n_workers=args.n_workers,
                             max_cycles=args.max_cycles)
+    # bad input fails here, before the run directory is written or a rollout is set up
+    load_scenario(config.scenario)
+    if args.resume is not None:
+        _check_resume(args.resume)
     from formation_marl.train.ppo import train
 
-    model_path = train(config, args.out, resume=args.resume)
+    out = Path(args.out)
+    created = not out.exists()
+    try:
+        model_path = train(config, out, resume=args.resume)
+    except Exception:
+        # failed before training wrote anything but its config: leave no half-made run
+        # directory behind (one holding logs or checkpoints is kept)
+        if created and out.is_dir() and {p.name for p in out.iterdir()} <= {"config.yaml"}:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     print(f"saved model to {model_path}")
     return 0

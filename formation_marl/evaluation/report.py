@@ -89,15 +89,19 @@ def obstacle_path_table(summaries_by_policy: Mapping[str, Mapping[str, Any]],
     """Table 1 layout: rows (follower, policy), columns obstacles, cells the mean path length
     while avoiding that obstacle with its CI. ``summaries_by_policy`` maps a policy label to
     the ``"summary"`` part of a ``summary.json`` (or the whole document, whose ``obstacles``
-    list then names the columns). ``labels`` maps obstacle id (str) -> column name. ``key``
-    selects ``"path_length_by_obstacle_m"`` (segment until formation regained, default) or
-    ``"flag_path_length_by_obstacle_m"`` (avoiding flag on only); docs/metrics.md."""
+    list then names the columns and whose ``policies`` (agent -> policy) then label each
+    follower's row with that follower's own policy, e.g. in a mixed team). ``labels`` maps
+    obstacle id (str) -> column name. ``key`` selects ``"path_length_by_obstacle_m"`` (segment
+    until formation regained, default) or ``"flag_path_length_by_obstacle_m"`` (avoiding flag
+    on only); docs/metrics.md."""
     labels = dict(labels or {})
     for v in summaries_by_policy.values():
         for ob in v.get("obstacles") or []:
             if ob.get("label"):
                 labels.setdefault(str(ob["id"]), ob["label"])
     sums = {k: v.get("summary", v) for k, v in summaries_by_policy.items()}
+    own = {k: (v.get("policies") if "summary" in v else None) or {}
+           for k, v in summaries_by_policy.items()}
     obstacles: list[str] = []
     followers: list[str] = []
     for s in sums.values():
@@ -117,7 +121,8 @@ def obstacle_path_table(summaries_by_policy: Mapping[str, Mapping[str, Any]],
             if m is None:
                 continue
             po = m.get(key, {})
-            rows.append([a, label] + [format_ci(po.get(o), digits) for o in obstacles])
+            rows.append([a, own[label].get(a, label)]
+                        + [format_ci(po.get(o), digits) for o in obstacles])
     return markdown_table(headers, rows, align=["l", "l"] + ["r"] * len(obstacles))
 
 
@@ -146,13 +151,13 @@ def summary_markdown(doc: Mapping[str, Any], digits: int = 3) -> str:
                                          for a in agents])
     out.append(markdown_table(headers, rows))
     if any(m.get("path_length_by_obstacle_m") for m in agents.values()):
-        label = ",".join(sorted(set(pol.values()))) or "policy"
-        names = {str(o["id"]): o["label"] for o in doc.get("obstacles") or [] if o.get("label")}
+        # each follower's row is labelled with its own policy (mixed teams)
+        team_doc = {"summary": s, "policies": pol, "obstacles": doc.get("obstacles")}
         out += ["## Path length while avoiding each obstacle (Table 1)", "",
                 "From the start of avoidance until the formation is regained:", "",
-                obstacle_path_table({label: s}, digits=max(digits, 4), labels=names),
+                obstacle_path_table({"policy": team_doc}, digits=max(digits, 4)),
                 "While the avoiding flag is on only:", "",
-                obstacle_path_table({label: s}, digits=max(digits, 4), labels=names,
+                obstacle_path_table({"policy": team_doc}, digits=max(digits, 4),
                                     key="flag_path_length_by_obstacle_m")]
     team = s.get("team", {})
     out += ["## Team", ""]
