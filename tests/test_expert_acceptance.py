@@ -25,7 +25,11 @@ Criteria:
 * leader link cut (Case 2) over the rectangles of ``paper_static``: no collision, and GOACM ran
   while the link was down.
 
-All episodes run once per module, on up to 2 worker processes (about 3-4 min on 2 cores).
+The Table 1 episodes and the first episode of every other scenario come from the session's one
+full default reproduction (``default_reproduction`` in conftest.py, shared with
+tests/test_reproduce.py); only the runs the report does not play (the leader link cut, and
+paper_shared_obstacle again with the expert's intersection choices recorded) run here, on up
+to 2 worker processes.
 """
 
 from __future__ import annotations
@@ -97,19 +101,31 @@ def _run(job):
 JOBS = ([("paper_static", p, s, ()) for p in ("expert", "apfm") for s in TABLE1_SEEDS]
         + [(s, "expert", 0, ()) for s in PAPER[1:] + EXPERIMENT]
         + [("paper_static", "expert", 0, COMMS_CUT)])
+#: the jobs played here; every other job's episode comes from the default reproduction
+OWN_JOBS = (("paper_shared_obstacle", "expert", 0, ()), ("paper_static", "expert", 0, COMMS_CUT))
 
 
 @pytest.fixture(scope="module")
-def runs():
-    """``(scenario, policy, seed, overrides) -> (EpisodeRecord, intersections)``."""
+def runs(default_reproduction):
+    """``(scenario, policy, seed, overrides) -> (EpisodeRecord, intersections)`` (intersections
+    recorded for :data:`OWN_JOBS` only)."""
+    shared = {(scen, pol, rec.seed, ()): (rec, {})
+              for scen, by_pol in default_reproduction.records.items()
+              for pol, recs in by_pol.items() for rec in recs}
     workers = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
-    order = sorted(JOBS, key=lambda j: j[0].startswith("experiment"), reverse=True)
     if workers > 1 and "fork" in multiprocessing.get_all_start_methods():
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as ex:
-            out = list(ex.map(_run, order))
+            own = list(ex.map(_run, OWN_JOBS))
     else:
-        out = [_run(j) for j in order]
-    return {job: (rec, inter) for job, rec, inter in out}
+        own = [_run(j) for j in OWN_JOBS]
+    for job, rec, inter in own:
+        if job in shared:  # the same episode played outside reproduce is the same episode
+            for a, tr in rec.agents.items():
+                np.testing.assert_array_equal(tr.pose, shared[job][0].agents[a].pose)
+        shared[job] = (rec, inter)
+    missing = [j for j in JOBS if j not in shared]
+    assert not missing, f"the default reproduction did not play {missing}"
+    return shared
 
 
 def _expert_records(runs, scenario):

@@ -6,6 +6,8 @@ tmp_path, and (slow) the full default run."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import importlib.metadata
 import json
 import math
 import re
@@ -21,6 +23,7 @@ from formation_marl.evaluation.reproduction import (
     PAPER_TABLE1,
     TABLE1_EPISODES,
     _side_at_closest,
+    compare_reports,
     git_state,
     group_episode_metrics,
     obstacle_groups,
@@ -33,6 +36,7 @@ from formation_marl.evaluation.schema import validate_episode
 from formation_marl.sim.scenarios import load_scenario
 
 DT = 0.1
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _trace(n=50, avoid=(10, 20), obstacle=2, collide=(), step_m=0.1, y=0.0) -> AgentTrace:
@@ -216,15 +220,27 @@ def test_short_run_writes_report_figures_and_table(tmp_path):
     run = json.loads((out / "run.json").read_text())
     assert run["wall_time_s"] > 0 and set(run["job_wall_time_s"]) == {
         "paper_static/expert", "paper_static/apfm"}
+    # issue #14 item 2: package versions and the commit in run.json, the report and the data
+    import numpy
+    import pymunk
+
+    assert run["versions"]["numpy"] == numpy.__version__
+    assert run["versions"]["pymunk"] == pymunk.version
+    assert set(run["versions"]) >= {"pettingzoo", "gymnasium", "torch", "stable-baselines3",
+                                    "matplotlib"}
+    assert run["commit"] and data["commit"] == run["commit"]
+    assert data["versions"] == run["versions"]
+    assert f"numpy {numpy.__version__}" in text and "- code: commit" in text
 
 
 @pytest.mark.slow
-def test_full_default_run(tmp_path):
-    res = reproduce(out_dir=tmp_path / "out", report_dir=tmp_path / "docs", quiet=True)
+def test_full_default_run(default_reproduction):
+    res = default_reproduction  # conftest.py: shared with the expert acceptance tests
     text = _check_report(res.report, PAPER_SCENARIOS)
+    figs = res.report.parent / "figures"
     for scen in PAPER_SCENARIOS:
-        assert (tmp_path / "docs" / "figures" / f"{scen}_expert_trajectories.png").is_file()
-        assert (tmp_path / "docs" / "figures" / f"{scen}_apfm_trajectories.png").is_file()
+        assert (figs / f"{scen}_expert_trajectories.png").is_file()
+        assert (figs / f"{scen}_apfm_trajectories.png").is_file()
     rows = res.data["table1"]
     # every Table 1 cell of the expert has a value (the group was avoided in at least one of
     # the TABLE1_EPISODES episodes; with the disturbance a follower can be off its path and
@@ -237,22 +253,166 @@ def test_full_default_run(tmp_path):
     json.dumps(res.data, allow_nan=False, default=str)
 
 
-def test_worker_processes_give_the_same_numbers(tmp_path):
-    kw = {"episodes": 1, "table_episodes": 1, "max_cycles": 120, "quiet": True,
-          "save_timeseries": False}
-    one = reproduce(["paper_shared_obstacle"], out_dir=tmp_path / "o1",
-                    report_dir=tmp_path / "d1", jobs=1, **kw)
-    two = reproduce(["paper_shared_obstacle"], out_dir=tmp_path / "o2",
-                    report_dir=tmp_path / "d2", jobs=2, **kw)
-    assert one.data["summaries"] == two.data["summaries"]
-    def body(d):  # without the commit line (others may commit between the two runs)
-        text = (tmp_path / d / "reproduction.md").read_text()
-        return [ln for ln in text.splitlines() if not ln.startswith("- code: commit")]
+@pytest.mark.slow
+def test_full_default_run_matches_the_committed_snapshot(default_reproduction):
+    """docs/reproduction.md is what ``formation-marl reproduce`` gives now, within the stated
+    tolerances (issue #14 item 2): drift from a code change or from package versions is caught
+    here instead of discovered by a user."""
+    snapshot = ROOT / "docs" / "reproduction.md"
+    check = compare_reports(default_reproduction.report.read_text(encoding="utf-8"),
+                            snapshot.read_text(encoding="utf-8"))
+    assert check.n_numbers > 300
+    assert check.ok, ("docs/reproduction.md is stale: rerun `formation-marl reproduce` from the "
+                      "repository root\n" + check.summary())
 
-    assert body("d1") == body("d2")
-    assert sorted(p.name for p in (tmp_path / "d2" / "figures").iterdir()) == \
+
+_PROGRESS_LINE = re.compile(r"^reproduce: \d+% \(([\d,]+)/([\d,]+) steps\)")
+
+
+def _progress_steps(lines):
+    return [int(m.group(1).replace(",", "")) for ln in lines if (m := _PROGRESS_LINE.match(ln))]
+
+
+def test_worker_processes_give_the_same_numbers_and_check_passes(tmp_path, capsys):
+    """jobs=1 and jobs=2 give the same report (30 steps show it as well as 120 did), the
+    jobs=2 run passes ``--check`` against the jobs=1 report, and without a terminal both
+    report progress as plain lines (issue #14 item 3: per step in-process)."""
+    lines: list[str] = []
+    one = reproduce(["paper_shared_obstacle"], episodes=1, table_episodes=1, max_cycles=30,
+                    save_timeseries=False, out_dir=tmp_path / "o1", report_dir=tmp_path / "d1",
+                    jobs=1, log=lines.append, progress_interval=0.0)
+    steps = _progress_steps(lines)
+    assert steps == sorted(steps) and steps[-1] == 60
+    assert any(0 < k < 30 for k in steps)  # within the first run, not only when it ends
+    assert sum("done paper_shared_obstacle/" in ln for ln in lines) == 2
+    snapshot = tmp_path / "d1" / "reproduction.md"
+    before = snapshot.read_text()
+    code = cmd.run(_parse(["--scenarios", "paper_shared_obstacle", "--max-cycles", "30",
+                           "--table-episodes", "1", "--no-timeseries", "--jobs", "2",
+                           "--out", str(tmp_path / "o2"), "--check", str(snapshot)]))
+    out, err = capsys.readouterr()
+    assert code == 0, out
+    assert "snapshot check: matches" in out
+    assert snapshot.read_text() == before  # --check leaves the snapshot alone
+    assert _progress_steps(err.splitlines())[-1] == 60  # workers: plain lines on stderr
+    two = json.loads((tmp_path / "o2" / "reproduction.json").read_text())
+    assert one.data["summaries"] == two["summaries"]
+
+    def body(path):  # without the commit line (others may commit between the two runs)
+        return [ln for ln in path.read_text().splitlines() if not ln.startswith("- code: commit")
+                and not ln.startswith("Generated by")]
+
+    d2 = tmp_path / "o2" / "report"
+    assert body(snapshot) == body(d2 / "reproduction.md")
+    assert sorted(p.name for p in (d2 / "figures").iterdir()) == \
         sorted(p.name for p in (tmp_path / "d1" / "figures").iterdir())
     assert not list((tmp_path / "o2" / "runs").rglob("*.npz"))
+
+
+def test_worker_step_counter_counts_every_step():
+    import multiprocessing
+
+    from formation_marl.evaluation import reproduction as rp
+
+    counter = multiprocessing.get_context("spawn").Value("q", 0)
+    rp._init_worker(counter)  # noqa: SLF001 - what a worker process runs at start-up
+    try:
+        job = rp.Job("paper_shared_obstacle", "zero", 2, 0, "", 37, False, 74)
+        job = dataclasses.replace(job, out_dir=None)
+        _, res, _, _, steps = rp._run_job(job)  # noqa: SLF001
+    finally:
+        rp._init_worker(None)  # noqa: SLF001
+    assert steps == 74 == counter.value == sum(r.n_steps for r in res.records)
+
+
+def test_progress_lines_without_a_terminal():
+    from formation_marl.evaluation import reproduction as rp
+
+    lines: list[str] = []
+    p = rp._Progress(200, lines.append, tty=False, interval=0.0)  # noqa: SLF001
+    for _ in range(3):
+        p.update(50)
+    p.run_done("s/expert", 2, 3.2)
+    p.set(500)  # clipped to the total
+    assert _progress_steps(lines) == [50, 100, 150, 200]
+    assert "about" in lines[0] and "left" in lines[0] and "left" not in lines[-1]
+    assert "  done s/expert (2 episodes, 3 s)" in lines
+    quiet: list[str] = []
+    p = rp._Progress(200, quiet.append, tty=False, interval=3600.0)  # noqa: SLF001
+    p.update(100)
+    assert quiet == []  # at most one line per interval
+
+
+def test_check_exits_1_and_lists_the_differences(tmp_path, monkeypatch, capsys):
+    from formation_marl.evaluation import reproduction as rp
+
+    snap_text = (ROOT / "docs" / "reproduction.md").read_text(encoding="utf-8")
+    snapshot = tmp_path / "snap.md"
+    snapshot.write_text(snap_text)
+
+    def fake_reproduce(*args, report_dir, **kw):
+        report_dir.mkdir(parents=True)
+        report = report_dir / "reproduction.md"
+        report.write_text(_bump_first_table1_cell(snap_text, 1.10))
+        return rp.ReproductionResult(report=report, figures={}, data={}, out_dir=tmp_path,
+                                     wall_time_s=1.0, job_times_s={})
+
+    monkeypatch.setattr(rp, "reproduce", fake_reproduce)
+    code = cmd.run(_parse(["--out", str(tmp_path / "o"), "--check", str(snapshot), "--quiet"]))
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "1 difference(s)" in out and "rectangle" in out and "GOACM (expert) ours" in out
+    with pytest.raises(FileNotFoundError, match="--check"):
+        cmd.run(_parse(["--check", str(tmp_path / "none.md")]))
+
+
+def _bump_first_table1_cell(text: str, factor: float) -> str:
+    """The report with the expert's first Table 1 mean (follower_0 / rectangle) times
+    ``factor``."""
+    row = next(ln for ln in text.splitlines() if ln.startswith("| follower_0 (")
+               and "| rectangle (" in ln)
+    cells = row.split("|")
+    mean = cells[4].split()[0]
+    cells[4] = cells[4].replace(mean, f"{float(mean) * factor:.4f}", 1)
+    return text.replace(row, "|".join(cells))
+
+
+def test_compare_reports_tolerances_and_verdicts():
+    snap = (ROOT / "docs" / "reproduction.md").read_text(encoding="utf-8")
+    same = compare_reports(snap, snap)
+    assert same.ok and same.n_numbers > 300
+    assert compare_reports(_bump_first_table1_cell(snap, 1.03), snap).ok  # 3 %: version drift
+    far = compare_reports(_bump_first_table1_cell(snap, 1.08), snap)
+    assert not far.ok and len(far.differences) == 1 and "rectangle" in far.differences[0]
+    # a claim's verdict is text: it must match exactly
+    flipped = snap.replace("| yes |", "| **no** |", 1)
+    assert len(compare_reports(flipped, snap).differences) == 1
+    # other settings: not comparable
+    other = snap.replace("- episodes per run: 1 (", "- episodes per run: 2 (", 1)
+    assert any("settings" in d for d in compare_reports(other, snap).differences)
+    cut = snap.split("## All scenarios")[0]
+    assert any("All scenarios" in d for d in compare_reports(cut, snap).differences)
+    # versions: listed when they differ, as the likely cause of drift
+    v = "- packages: numpy 2.0.0, pymunk 7.0.0"
+    a = compare_reports(snap + "\n" + v, snap + "\n" + v.replace("2.0.0", "1.26.4"))
+    assert a.version_changes == ["numpy 1.26.4 -> 2.0.0"]
+
+
+def test_provenance_is_recorded_and_unknown_outside_a_checkout(tmp_path, monkeypatch):
+    from formation_marl.evaluation import provenance as pv
+    from formation_marl.evaluation.reproduction import _provenance_lines
+
+    versions = pv.package_versions()
+    for name in ("numpy", "pymunk", "pettingzoo", "gymnasium", "torch", "stable-baselines3",
+                 "matplotlib"):
+        assert versions[name] == importlib.metadata.version(name)
+    assert pv.package_versions(("no-such-dist-xyz",))["no-such-dist-xyz"] == pv.NOT_INSTALLED
+    monkeypatch.setattr(pv, "_installed_commit", lambda: None)
+    assert pv.code_commit({}) == pv.UNKNOWN_COMMIT == "unknown"
+    assert pv.code_commit({"commit": "abc1234", "dirty": ["x.py"]}) == "abc1234+dirty"
+    lines = _provenance_lines({"commit": "unknown", "git": None, "versions": versions})
+    assert lines[0].startswith("- code: commit unknown")
+    assert lines[1].startswith("- packages: ") and f"numpy {versions['numpy']}" in lines[1]
 
 
 def test_git_state_outside_a_checkout_is_none(tmp_path):

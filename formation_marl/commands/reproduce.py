@@ -18,6 +18,11 @@ Examples::
     formation-marl reproduce
     formation-marl reproduce --scenarios paper_static --table-episodes 10 --seed 3
     formation-marl reproduce --out /tmp/r --report-dir /tmp/r/report --max-cycles 500
+    formation-marl reproduce --check        # a fresh run against the committed snapshot
+
+``--check`` compares the fresh report with ``docs/reproduction.md`` (or a given snapshot) within
+stated tolerances (:func:`formation_marl.evaluation.reproduction.compare_reports`) and exits 1
+when they differ, listing the cells and the package versions that changed.
 """
 
 from __future__ import annotations
@@ -32,6 +37,8 @@ _DEFAULT_SCENARIOS = ("paper_static", "paper_dynamic", "paper_dynamic_maneuver",
                       "paper_shared_obstacle", "experiment_static", "experiment_dynamic")
 # kept in sync with formation_marl.evaluation.reproduction.TABLE1_EPISODES (tested)
 TABLE1_EPISODES = 10
+#: ``--check`` without a path: the snapshot is ``<report-dir>/reproduction.md``
+CHECK_DEFAULT = "<report-dir>/reproduction.md"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,7 +69,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-timeseries", action="store_true",
                         help="do not write the per-episode .npz time series")
     parser.add_argument("--quiet", action="store_true",
-                        help="no progress bar and no messages (errors only)")
+                        help="no progress and no messages (errors only)")
+    parser.add_argument("--check", nargs="?", const=CHECK_DEFAULT, default=None,
+                        metavar="SNAPSHOT",
+                        help="compare the fresh report with a snapshot (default: "
+                             "<report-dir>/reproduction.md, i.e. the committed "
+                             "docs/reproduction.md) within the tolerances of "
+                             "formation_marl.evaluation.reproduction (SNAPSHOT_REL_TOL, "
+                             "SNAPSHOT_ABS_TOL); the fresh report and figures go to "
+                             "<out>/report/ so the snapshot is not touched; exit status 1 "
+                             "when they differ")
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -95,10 +111,19 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ValueError(f"--seed: {args.seed} must be >= 0")
     command = command_line(args)
+    report_dir = args.report_dir
+    snapshot = None
+    if args.check is not None:
+        path = (Path(args.report_dir) / "reproduction.md" if args.check == CHECK_DEFAULT
+                else Path(args.check))
+        if not path.is_file():
+            raise FileNotFoundError(f"--check: snapshot {path} does not exist")
+        snapshot = (path, path.read_text(encoding="utf-8"))
+        report_dir = Path(args.out) / "report"
     try:
         result = reproduce(args.scenarios, episodes=args.episodes,
                            table_episodes=args.table_episodes, seed=args.seed,
-                           out_dir=args.out, report_dir=args.report_dir,
+                           out_dir=args.out, report_dir=report_dir,
                            max_cycles=args.max_cycles, jobs=args.jobs,
                            save_timeseries=not args.no_timeseries, quiet=args.quiet,
                            command=command)
@@ -111,4 +136,10 @@ def run(args: argparse.Namespace) -> int:
         n_fig = sum(len(v) for v in result.figures.values())
         print(f"wrote {result.report} ({n_fig} figures in {result.report.parent / 'figures'}) "
               f"and raw outputs in {result.out_dir} in {result.wall_time_s:.0f} s")
-    return 0
+    if snapshot is None:
+        return 0
+    from formation_marl.evaluation.reproduction import compare_reports
+
+    check = compare_reports(result.report.read_text(encoding="utf-8"), snapshot[1])
+    print(f"{check.summary()}\n  snapshot: {snapshot[0]}; this run: {result.report}")
+    return 0 if check.ok else 1

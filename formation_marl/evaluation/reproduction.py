@@ -27,10 +27,12 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
+import itertools
 import json
 import math
 import os
 import platform
+import re
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -47,6 +49,12 @@ from formation_marl.evaluation.metrics import (
     Thresholds,
     avoidance_segments,
     bootstrap_ci,
+)
+from formation_marl.evaluation.provenance import (
+    UNKNOWN_COMMIT,
+    code_commit,
+    git_state,
+    package_versions,
 )
 from formation_marl.evaluation.report import format_ci, format_value, markdown_table
 
@@ -76,6 +84,10 @@ __all__ = [
     "render_report",
     "reproduce",
     "git_state",
+    "SnapshotCheck",
+    "compare_reports",
+    "SNAPSHOT_REL_TOL",
+    "SNAPSHOT_ABS_TOL",
 ]
 
 #: the scenarios of the paper's sections 5.1-5.3 and 6.2, in the paper's order
@@ -110,6 +122,8 @@ PAPER_FOLLOWER: dict[str, str] = {"follower_0": "follower robot 1",
                                   "follower_1": "follower robot 2"}
 #: the paper's simulation time step (s), Section 5
 PAPER_CONTROL_DT_S = 0.2
+#: start of the report's line listing the installed package versions
+PACKAGES_PREFIX = "- packages: "
 
 FIG_DPI = 100
 
@@ -798,6 +812,156 @@ def make_figures(scenario: str, records_by_policy: Mapping[str, Sequence[Episode
 
 
 # ----------------------------------------------------------------------------------------------
+# Snapshot check: a fresh report against the committed one
+# ----------------------------------------------------------------------------------------------
+
+#: Snapshot check tolerances: a number of a fresh report matches the snapshot's when
+#: ``|fresh - snapshot| <= SNAPSHOT_ABS_TOL + SNAPSHOT_REL_TOL * |snapshot|``. The same commit
+#: with the same package versions gives identical numbers; other versions of numpy / pymunk
+#: move the chaotic closed-loop episodes by a few percent (issue #14: 4.10 -> 4.05 m), which
+#: these tolerances accept while a changed policy or scenario shows. Text (claims' verdicts,
+#: "never regained", row labels) must match exactly.
+SNAPSHOT_REL_TOL = 0.05
+SNAPSHOT_ABS_TOL = 0.01
+#: the report sections whose tables are compared
+SNAPSHOT_SECTIONS: tuple[str, ...] = ("Table 1: path length while avoiding",
+                                      "The paper's claims, checked", "All scenarios")
+#: header lines that must match (the run's settings)
+_SETTINGS_PREFIXES = ("- scenarios:", "- policies:", "- episodes per run:")
+_NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
+_NUMERIC_CELL = re.compile(r"^[-–\d.\s\[\],]+$")
+_MAX_CYCLES = re.compile(r"this run used --max-cycles (\d+)")
+
+
+@dataclasses.dataclass
+class SnapshotCheck:
+    """Result of :func:`compare_reports`.
+
+    Attributes:
+        differences: one line per mismatch beyond the tolerances (empty: the reports match).
+        version_changes: ``"numpy 2.3.1 -> 2.4.6"`` for every recorded package whose version
+            differs (the likely cause of numeric drift), or a note that the snapshot has none.
+        n_numbers: numbers compared.
+    """
+
+    differences: list[str]
+    version_changes: list[str]
+    n_numbers: int
+
+    @property
+    def ok(self) -> bool:
+        return not self.differences
+
+    def summary(self) -> str:
+        tol = f"|diff| <= {SNAPSHOT_ABS_TOL:g} + {SNAPSHOT_REL_TOL:.0%} of the snapshot value"
+        if self.ok:
+            head = f"snapshot check: matches ({self.n_numbers} numbers within {tol})"
+        else:
+            head = (f"snapshot check: {len(self.differences)} difference(s) beyond {tol} "
+                    f"(of {self.n_numbers} numbers):")
+        lines = [head, *(f"  {d}" for d in self.differences)]
+        if self.version_changes:
+            lines.append("  package versions, snapshot -> this run: "
+                         + "; ".join(self.version_changes))
+        return "\n".join(lines)
+
+
+def _sections(md: str) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    name = ""
+    for line in md.splitlines():
+        if line.startswith("## "):
+            name = line[3:].strip()
+            out[name] = []
+        elif name:
+            out[name].append(line)
+    return out
+
+
+def _tables(lines: Sequence[str]) -> list[list[list[str]]]:
+    """Markdown tables in ``lines``: lists of rows of cells (the separator row dropped)."""
+    tables, cur = [], []
+    for line in [*lines, ""]:
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if not all(set(c) <= set(":-") and c for c in cells):
+                cur.append(cells)
+        elif cur:
+            tables.append(cur)
+            cur = []
+    return tables
+
+
+def _versions_line(md: str) -> dict[str, str]:
+    for line in md.splitlines():
+        if line.startswith(PACKAGES_PREFIX):
+            items = line[len(PACKAGES_PREFIX):].split(", ")
+            return dict(item.rsplit(" ", 1) for item in items if " " in item)
+    return {}
+
+
+def compare_reports(fresh: str, snapshot: str, rel_tol: float = SNAPSHOT_REL_TOL,
+                    abs_tol: float = SNAPSHOT_ABS_TOL) -> SnapshotCheck:
+    """Compare a fresh ``reproduction.md`` with a snapshot (e.g. the committed
+    ``docs/reproduction.md``).
+
+    Compared: the run settings (scenarios, policies, episodes and seeds, ``--max-cycles``) and
+    every table of :data:`SNAPSHOT_SECTIONS` cell by cell: the text of a cell with its numbers
+    blanked must be equal, and each number must be within the tolerances (see
+    :data:`SNAPSHOT_REL_TOL`). Not compared: the commit and versions lines (reported as
+    context), figures and the prose.
+    """
+    diffs: list[str] = []
+    f_lines, s_lines = fresh.splitlines(), snapshot.splitlines()
+    for prefix in _SETTINGS_PREFIXES:
+        a = next((ln for ln in f_lines if ln.startswith(prefix)), None)
+        b = next((ln for ln in s_lines if ln.startswith(prefix)), None)
+        if a != b:
+            diffs.append(f"settings: snapshot {b!r}, this run {a!r}")
+    mc_a, mc_b = _MAX_CYCLES.findall(fresh), _MAX_CYCLES.findall(snapshot)
+    if mc_a != mc_b:
+        diffs.append(f"settings: snapshot --max-cycles {mc_b or 'none'}, this run "
+                     f"{mc_a or 'none'}")
+    f_sec, s_sec = _sections(fresh), _sections(snapshot)
+    n_numbers = 0
+    for name in SNAPSHOT_SECTIONS:
+        if name not in s_sec or name not in f_sec:
+            where = "snapshot" if name not in s_sec else "this run"
+            diffs.append(f"section '{name}' missing from the {where}")
+            continue
+        f_tabs, s_tabs = _tables(f_sec[name]), _tables(s_sec[name])
+        if len(f_tabs) != len(s_tabs):
+            diffs.append(f"{name}: {len(s_tabs)} table(s) in the snapshot, {len(f_tabs)} now")
+            continue
+        for t, (ft, st) in enumerate(zip(f_tabs, s_tabs, strict=True)):
+            if ft[0] != st[0] or len(ft) != len(st):
+                diffs.append(f"{name}, table {t + 1}: different columns or rows "
+                             f"({len(st) - 1} rows in the snapshot, {len(ft) - 1} now)")
+                continue
+            header = st[0]
+            for frow, srow in zip(ft[1:], st[1:], strict=True):
+                key = " / ".join(itertools.takewhile(lambda c: not _NUMERIC_CELL.match(c),
+                                                     srow[:3]))
+                for col, fc, sc in zip(header, frow, srow, strict=True):
+                    if _NUMBER.sub("#", fc) != _NUMBER.sub("#", sc):
+                        diffs.append(f"{name}: {key}: {col}: snapshot {sc!r}, now {fc!r}")
+                        continue
+                    for x, y in zip(_NUMBER.findall(fc), _NUMBER.findall(sc), strict=True):
+                        n_numbers += 1
+                        a, b = float(x), float(y)
+                        if abs(a - b) > abs_tol + rel_tol * abs(b):
+                            diffs.append(f"{name}: {key}: {col}: snapshot {sc}, now {fc}")
+                            break
+    va, vb = _versions_line(fresh), _versions_line(snapshot)
+    if not vb:
+        changes = ["the snapshot records no package versions"]
+    else:
+        changes = [f"{k} {vb.get(k, 'absent')} -> {va.get(k, 'absent')}"
+                   for k in sorted(set(va) | set(vb)) if va.get(k) != vb.get(k)]
+    return SnapshotCheck(differences=diffs, version_changes=changes, n_numbers=n_numbers)
+
+
+# ----------------------------------------------------------------------------------------------
 # Running everything
 # ----------------------------------------------------------------------------------------------
 
@@ -815,15 +979,107 @@ class Job:
     steps: int = 0  # expected env steps (for the progress bar and the schedule)
 
 
-def _run_job(job: Job):
-    """Worker entry point (top level so it pickles under ``spawn``)."""
+#: seconds between plain progress lines when stderr is not a terminal
+PROGRESS_INTERVAL_S = 10.0
+#: a worker adds its steps to the shared counter in batches of this many
+_PROGRESS_BATCH = 50
+#: worker processes: the shared step counter (``multiprocessing.Value``), set by _init_worker
+_SHARED_STEPS = None
+
+
+def _init_worker(counter) -> None:
+    global _SHARED_STEPS
+    _SHARED_STEPS = counter
+
+
+class _SharedSteps:
+    """``run_episode`` progress object in a worker: adds steps to the shared counter."""
+
+    def __init__(self, counter) -> None:
+        self.counter, self.pending = counter, 0
+
+    def update(self, n: int = 1) -> None:
+        self.pending += n
+        if self.pending >= _PROGRESS_BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.pending:
+            with self.counter.get_lock():
+                self.counter.value += self.pending
+            self.pending = 0
+
+
+def _run_job(job: Job, progress=None):
+    """Worker entry point (top level so it pickles under ``spawn``): ``(job, result, wall s,
+    CPU s, env steps)``. Steps go to ``progress`` (in-process) or the worker's shared
+    counter."""
     from formation_marl.evaluation.runner import evaluate
 
+    shared = _SharedSteps(_SHARED_STEPS) if progress is None and _SHARED_STEPS else None
     t0, c0 = time.perf_counter(), time.process_time()
     res = evaluate(job.scenario, job.policy, episodes=job.episodes, seed=job.seed,
                    out_dir=job.out_dir, max_cycles=job.max_cycles,
-                   save_timeseries=job.save_timeseries, make_plots=False, quiet=True)
-    return job, res, time.perf_counter() - t0, time.process_time() - c0
+                   save_timeseries=job.save_timeseries, make_plots=False, quiet=True,
+                   progress=progress if progress is not None else shared)
+    if shared is not None:
+        shared.flush()
+    steps = sum(r.n_steps for r in res.records)
+    return job, res, time.perf_counter() - t0, time.process_time() - c0, steps
+
+
+class _Progress:
+    """Env steps done over all runs: a tqdm bar on a terminal, else a plain line at most every
+    ``interval`` s (so a log or a pipe shows progress too), and a line per finished run."""
+
+    def __init__(self, total: int, say: Callable[[str], None], tty: bool,
+                 interval: float = PROGRESS_INTERVAL_S) -> None:
+        self.total, self.done, self.say, self.interval = max(1, total), 0, say, interval
+        self.t0 = self.last = time.perf_counter()
+        self.printed = 0  # steps shown by the last plain line
+        self.bar = None
+        if tty:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc="reproduce", unit="step", file=sys.stderr,
+                            mininterval=0.5, smoothing=0.05)
+
+    def update(self, n: int = 1) -> None:
+        self.set(self.done + n)
+
+    def set(self, done: int) -> None:
+        done = min(int(done), self.total)
+        if done <= self.done:
+            return
+        if self.bar is not None:
+            self.bar.update(done - self.done)
+        self.done = done
+        now = time.perf_counter()
+        if self.bar is None and now - self.last >= self.interval:
+            self.last = now
+            self.printed = self.done
+            self.say(self.line(now))
+
+    def line(self, now: float) -> str:
+        elapsed = now - self.t0
+        frac = self.done / self.total
+        left = f", about {elapsed * (1 - frac) / frac:.0f} s left" if 0 < frac < 1 else ""
+        return (f"reproduce: {frac:.0%} ({self.done:,}/{self.total:,} steps), "
+                f"{elapsed:.0f} s elapsed{left}")
+
+    def run_done(self, label: str, episodes: int, wall: float) -> None:
+        msg = f"done {label} ({episodes} episode{'s' * (episodes != 1)}, {wall:.0f} s)"
+        if self.bar is not None:
+            self.bar.set_postfix_str(msg, refresh=False)
+        else:
+            self.say("  " + msg)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        elif self.printed != self.done:
+            self.printed = self.done
+            self.say(self.line(time.perf_counter()))
 
 
 def _figure_job(scenario: str, records_by_policy, fig_dir: str):
@@ -842,6 +1098,8 @@ class ReproductionResult:
         out_dir: raw-output directory.
         wall_time_s: total wall time (s).
         job_times_s: ``"<scenario>/<policy>"`` -> wall time of that evaluate call (s).
+        records: ``scenario -> policy -> [EpisodeRecord]`` of every episode played (episode
+            ``k`` with seed ``seed + k``).
     """
 
     report: Path
@@ -850,32 +1108,7 @@ class ReproductionResult:
     out_dir: Path
     wall_time_s: float
     job_times_s: dict[str, float]
-
-
-#: source folders whose uncommitted changes the report lists (they change the numbers)
-_SOURCE_DIRS = ("formation_marl", "baselines", "envs", "train", "configs")
-
-
-def git_state(root: str | Path | None = None) -> dict[str, Any] | None:
-    """``{"commit": short hash, "dirty": [changed source files]}`` of the checkout holding this
-    package, or None when it is not a git checkout (e.g. an installed wheel) or git is missing.
-    """
-    import subprocess
-
-    root = Path(root) if root is not None else Path(__file__).resolve().parents[2]
-    if not (root / ".git").exists():
-        return None
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root,
-                                capture_output=True, text=True, timeout=10, check=True)
-        status = subprocess.run(["git", "status", "--porcelain", "--", *_SOURCE_DIRS],
-                                cwd=root, capture_output=True, text=True, timeout=10,
-                                check=True)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    dirty = sorted(line[3:].strip() for line in status.stdout.splitlines()
-                   if line.strip() and line[3:].strip().endswith((".py", ".yaml", ".json")))
-    return {"commit": commit.stdout.strip(), "dirty": dirty}
+    records: dict[str, dict[str, list[EpisodeRecord]]] = dataclasses.field(default_factory=dict)
 
 
 def _usable_cpus() -> int:
@@ -884,16 +1117,6 @@ def _usable_cpus() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # not on Linux
         return max(1, os.cpu_count() or 1)
-
-
-def _progress(total: int, quiet: bool):
-    if quiet or not sys.stderr.isatty():
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return None
-    return tqdm(total=total, desc="reproduce", unit="step", smoothing=0.0)
 
 
 def _jsonable(obj):
@@ -918,7 +1141,8 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
               max_cycles: int | None = None, jobs: int | None = None,
               save_timeseries: bool = True, quiet: bool = False,
               command: str | None = None,
-              log: Callable[[str], None] | None = None) -> ReproductionResult:
+              log: Callable[[str], None] | None = None,
+              progress_interval: float = PROGRESS_INTERVAL_S) -> ReproductionResult:
     """Run ``scenarios`` x ``policies`` and write the reproduction report.
 
     Args:
@@ -935,7 +1159,10 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
         save_timeseries: write the ``.npz`` time series of every episode.
         quiet: no progress bar and no log lines.
         command: the command line shown in the report (default: the function call).
-        log: where progress lines go (default: stderr unless ``quiet``).
+        log: where progress lines go (default: stderr unless ``quiet``). Progress is a bar
+            over all env steps when stderr is a terminal and ``log`` is not given, else a line
+            every ``progress_interval`` s and one per finished run.
+        progress_interval: seconds between plain progress lines.
 
     Raises:
         ValueError: unknown scenario / policy or an out-of-range argument (named).
@@ -946,6 +1173,8 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
 
     t_start = time.perf_counter()
     git = git_state()
+    commit = code_commit(git or {})
+    versions = package_versions()
     scenarios = list(PAPER_SCENARIOS if scenarios is None else scenarios)
     if not scenarios:
         raise ValueError("scenarios: need at least one scenario")
@@ -991,20 +1220,23 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     n_workers = min(len(order), jobs if jobs is not None else _usable_cpus())
     say(f"reproduce: {len(order)} runs ({', '.join(scenarios)} x {', '.join(policies)}), "
         f"{sum(j.steps for j in order)} steps, {n_workers} worker(s)")
-    bar = _progress(sum(j.steps for j in order), quiet)
+    progress = None if quiet else _Progress(
+        sum(j.steps for j in order), say, tty=log is None and sys.stderr.isatty(),
+        interval=progress_interval)
     results: dict[tuple[str, str], Any] = {}
     job_times: dict[str, float] = {}
     cpu_times: dict[str, float] = {}
     figures: dict[str, list[FigureEntry]] = {}
+    short = 0  # expected minus played steps of finished runs (episodes that ended early)
 
-    def sim_done(job, res, wall, cpu):
+    def sim_done(job, res, wall, cpu, steps):
+        nonlocal short
         results[(job.scenario, job.policy)] = res
         job_times[f"{job.scenario}/{job.policy}"] = wall
         cpu_times[f"{job.scenario}/{job.policy}"] = cpu
-        if bar is not None:
-            bar.update(job.steps)
-        else:
-            say(f"  done {job.scenario}/{job.policy} ({wall:.0f} s)")
+        short += max(0, job.steps - steps)
+        if progress is not None:
+            progress.run_done(f"{job.scenario}/{job.policy}", job.episodes, wall)
         if all((job.scenario, p) in results for p in policies):
             return job.scenario, {p: list(results[(job.scenario, p)].records)
                                   for p in policies}
@@ -1014,7 +1246,10 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     try:
         if n_workers <= 1:
             for job in order:
-                ready = sim_done(*_run_job(job))
+                ready = sim_done(*_run_job(job, progress))
+                if progress is not None:
+                    progress.set(progress.done + short)
+                    short = 0
                 if ready is not None:
                     figures[ready[0]] = make_figures(ready[0], ready[1], fig_dir)
             t_sim = time.perf_counter() - t_start
@@ -1023,10 +1258,12 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
             from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
             ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
+            counter = ctx.Value("q", 0)
+            with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
+                                     initializer=_init_worker, initargs=(counter,)) as pool:
                 pending = {pool.submit(_run_job, j): "sim" for j in order}
                 while pending:
-                    done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+                    done, _ = wait(list(pending), timeout=0.5, return_when=FIRST_COMPLETED)
                     for fut in done:
                         kind = pending.pop(fut)
                         if kind == "fig":
@@ -1039,9 +1276,11 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
                         if ready is not None:
                             pending[pool.submit(_figure_job, ready[0], ready[1],
                                                 str(fig_dir))] = "fig"
+                    if progress is not None:
+                        progress.set(counter.value + short)
     finally:
-        if bar is not None:
-            bar.close()
+        if progress is not None:
+            progress.close()
     figures = {scen: figures[scen] for scen in scenarios}
 
     summaries = {s: {p: results[(s, p)].summary for p in policies} for s in scenarios}
@@ -1059,7 +1298,8 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
         "seed": seed, "episodes": episodes, "table_episodes": table_episodes,
         "max_cycles": max_cycles, "scenarios": scenarios, "policies": list(policies),
         "table1": table_rows, "table1_groups": groups,
-        "claims": claim_rows, "differences": diff_items, "git": git,
+        "claims": claim_rows, "differences": diff_items, "git": git, "commit": commit,
+        "versions": versions,
         "summaries": {s: {p: summaries[s][p]["summary"] for p in policies} for s in scenarios},
     }
     command = command or (f"reproduce(scenarios={scenarios!r}, episodes={episodes}, "
@@ -1071,7 +1311,8 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     (out / "reproduction.json").write_text(
         json.dumps(_jsonable(data), indent=2, allow_nan=False) + "\n", encoding="utf-8")
     wall = time.perf_counter() - t_start
-    run_doc = {"command": command, "version": __version__, "python": platform.python_version(),
+    run_doc = {"command": command, "version": __version__, "commit": commit, "git": git,
+               "versions": versions, "python": platform.python_version(),
                "platform": platform.platform(), "cpu_count": os.cpu_count(),
                "workers": n_workers, "simulation_wall_time_s": t_sim, "wall_time_s": wall,
                "job_wall_time_s": job_times, "job_cpu_time_s": cpu_times,
@@ -1080,7 +1321,7 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     (out / "run.json").write_text(json.dumps(_jsonable(run_doc), indent=2, allow_nan=False) + "\n",
                                   encoding="utf-8")
     return ReproductionResult(report=report, figures=figures, data=data, out_dir=out,
-                              wall_time_s=wall, job_times_s=job_times)
+                              wall_time_s=wall, job_times_s=job_times, records=records)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1120,14 +1361,23 @@ def _randomness_text(cfgs: Mapping[str, Any]) -> str:
     return "; ".join(f"{', '.join(v)}: {k}" for k, v in by_text.items())
 
 
-def _git_lines(git: Mapping[str, Any] | None) -> list[str]:
-    if not git:
-        return []
-    line = f"- code: commit `{git['commit']}`"
-    if git.get("dirty"):
+def _provenance_lines(data: Mapping[str, Any]) -> list[str]:
+    """The report's ``- code:`` and ``- packages:`` lines (commit or "unknown", versions)."""
+    git = data.get("git")
+    commit = data.get("commit") or (git or {}).get("commit") or UNKNOWN_COMMIT
+    if commit == UNKNOWN_COMMIT:
+        line = (f"- code: commit {UNKNOWN_COMMIT} (not run from a git checkout and not "
+                "installed from a VCS URL)")
+    else:
+        line = f"- code: commit `{commit.removesuffix('+dirty')}`"
+    if git and git.get("dirty"):
         line += (" with uncommitted changes in " + ", ".join(f"`{f}`" for f in git["dirty"])
                  + " (these numbers are not reproducible from the commit alone)")
-    return [line]
+    lines = [line]
+    versions = data.get("versions")
+    if versions:
+        lines.append(PACKAGES_PREFIX + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    return lines
 
 
 def render_report(data: Mapping[str, Any], figures: Mapping[str, Sequence[FigureEntry]],
@@ -1140,7 +1390,7 @@ def render_report(data: Mapping[str, Any], figures: Mapping[str, Sequence[Figure
         "by hand: rerun the command. Raw per-episode JSON, time series and the resolved "
         "scenario configs are written under the command's `--out` directory.",
         "",
-        *_git_lines(data.get("git")),
+        *_provenance_lines(data),
         f"- scenarios: {', '.join(f'`{s}`' for s in data['scenarios'])}",
         "- policies: " + ", ".join(f"`{p}` ({POLICY_LABELS.get(p, p)})"
                                     for p in data["policies"]),

@@ -664,7 +664,7 @@ def evaluate(scenario, policy_spec: str | Mapping[str, str], episodes: int = 1, 
              max_cycles: int | None = None, env_factory: Callable | None = None,
              save_timeseries: bool = True, make_plots: bool = True, plot_episodes: int = 1,
              thresholds: Thresholds = DEFAULT_THRESHOLDS, n_resamples: int = 2000,
-             quiet: bool = False) -> EvaluationResult:
+             quiet: bool = False, progress: Any = None) -> EvaluationResult:
     """Evaluate a (possibly mixed) team on a scenario over several seeded episodes.
 
     Args:
@@ -683,6 +683,8 @@ def evaluate(scenario, policy_spec: str | Mapping[str, str], episodes: int = 1, 
         thresholds: formation-regained test (metrics.Thresholds).
         n_resamples: bootstrap resamples of the summary CIs (seeded with ``seed``).
         quiet: no progress bar (it is also off when stderr is not a terminal).
+        progress: report steps here instead of the own bar: a tqdm-like object (``update(1)``
+            per step, not closed here) or a callable ``(step_in_episode)``.
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes: {episodes!r} must be an integer >= 1")
@@ -704,10 +706,12 @@ def evaluate(scenario, policy_spec: str | Mapping[str, str], episodes: int = 1, 
         docs, records = [], []
         limit = max_cycles or getattr(env, "max_cycles", None)
         total = episodes * limit if isinstance(limit, int) else None
-        bar = _make_progress(total, quiet, f"evaluate {scen_name or ''}".strip())
+        bar = None if progress is not None else _make_progress(
+            total, quiet, f"evaluate {scen_name or ''}".strip())
         try:
             for k in range(episodes):
-                rec = run_episode(env, team, seed + k, max_cycles=max_cycles, progress=bar,
+                rec = run_episode(env, team, seed + k, max_cycles=max_cycles,
+                                  progress=bar if progress is None else progress,
                                   policy_names=assignment, scenario_name=scen_name)
                 ts_name = None
                 if out is not None and save_timeseries:
