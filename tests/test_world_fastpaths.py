@@ -6,84 +6,16 @@ import math
 
 import numpy as np
 import pytest
+from test_world_geometry import mixed_world
 
-from formation_marl.commands.bench import clutter_scenario
-from formation_marl.configio import from_mapping
 from formation_marl.core.angles import wrap_angle
 from formation_marl.core.trajectories import Linear, Piecewise, Segment, Sinusoid, Stationary
-from formation_marl.sim.config import ScenarioConfig
 from formation_marl.sim.world import (
-    NO_OBSTACLE_CLEARANCE,
     World,
     _wrap,
     scalar_motion,
     scalar_unicycle,
 )
-
-
-@pytest.fixture(scope="module")
-def clutter_world() -> World:
-    """4 followers, 60 obstacles (some moving), walls; stepped so moving shapes moved."""
-    w = World(clutter_scenario(4, 60, 16, seed=3), np.random.default_rng(1))
-    for _ in range(40):
-        w.step({n: np.array([0.3, 0.25]) for n in w.followers})
-    return w
-
-
-def brute_nearest(w: World, x: float, y: float) -> tuple[float, int]:
-    """The original loop over every obstacle shape (first index wins a tie)."""
-    best, best_i = math.inf, -1
-    for i, shape in enumerate(w._obstacle_shapes):  # noqa: SLF001 - reference needs shapes
-        d = shape.point_query((x, y)).distance
-        if d < best:
-            best, best_i = d, i
-    return best, best_i
-
-
-def test_nearest_obstacle_query_matches_brute_force(clutter_world):
-    w = clutter_world
-    xmin, xmax, ymin, ymax = w.scenario.arena.bounds
-    rng = np.random.default_rng(0)
-    # inside the arena, far outside it (beyond the first search radius: fallback query) and
-    # at obstacle centres (inside a shape: negative distance)
-    pts = [tuple(p) for p in rng.uniform((xmin, ymin), (xmax, ymax), size=(300, 2))]
-    pts += [(xmax + 50.0, ymax + 30.0), (xmin - 200.0, 0.0), (0.0, ymin - 1e4)]
-    pts += [tuple(map(float, st.position)) for st in w.obstacles]
-    n_far = n_inside = 0
-    for x, y in pts:
-        d, i = w._nearest_obstacle_at(float(x), float(y))  # noqa: SLF001
-        ref_d, ref_i = brute_nearest(w, float(x), float(y))
-        assert d == ref_d  # bit-identical distance
-        assert i == ref_i
-        n_far += d >= w._near_radius  # noqa: SLF001
-        n_inside += d < 0.0
-    assert n_far >= 3 and n_inside >= len(w.obstacles)  # both branches really exercised
-
-
-def test_min_clearance_matches_brute_force_over_an_episode():
-    w = World(clutter_scenario(3, 80, 16, seed=5), np.random.default_rng(2))
-    xmin, xmax, ymin, ymax = w.scenario.arena.bounds
-    rng = np.random.default_rng(4)
-    for _ in range(60):
-        w.step({n: rng.uniform(-0.5, 0.5, 2) for n in w.followers})
-        for n in w.followers:
-            x, y = w.pose(n)[:2]
-            best, best_i = brute_nearest(w, x, y)
-            wall = min(x - xmin, xmax - x, y - ymin, ymax - y)
-            assert w.min_clearance(n) == min(best, wall) - w.scenario.robot.body_radius
-            assert w.nearest_obstacle(n) == best_i
-
-
-def test_no_obstacles_no_walls_gives_sentinel():
-    sc = from_mapping(ScenarioConfig, {
-        "leader": {"v_max": 0.6},
-        "followers": [{"l": 1.2, "beta": -1.0, "initial_pose": [3.0, 3.0, 0.0]}],
-        "arena": {"walls": False}, "obstacles": []})
-    w = World(sc, np.random.default_rng(0))
-    w.step({})
-    assert w.min_clearance("follower_0") == NO_OBSTACLE_CLEARANCE
-    assert w.nearest_obstacle("follower_0") == -1
-
 
 TRAJECTORIES = [
     Sinusoid(),  # eq. (42)
@@ -129,23 +61,12 @@ def test_wrap_is_bit_identical_to_core_wrap_angle():
 
 
 def ray_test_world() -> World:
-    """Walls, static circles / boxes / an off-centre triangle, a moving box, 3 followers."""
-    sc = from_mapping(ScenarioConfig, {
-        "leader": {"v_max": 0.6},
-        "followers": [{"l": 0.6, "beta": -1.0, "initial_pose": [1.0, 0.5, 0.3]},
-                      {"l": 0.6, "beta": 1.0, "initial_pose": [1.2, 0.9, 2.0], "leader":
-                       "follower_0"},
-                      {"l": 0.6, "beta": 2.0, "initial_pose": [0.7, 1.3, -1.0]}],
-        "arena": {"bounds": [-2.0, 4.0, -2.0, 3.0], "walls": True},
-        "sensor": {"n_rays": 64, "max_range": 1.5},
-        "obstacles": [
-            {"shape": "circle", "position": [2.0, 1.0], "radius": 0.2},
-            {"shape": "box", "position": [0.0, -1.0], "size": [0.8, 0.2], "angle": 0.6},
-            {"shape": "polygon", "position": [2.5, -1.0],
-             "vertices": [[0.3, 0.1], [0.9, 0.2], [0.5, 0.7]]},
-            {"shape": "box", "size": [0.3, 0.5], "angle": 0.2,
-             "motion": {"kind": "linear", "x0": -1.0, "y0": 1.5, "vx": 0.2, "vy": -0.1}},
-        ]})
+    """test_world_geometry's mixed world (walls, static and moving circles, boxes and
+    triangles) with 3 followers close together, stepped 30 times."""
+    sc = mixed_world(walls=True, followers=[
+        {"l": 0.6, "beta": -1.0, "initial_pose": [1.0, 0.5, 0.3]},
+        {"l": 0.6, "beta": 1.0, "initial_pose": [1.2, 0.9, 2.0], "leader": "follower_0"},
+        {"l": 0.6, "beta": 2.0, "initial_pose": [0.7, 1.3, -1.0]}])
     w = World(sc, np.random.default_rng(0))
     for _ in range(30):
         w.step({n: np.array([0.2, 0.3]) for n in w.followers})
@@ -177,12 +98,8 @@ def test_ray_prefilter_gives_the_same_ranges_as_casting_every_ray():
             n_skipped += len(full) - len(rays)
             n_all += len(rays) == len(full)
     assert n_hit > 1000 and n_skipped > 1000 and n_all > 10  # all three cases happened
-    # the world's own scans (snapshot poses) agree with casting every ray as well
-    for name in w.followers:
-        body = w._robots[name].body  # noqa: SLF001 - rays use the raw (unwrapped) heading
-        x, y = body.position
-        np.testing.assert_array_equal(
-            w.scan(name), rf.cast(w.space, x, y, body.angle, w._robots[name].ray_filter))  # noqa: SLF001
+    # (the World's own scans against an independent closed-form caster:
+    # tests/test_world_geometry.py)
 
 
 def test_ray_sectors_cover_grazing_rays_and_wraparound():

@@ -1,0 +1,282 @@
+#!/usr/bin/env python3
+"""Mutation testing of formation-marl with mutmut 3, one target module at a time.
+
+Not part of CI (CPU-heavy: minutes to an hour per module on this 2-core machine). Usage::
+
+    python scripts/mutation.py --list                  # the targets and their test files
+    python scripts/mutation.py core.angles metrics     # run two targets
+    python scripts/mutation.py core                    # every core.* target, one after another
+    python scripts/mutation.py --summary               # table of the last results
+    python scripts/mutation.py --source envs/formation_env.py \\
+        --tests tests/test_rewards.py tests/test_env_behaviour.py --name env   # ad hoc target
+
+Why a staging copy: ``pyproject.toml`` maps ``envs/``, ``baselines/``, ``train/`` and
+``configs/`` to ``formation_marl.*``, and mutmut 3 imports the mutated package from its own
+``mutants/`` copy of the source folder. So each target gets a staging folder
+(``out/mutation/<name>/``, git-ignored) holding the *installed* layout (``formation_marl/``
+with those four folders inside it) plus ``tests/``; mutmut mutates that copy and the tests
+import it (mutmut puts its ``mutants/`` first on ``sys.path``; the editable install's finder
+comes after the path finder, so it cannot supply the unmutated code). The worktree is never
+modified.
+
+Each run runs only the target's fast test files (``-m "not slow"``); mutmut records which
+tests reach each function and runs only those for that function's mutants (``-x``). Results
+go to ``out/mutation/<name>/report.json`` and ``report.md`` (every mutant that was not
+killed, with its diff); ``--summary`` prints the killed fraction per target. Killed fraction =
+killed (incl. timeouts) / all mutants; "no tests" mutants (no selected test reaches the
+function) count as not killed.
+
+Requires mutmut 3 (``pip install "mutmut>=3.10,<4"``; the script offers to install it with
+``--install``). ``-j`` sets mutmut's ``--max-children`` (default 1: the cores are shared).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+#: folders mapped into formation_marl by pyproject's [tool.setuptools.package-dir]
+MAPPED = ("envs", "baselines", "train", "configs")
+MUTMUT_SPEC = "mutmut>=3.10,<4"
+
+#: name -> (sources as installed-layout paths, fast test files). Edit this table when modules
+#: move (e.g. after the env restructure); missing test files are skipped with a warning.
+TARGETS: dict[str, tuple[list[str], list[str]]] = {
+    "core.angles": (["formation_marl/core/angles.py"],
+                    ["tests/test_angles.py", "tests/test_formation.py"]),
+    "core.apfm": (["formation_marl/core/apfm.py"], ["tests/test_apfm.py"]),
+    "core.controllers": (["formation_marl/core/controllers.py"],
+                         ["tests/test_controllers.py", "tests/test_tracking.py"]),
+    "core.formation": (["formation_marl/core/formation.py"],
+                       ["tests/test_formation.py", "tests/test_env_behaviour.py"]),
+    "core.goacm": (["formation_marl/core/goacm.py"],
+                   ["tests/test_goacm.py", "tests/test_goacm_properties.py",
+                    "tests/test_expert.py"]),
+    "core.robot": (["formation_marl/core/robot.py"],
+                   ["tests/test_robot.py", "tests/test_controllers.py", "tests/test_tracking.py"]),
+    "core.sensing": (["formation_marl/core/sensing.py"],
+                     ["tests/test_sensing.py", "tests/test_goacm.py",
+                      "tests/test_goacm_properties.py", "tests/test_apfm.py"]),
+    "core.tracking": (["formation_marl/core/tracking.py"], ["tests/test_tracking.py"]),
+    "core.trajectories": (["formation_marl/core/trajectories.py"],
+                          ["tests/test_trajectories.py", "tests/test_controllers.py",
+                           "tests/test_world_fastpaths.py"]),
+    "metrics": (["formation_marl/evaluation/metrics.py"],
+                ["tests/test_metrics.py", "tests/test_metrics_aggregates.py"]),
+    # the env's task / observation / reward code (envs/ is being restructured: update the path)
+    "env": (["formation_marl/envs/formation_env.py"],
+            ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_behaviour.py",
+             "tests/test_env_api.py", "tests/test_env_docs.py"]),
+    # the expert's perception and decision code
+    "expert": (["formation_marl/baselines/expert.py"], ["tests/test_expert.py"]),
+}
+
+STATUS_KILLED = {"killed", "timeout"}
+
+
+def installed_path(repo_path: str) -> str:
+    """``envs/x.py`` -> ``formation_marl/envs/x.py`` (the layout the tests import)."""
+    first = repo_path.split("/", 1)[0]
+    return f"formation_marl/{repo_path}" if first in MAPPED else repo_path
+
+
+def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Path:
+    """Fresh staging folder for one target: installed layout + tests + mutmut config."""
+    dest = workdir / name
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.mkdir(parents=True)
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
+    shutil.copytree(ROOT / "formation_marl", dest / "formation_marl", ignore=ignore)
+    for folder in MAPPED:
+        if not (dest / "formation_marl" / folder).exists():
+            shutil.copytree(ROOT / folder, dest / "formation_marl" / folder, ignore=ignore)
+    shutil.copytree(ROOT / "tests", dest / "tests", ignore=ignore)
+    pytest_ini = _pytest_section(ROOT / "pyproject.toml")
+
+    def toml_list(items):
+        return "[" + ", ".join(json.dumps(i) for i in items) + "]"
+
+    (dest / "pyproject.toml").write_text(
+        "[tool.mutmut]\n"
+        'source_paths = ["formation_marl"]\n'
+        f"only_mutate = {toml_list(sources)}\n"
+        f"pytest_add_cli_args_test_selection = {toml_list(tests)}\n"
+        'pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"]\n'
+        "timeout_multiplier = 5.0\n"
+        "timeout_constant = 20.0\n\n" + pytest_ini, encoding="utf-8")
+    return dest
+
+
+def _pytest_section(pyproject: Path) -> str:
+    text = pyproject.read_text(encoding="utf-8")
+    m = re.search(r"^\[tool\.pytest\.ini_options\]\n(?:(?!^\[).*\n?)*", text, re.M)
+    return m.group(0) if m else ""
+
+
+def mutmut(args: list[str], cwd: Path, log=None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONHASHSEED="0")
+    env.pop("PYTHONPATH", None)
+    return subprocess.run([sys.executable, "-m", "mutmut", *args], cwd=cwd, env=env,
+                          stdout=log or subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def statuses(dest: Path) -> dict[str, str]:
+    out = mutmut(["results", "--all", "true"], dest).stdout
+    res = {}
+    for line in out.splitlines():
+        m = re.match(r"\s*(\S+__mutmut_\d+): (.+)$", line)
+        if m:
+            res[m.group(1)] = m.group(2).strip()
+    return res
+
+
+def diff_of(dest: Path, mutant: str) -> str:
+    out = mutmut(["show", mutant], dest).stdout
+    return "\n".join(ln for ln in out.splitlines() if ln.startswith(("-", "+", "@")))
+
+
+def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
+               jobs: int) -> dict:
+    sources = [installed_path(s) for s in sources]
+    missing = [s for s in sources if not (ROOT / _repo_path(s)).exists()]
+    if missing:
+        raise SystemExit(f"{name}: source file(s) not found: {missing} (edit TARGETS)")
+    present = [t for t in tests if (ROOT / t).exists()]
+    for t in sorted(set(tests) - set(present)):
+        print(f"  warning: {name}: test file {t} not found, skipped", flush=True)
+    if not present:
+        raise SystemExit(f"{name}: none of its test files exist: {tests}")
+    dest = stage(name, sources, present, workdir)
+    print(f"== {name}: mutating {', '.join(sources)} against {len(present)} test file(s) "
+          f"(staging {dest})", flush=True)
+    started = time.time()
+    with open(dest / "mutmut.log", "w", encoding="utf-8") as log:
+        proc = mutmut(["run", "--max-children", str(jobs)], dest, log)
+    wall = time.time() - started
+    res = statuses(dest)
+    if proc.returncode != 0 or not res:
+        tail = (dest / "mutmut.log").read_text(encoding="utf-8", errors="replace")[-3000:]
+        raise SystemExit(f"{name}: mutmut run failed (exit {proc.returncode}); log tail:\n{tail}")
+    counts: dict[str, int] = {}
+    for st in res.values():
+        counts[st] = counts.get(st, 0) + 1
+    killed = sum(n for st, n in counts.items() if st in STATUS_KILLED)
+    survivors = {m: {"status": st, "diff": diff_of(dest, m)}
+                 for m, st in sorted(res.items(), key=lambda kv: _mutant_key(kv[0]))
+                 if st not in STATUS_KILLED}
+    report = {"target": name, "sources": sources, "tests": present, "total": len(res),
+              "killed": killed, "killed_frac": killed / len(res), "counts": counts,
+              "wall_s": round(wall, 1), "commit": _commit(), "survivors": survivors}
+    (dest / "report.json").write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    (dest / "report.md").write_text(_markdown(report), encoding="utf-8")
+    print(f"   {killed}/{len(res)} killed ({100 * killed / len(res):.1f} %), {counts}, "
+          f"{wall:.0f} s; survivors in {dest / 'report.md'}", flush=True)
+    return report
+
+
+def _repo_path(installed: str) -> str:
+    parts = installed.split("/")
+    if len(parts) > 2 and parts[0] == "formation_marl" and parts[1] in MAPPED:
+        return "/".join(parts[1:])
+    return installed
+
+
+def _mutant_key(name: str):
+    base, _, n = name.rpartition("__mutmut_")
+    return base, int(n)
+
+
+def _commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+                              capture_output=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def _markdown(r: dict) -> str:
+    lines = [f"# Mutation report: {r['target']}", "",
+             f"commit {r['commit']}; sources {', '.join(r['sources'])}; tests "
+             f"{', '.join(r['tests'])}", "",
+             f"**{r['killed']} / {r['total']} killed ({100 * r['killed_frac']:.1f} %)**; "
+             f"counts {r['counts']}; {r['wall_s']} s", ""]
+    for m, s in r["survivors"].items():
+        lines += [f"## {m}: {s['status']}", "", "```diff", s["diff"], "```", ""]
+    return "\n".join(lines)
+
+
+def summary(workdir: Path) -> None:
+    rows = []
+    for p in sorted(workdir.glob("*/report.json")):
+        r = json.loads(p.read_text(encoding="utf-8"))
+        rows.append(r)
+    if not rows:
+        print(f"no reports under {workdir}")
+        return
+    print("| target | killed | total | killed % | not killed (by status) | commit |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        rest = {k: v for k, v in r["counts"].items() if k not in STATUS_KILLED}
+        print(f"| {r['target']} | {r['killed']} | {r['total']} | {100 * r['killed_frac']:.1f} |"
+              f" {rest or '-'} | {r['commit']} |")
+
+
+def ensure_mutmut(install: bool) -> None:
+    try:
+        import mutmut  # noqa: F401
+    except ImportError:
+        if not install:
+            raise SystemExit(f"mutmut is not installed: pip install \"{MUTMUT_SPEC}\" "
+                             "(or rerun with --install)") from None
+        subprocess.run([sys.executable, "-m", "pip", "install", "-q", MUTMUT_SPEC], check=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("targets", nargs="*", help="target names or prefixes (see --list)")
+    ap.add_argument("--list", action="store_true", help="list the targets and exit")
+    ap.add_argument("--summary", action="store_true", help="table of the stored reports")
+    ap.add_argument("--source", nargs="+", help="ad hoc target: source file(s) to mutate")
+    ap.add_argument("--tests", nargs="+", help="ad hoc target: its fast test files")
+    ap.add_argument("--name", default="adhoc", help="ad hoc target name")
+    ap.add_argument("-j", "--jobs", type=int, default=1, help="mutmut --max-children")
+    ap.add_argument("--workdir", type=Path, default=ROOT / "out" / "mutation")
+    ap.add_argument("--install", action="store_true", help=f"pip install {MUTMUT_SPEC}")
+    a = ap.parse_args(argv)
+    if a.list:
+        for name, (src, tests) in TARGETS.items():
+            print(f"{name}: {', '.join(src)}\n    tests: {' '.join(tests)}")
+        return 0
+    if a.summary:
+        summary(a.workdir)
+        return 0
+    jobs = []
+    if a.source:
+        if not a.tests:
+            ap.error("--source needs --tests")
+        jobs.append((a.name, a.source, a.tests))
+    for t in a.targets:
+        chosen = [n for n in TARGETS if n == t or n.startswith(t + ".")]
+        if not chosen:
+            ap.error(f"unknown target {t!r}; choose from {list(TARGETS)}")
+        jobs += [(n, *TARGETS[n]) for n in chosen]
+    if not jobs:
+        ap.error("name at least one target (or --list / --summary / --source)")
+    ensure_mutmut(a.install)
+    for name, src, tests in jobs:
+        run_target(name, src, tests, a.workdir, a.jobs)
+    summary(a.workdir)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
