@@ -620,6 +620,7 @@ class ExpertPolicy(BasePolicy):
             action = st.step(E_q, v_w, w_w, p.ob.wheel_vel, v_limit=v_cruise, adapt=False)
             wp_body = E_q.copy()
         else:
+            v_cruise = None
             action = st.track_formation(p.E_form, p.ob.v_w, p.ob.w_w, spec.l, spec.beta,
                                         p.ob.wheel_vel)
             wp_body = None
@@ -638,6 +639,8 @@ class ExpertPolicy(BasePolicy):
             "r_m": float(p.r_m),
             "comms": bool(p.ob.comms),
             "obstacle_velocity": obstacle_velocity,
+            "command": np.array([st.v_f, st.w_f]),
+            "cruise_speed": v_cruise,
         }
         return action, diag
 

@@ -7,11 +7,11 @@ of circular obstacles are ray-cast in closed form.
 from __future__ import annotations
 
 import math
-from types import MappingProxyType
 
 import numpy as np
 import pytest
-from raycast import ray_cast
+from expert_obs import R_D, assert_valid_action, make_obs, make_spec
+from expert_obs import cast as cast_circles
 
 from formation_marl.baselines.apfm import APFMPolicy
 from formation_marl.baselines.base import available_policies
@@ -27,51 +27,6 @@ from formation_marl.baselines.tracking import (
     pursuit_inputs,
 )
 from formation_marl.core.robot import PAPER_EXPERIMENT_ROBOT, PAPER_SIM_ROBOT, body_velocity
-from formation_marl.envs.spec import AgentSpec
-
-N_RAYS = 32
-RAY_ANGLES = tuple(float(a) for a in -math.pi + 2.0 * math.pi * np.arange(N_RAYS) / N_RAYS)
-R_D = 1.5
-
-
-def make_spec(agent="follower_0", neighbours=(), obstacle_radius=None, r_p=0.35):
-    sizes = [("ranges", N_RAYS), ("error", 3), ("waypoint_velocity", 2), ("wheel_velocity", 2),
-             ("comms", 1), ("neighbours", 4 * len(neighbours))]
-    slices, start = {}, 0
-    for name, n in sizes:
-        slices[name] = slice(start, start + n)
-        start += n
-    return AgentSpec(agent=agent, robot=PAPER_SIM_ROBOT, dt=0.02, tau_max=10.0, v_max=1.1,
-                     w_max=math.pi / 2, ray_angles=RAY_ANGLES, r_d=R_D, r_p=r_p, r_s=r_p,
-                     leader="leader", l=1.2, beta=-math.pi / 3, comms_range=100.0,
-                     body_radius=0.2, obstacle_radius=obstacle_radius,
-                     neighbours=tuple(neighbours), obs_slices=MappingProxyType(slices),
-                     obs_size=start)
-
-
-def cast_circles(circles, pose=(0.0, 0.0, 0.0)):
-    """Exact ranges (m) of the spec's rays from ``pose`` (world) to world circles."""
-    return ray_cast(RAY_ANGLES, circles, (), R_D, pose)
-
-
-def make_obs(spec, ranges=None, E_q=(1.0, 0.0, 0.0), v_w=0.4, w_w=0.0, wheel=(0.0, 0.0),
-             comms=True, neighbours=()):
-    o = np.zeros(spec.obs_size, dtype=np.float32)
-    sl = spec.obs_slices
-    o[sl["ranges"]] = (np.full(N_RAYS, R_D) if ranges is None else ranges) / R_D
-    o[sl["error"]] = E_q
-    o[sl["waypoint_velocity"]] = (v_w, w_w)
-    o[sl["wheel_velocity"]] = wheel
-    o[sl["comms"]] = 1.0 if comms else 0.0
-    if neighbours:
-        o[sl["neighbours"]] = np.concatenate([np.asarray(n, dtype=float) for n in neighbours])
-    return o
-
-
-def assert_valid_action(a):
-    a = np.asarray(a)
-    assert a.shape == (2,) and a.dtype == np.float32
-    assert np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
 
 
 # --------------------------------------------------------------------------- tracking stack
@@ -277,9 +232,9 @@ def test_expert_team_rule_case_3_gives_opposite_intersections():
     obstacle = (1.0, 0.3, 0.15)
     pa, pb = (0.6, 0.25, 0.0), (0.6, -0.25, 0.0)
     obs = {
-        "a": make_obs(specs["a"], ranges=cast_circles([obstacle], pa), E_q=(2.0, 0.0, 0.0),
+        "a": make_obs(specs["a"], ranges=cast_circles([obstacle], pose=pa), E_q=(2.0, 0.0, 0.0),
                       neighbours=[(0.0, -0.5, 0.0, 1.0)]),
-        "b": make_obs(specs["b"], ranges=cast_circles([obstacle], pb), E_q=(2.0, 0.0, 0.0),
+        "b": make_obs(specs["b"], ranges=cast_circles([obstacle], pose=pb), E_q=(2.0, 0.0, 0.0),
                       neighbours=[(0.0, 0.5, 0.0, 1.0)]),
     }
     alone = {}

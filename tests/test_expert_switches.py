@@ -1,0 +1,337 @@
+"""Each ``ExpertConfig`` switch on a constructed observation, showing the behaviour it exists for.
+
+Every test builds the scene by hand (exact ray casting, ``expert_obs``), runs the expert with the
+default and with the switch turned off / changed, and checks the difference the switch's
+docstring promises -- with answers derived from the scene's geometry, not from the expert's own
+code. The perception tests move AND turn the robot (wheel speeds of an exact arc) and compare the
+estimated obstacle velocity with the true one rotated into the robot's body frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from expert_obs import (
+    DT,
+    arc_pose,
+    box_segments,
+    cast,
+    make_obs,
+    make_spec,
+    to_body,
+    wheel_speeds,
+)
+
+from formation_marl.baselines.expert import ExpertConfig, ExpertPolicy, ObstacleTracker
+
+AGENT = "follower_0"
+AHEAD = (2.0, 0.0, 0.0)  # formation waypoint 2 m straight ahead
+
+
+def run(config, observations, spec=None):
+    """Feed ``observations`` to a fresh expert; the diagnostics after each step."""
+    spec = spec if spec is not None else make_spec()
+    pol = ExpertPolicy({AGENT: spec}, config)
+    out = []
+    for o in observations:
+        pol.act({AGENT: o})
+        out.append(pol.diagnostics()[AGENT])
+    return out
+
+
+def sides(diags) -> str:
+    """Intersection choice per step: F (A_1), L (A_n), . (not avoiding)."""
+    return "".join({"first": "F", "last": "L", None: "."}[d["intersection"]] for d in diags)
+
+
+def surface_gap(point, circle) -> float:
+    return math.hypot(point[0] - circle[0], point[1] - circle[1]) - circle[2]
+
+
+# --------------------------------------------------------------------------- perception
+@pytest.mark.parametrize("v, w, side", [(0.4, 0.5, +1.0), (0.5, -0.6, -1.0), (0.0, 0.8, +1.0)])
+def test_moving_circle_velocity_from_a_moving_turning_robot(v, w, side):
+    """The robot drives an arc (or turns in place) while a circle of the known radius moves
+    past it; once the circle is inside the shell the expert's estimate (body frame) equals the
+    circle's world velocity rotated by the robot's CURRENT heading. A missing or inverted
+    rotation into the body frame, or uncompensated own motion, misses by > 0.1 m/s."""
+    radius = 0.2
+    spec = make_spec(obstacle_radius=radius)
+    u = np.array([-0.25, -0.1 * side])
+    end_pose = arc_pose(v, w, 1.0)
+    bearing = end_pose[2] + 0.2 * side
+    c_end = np.array(end_pose[:2]) + 0.65 * np.array([math.cos(bearing), math.sin(bearing)])
+    obs, poses = [], []
+    for k in range(51):
+        t = k * DT
+        pose = arc_pose(v, w, t)
+        c = c_end + u * (t - 1.0)
+        poses.append(pose)
+        obs.append(make_obs(spec, ranges=cast([(c[0], c[1], radius)], pose=pose), E_q=AHEAD,
+                            wheel=wheel_speeds(v, w)))
+    diags = run(ExpertConfig(), obs, spec)
+    checked = 0
+    for d, pose in zip(diags, poses, strict=True):
+        if d["mode"] != "goacm_dynamic":
+            continue
+        truth = to_body(u, pose[2])
+        np.testing.assert_allclose(d["obstacle_velocity"], truth, atol=0.02)
+        # the wrong answers this catches are far away
+        assert np.hypot(*(truth - u)) > 0.1 or abs(w) * 1.0 < 0.3
+        checked += 1
+    assert checked >= 3, sides(diags)
+
+
+def test_tracker_gate_window_and_timeout():
+    """``track_gate``: a centre that jumps farther than the gate starts a new track (no
+    velocity); ``velocity_window_s``: after a velocity step the estimate equals the new velocity
+    once a full window has passed; ``track_timeout_s``: a track unseen for longer is dropped."""
+    dt = 0.02
+    jump = [np.array([0.3 * k, 0.0]) for k in range(10)]  # 0.3 m per scan (15 m/s)
+    narrow = ObstacleTracker(dt, window_s=0.3, gate=0.25, timeout_s=0.5)
+    wide = ObstacleTracker(dt, window_s=0.3, gate=0.5, timeout_s=0.5)
+    assert all(narrow.update([c]) == [None] for c in jump)
+    est = [wide.update([c])[0] for c in jump]
+    np.testing.assert_allclose(est[-1], [15.0, 0.0], atol=1e-9)
+
+    v1, v2 = np.array([0.2, 0.0]), np.array([0.0, -0.2])
+    track = [np.array([1.0, 1.0]) + v1 * dt * k for k in range(30)]
+    track += [track[-1] + v2 * dt * (k + 1) for k in range(16)]
+    short = ObstacleTracker(dt, window_s=0.3, gate=0.25, timeout_s=0.5)
+    long = ObstacleTracker(dt, window_s=1.0, gate=0.25, timeout_s=0.5)
+    e_short = [short.update([c])[0] for c in track][-1]
+    e_long = [long.update([c])[0] for c in track][-1]
+    np.testing.assert_allclose(e_short, v2, atol=1e-9)
+    assert np.hypot(*(e_long - v2)) > 0.05
+
+    for timeout, kept in ((0.5, False), (1.0, True)):
+        tr = ObstacleTracker(dt, window_s=0.3, gate=0.25, timeout_s=timeout)
+        for k in range(20):
+            tr.update([np.array([0.01 * k, 0.0])])
+        for _ in range(40):  # 0.8 s unseen
+            tr.update([])
+        again = tr.update([np.array([0.2, 0.0])])[0]
+        assert (again is not None) == kept
+
+
+# --------------------------------------------------------------------------- block (A)
+def test_ignore_leader_masks_the_formation_leader_beside_an_obstacle():
+    """The formation leader (where eq. (8) puts it: ``P_L = P_w + l (cos, sin)(beta +
+    theta_L)``) stands 0.26 m beside an obstacle: with ``ignore_leader`` the GOACM waypoint is
+    the one of the obstacle alone; without, the leader joins the 3.1.3 cluster and the
+    waypoint goes around the leader."""
+    spec = make_spec()
+    leader = (0.75, 0.45)
+    a = spec.beta + 0.0  # theta_E = 0
+    E_q = (leader[0] - spec.l * math.cos(a), leader[1] - spec.l * math.sin(a), 0.0)
+    obstacle = (0.45, -0.12, 0.12)
+    with_leader = make_obs(spec, ranges=cast([obstacle, (*leader, 0.2)]), E_q=E_q,
+                           wheel=(5.0, 5.0))
+    alone = make_obs(spec, ranges=cast([obstacle]), E_q=E_q, wheel=(5.0, 5.0))
+    ref = run(ExpertConfig(), [alone])[0]["goacm_waypoint"]
+    masked = run(ExpertConfig(), [with_leader])[0]
+    unmasked = run(ExpertConfig(ignore_leader=False), [with_leader])[0]
+    assert masked["avoiding"] and unmasked["avoiding"]
+    np.testing.assert_allclose(masked["goacm_waypoint"], ref, atol=1e-9)
+    assert np.hypot(*(unmasked["goacm_waypoint"][:2] - ref[:2])) > 0.3
+    # without comms the leader position is unknown: nothing is masked
+    no_link = make_obs(spec, ranges=cast([obstacle, (*leader, 0.2)]), E_q=E_q,
+                       wheel=(5.0, 5.0), comms=False)
+    blind = run(ExpertConfig(), [no_link])[0]
+    np.testing.assert_allclose(blind["goacm_waypoint"], unmasked["goacm_waypoint"], atol=1e-9)
+
+
+def test_phi_hysteresis_keeps_a_started_avoidance_and_blocks_a_marginal_start():
+    """An obstacle beside the robot whose intersection makes ``|phi_wd|`` = 1.35 rad (between
+    ``pi/2 - phi_hysteresis`` and ``pi/2``): a robot that is not avoiding does not start (with
+    the paper's rule, ``phi_hysteresis = 0``, it does); one that already avoids continues."""
+    spec = make_spec()
+    beside = make_obs(spec, ranges=cast([(0.45 * math.cos(-1.6), 0.45 * math.sin(-1.6), 0.12)]),
+                      E_q=AHEAD)
+    ahead = make_obs(spec, ranges=cast([(0.45, -0.2, 0.12)]), E_q=AHEAD)
+    fresh = run(ExpertConfig(), [beside])[0]
+    assert not fresh["avoiding"] and fresh["reason"] == "moving_away"
+    assert run(ExpertConfig(phi_hysteresis=0.0), [beside])[0]["avoiding"]
+    assert sides(run(ExpertConfig(), [ahead, beside])) == "FF"
+
+
+def test_lookahead_starts_goacm_for_a_robot_sitting_on_its_waypoint():
+    """The formation waypoint is 5 cm BEHIND the robot but moving forward at 0.4 m/s toward an
+    obstacle in the shell: with the 1 s look-ahead ``phi_wd`` points ahead and GOACM starts;
+    with the paper's current waypoint (``lookahead_s = 0``) the obstacle counts as left
+    behind."""
+    spec = make_spec()
+    o = make_obs(spec, ranges=cast([(0.5, -0.1, 0.12)]), E_q=(-0.05, 0.0, 0.0), v_w=0.4)
+    assert run(ExpertConfig(), [o])[0]["avoiding"]
+    d = run(ExpertConfig(lookahead_s=0.0), [o])[0]
+    assert not d["avoiding"] and d["reason"] == "moving_away"
+
+
+@pytest.mark.parametrize("config, start", [(ExpertConfig(), True),
+                                           (ExpertConfig(shell_margin=0.0), False)])
+def test_shell_margin_measures_the_shell_from_the_hull(config, start):
+    """Obstacle surface 0.45 m from the centre: inside ``r_p + 0.75 body_radius`` (0.5 m, the
+    static shell from the hull) but outside the paper's ``r_p`` = 0.35 m from the centre."""
+    d = run(config, [make_obs(make_spec(), ranges=cast([(0.6, 0.0, 0.15)]), E_q=AHEAD)])[0]
+    assert math.isclose(d["r_m"], 0.45, abs_tol=1e-6)
+    assert d["avoiding"] == start
+
+
+def test_static_safe_factor_tightens_only_the_static_shells():
+    """Surface 0.52 m away: outside the static shell 0.35 + 0.75 * 0.2 = 0.5 m, inside the full
+    one 0.55 m (``static_safe_factor = 1``)."""
+    o = make_obs(make_spec(), ranges=cast([(0.67, 0.0, 0.15)]), E_q=AHEAD)
+    assert not run(ExpertConfig(), [o])[0]["avoiding"]
+    assert run(ExpertConfig(static_safe_factor=1.0), [o])[0]["avoiding"]
+
+
+def test_hold_keeps_the_last_waypoint_after_the_obstacle_left_the_shell():
+    spec = make_spec()
+    seq = [make_obs(spec, ranges=cast([(0.55, -0.15, 0.12)]), E_q=AHEAD)]
+    seq += [make_obs(spec, E_q=AHEAD)] * 40
+    flags = [d["avoiding"] for d in run(ExpertConfig(), seq)]
+    assert flags[0] and not any(flags[1:])  # default: released in the next period
+    flags = [d["avoiding"] for d in run(ExpertConfig(hold_max_s=0.5), seq)]
+    held = int(np.sum(flags[1:]))
+    assert flags[0] and held == pytest.approx(0.5 / DT, abs=1) and not flags[-1]
+
+
+# --------------------------------------------------------------------------- GOACM problem
+def test_cluster_gap_merges_obstacles_the_robot_cannot_pass_between():
+    """Two circles with an 0.18 m gap (narrower than the 0.4 m hull): merged (3.1.3) the
+    waypoint keeps ``r_s`` from both; split (``cluster_gap = 0.1``) it lies between them, closer
+    than ``r_s`` to the far circle."""
+    c1, c2 = (0.65, 0.3, 0.12), (0.6, -0.15, 0.15)
+    o = make_obs(make_spec(), ranges=cast([c1, c2]), E_q=AHEAD)
+    r_s = 0.35 + 0.75 * 0.2
+    merged = run(ExpertConfig(), [o])[0]["goacm_waypoint"]
+    split = run(ExpertConfig(cluster_gap=0.1), [o])[0]["goacm_waypoint"]
+    assert min(surface_gap(merged, c1), surface_gap(merged, c2)) > r_s - 0.05
+    assert surface_gap(split, c1) < r_s - 0.2
+
+
+def test_side_tie_follows_the_turning_formation():
+    """A circle dead ahead (3.1.1 has no preference) while the formation waypoint turns right:
+    the tie-break passes on the right (A_n); the paper's rule alone (``side_tie = 0``) takes A_1."""
+    o = make_obs(make_spec(), ranges=cast([(0.45, 0.0, 0.12)]), E_q=(2.0, -1.0, -0.5))
+    d = run(ExpertConfig(), [o])[0]
+    assert d["intersection"] == "last" and d["goacm_waypoint"][1] < 0
+    d = run(ExpertConfig(side_tie=0.0), [o])[0]
+    assert d["intersection"] == "first" and d["goacm_waypoint"][1] > 0
+
+
+def test_smoothing_filters_successive_waypoints_in_the_odometry_frame():
+    """Two scans 0.1 m apart (robot at rest): the second waypoint is the exponential average
+    ``(1 - a) S_1 + a S_2`` with ``a = dt / smooth_s``; unsmoothed it is ``S_2``."""
+    spec = make_spec()
+    o1 = make_obs(spec, ranges=cast([(0.5, -0.15, 0.12)]), E_q=AHEAD)
+    o2 = make_obs(spec, ranges=cast([(0.5, -0.05, 0.12)]), E_q=AHEAD)
+    raw = run(ExpertConfig(smooth_s=0.0), [o1, o2])
+    s1, s2 = raw[0]["goacm_waypoint"][:2], raw[1]["goacm_waypoint"][:2]
+    assert np.hypot(*(s2 - s1)) > 0.05
+    a = DT / 0.15
+    smooth = run(ExpertConfig(), [o1, o2])[1]["goacm_waypoint"][:2]
+    np.testing.assert_allclose(smooth, (1 - a) * s1 + a * s2, atol=1e-9)
+
+
+@pytest.mark.parametrize("min_step", [None, 0.8])
+def test_min_step_moves_a_waypoint_at_the_robot_along_the_surface(min_step):
+    """The robot starts GOACM 0.45 m from the surface, inside ``r_s`` = 0.5 m: (14) puts ``S``
+    next to the robot; it is moved along the surface to ``|S| = min_step`` (default ``r_s``)."""
+    o = make_obs(make_spec(), ranges=cast([(0.6, -0.05, 0.15)]), E_q=AHEAD)
+    wp = run(ExpertConfig(min_step=min_step), [o])[0]["goacm_waypoint"]
+    assert math.hypot(wp[0], wp[1]) == pytest.approx(0.5 if min_step is None else min_step,
+                                                    abs=2e-3)
+
+
+def test_dynamic_speed_threshold_separates_static_and_moving_circles():
+    spec = make_spec(obstacle_radius=0.2)
+    seq = [make_obs(spec, ranges=cast([(0.65 - 0.03 * k * DT, -0.05, 0.2)]), E_q=AHEAD)
+           for k in range(25)]  # 0.03 m/s
+    assert run(ExpertConfig(), seq, spec)[-1]["mode"] == "goacm_static"
+    d = run(ExpertConfig(dynamic_speed=0.01), seq, spec)[-1]
+    assert d["mode"] == "goacm_dynamic"
+    np.testing.assert_allclose(d["obstacle_velocity"], [-0.03, 0.0], atol=1e-3)
+
+
+def test_circle_fit_tolerance_rejects_a_moving_box_as_a_circle():
+    """A 0.6 m box driving at the robot does not fit a circle of the known radius within 3 cm:
+    no centre, no velocity, static GOACM; a loose tolerance accepts it as a moving circle."""
+    spec = make_spec(obstacle_radius=0.2)
+    seq = [make_obs(spec, ranges=cast(segments=box_segments(0.85 - 0.3 * k * DT, -0.05, 0.6,
+                                                             0.6)), E_q=AHEAD)
+           for k in range(25)]
+    d = run(ExpertConfig(), seq, spec)[-1]
+    assert d["mode"] == "goacm_static" and d["obstacle_velocity"] is None
+    assert run(ExpertConfig(circle_fit_tol=1.0), seq, spec)[-1]["mode"] == "goacm_dynamic"
+
+
+def test_switch_hysteresis_stops_head_on_flip_flopping():
+    """A circle coming head-on: A_1 and A_n are equally good by the 3.1.2 rule and the choice
+    flips between them from scan to scan without hysteresis; with it the first choice stays."""
+    spec = make_spec(obstacle_radius=0.2)
+    seq = [make_obs(spec, ranges=cast([(0.72 - 0.1 * k * DT, 0.0, 0.2)]), E_q=AHEAD)
+           for k in range(30)]
+    kept = sides(run(ExpertConfig(), seq, spec)).strip(".")
+    flipping = sides(run(ExpertConfig(switch_hysteresis=0.0), seq, spec)).strip(".")
+    assert len(set(kept)) == 1
+    assert sum(a != b for a, b in zip(flipping[:-1], flipping[1:], strict=True)) >= 2
+
+
+def test_same_obstacle_tolerance_decides_the_team_rule():
+    """Two followers start avoiding one obstacle (the scene of the 3.1.4 case 3 test): with the
+    default tolerance they take opposite intersections; with a tolerance below any distance
+    between their sensed points they are not avoiding the same obstacle and both keep A_n."""
+    cfg = dict(shell_margin=0.2, static_safe_factor=1.0)
+    specs = {"a": make_spec("a", neighbours=("b",)), "b": make_spec("b", neighbours=("a",))}
+    obstacle = (1.0, 0.3, 0.15)
+    obs = {
+        "a": make_obs(specs["a"], ranges=cast([obstacle], pose=(0.6, 0.25, 0.0)),
+                      E_q=AHEAD, neighbours=[(0.0, -0.5, 0.0, 1.0)]),
+        "b": make_obs(specs["b"], ranges=cast([obstacle], pose=(0.6, -0.25, 0.0)),
+                      E_q=AHEAD, neighbours=[(0.0, 0.5, 0.0, 1.0)]),
+    }
+    for tol, expected in ((0.3, ("first", "last")), (1e-4, ("last", "last"))):
+        team = ExpertPolicy(specs, ExpertConfig(same_obstacle_tol=tol, **cfg))
+        team.act(obs)
+        d = team.diagnostics()
+        assert (d["a"]["intersection"], d["b"]["intersection"]) == expected
+
+
+# --------------------------------------------------------------------------- speed, comms
+def test_clearance_speed_caps_the_static_cruise_speed():
+    """Static GOACM cruise speed: ``min(v_max, clearance_speed w_max (r_m - body_radius))``
+    (``r_m`` the shortest measured range)
+    when the formation asks for more; off (None) it is the robot's ``v_max``;
+    ``cruise_speed_max`` caps it further."""
+    spec = make_spec()
+    for centre in ((0.45, -0.25, 0.12), (0.4, -0.25, 0.12)):
+        ranges = cast([centre])
+        o = make_obs(spec, ranges=ranges, E_q=AHEAD, wheel=(10.0, 10.0))
+        r_m = float(np.min(ranges))  # the shortest measured range
+        cap = 2.0 * (math.pi / 2) * (r_m - 0.2)
+        assert run(ExpertConfig(), [o])[0]["cruise_speed"] == pytest.approx(cap, abs=1e-6)
+        assert run(ExpertConfig(clearance_speed=None), [o])[0]["cruise_speed"] == 1.1
+        assert run(ExpertConfig(cruise_speed_max=0.3), [o])[0]["cruise_speed"] == 0.3
+
+
+def test_cruise_speed_min_is_the_floor_of_a_slow_formation():
+    """The formation waypoint crawls at 0.05 m/s and points away: the cruise speed is the
+    formation's pace clipped up to ``cruise_speed_min``."""
+    o = make_obs(make_spec(), ranges=cast([(0.45, -0.25, 0.12)]), E_q=(1.0, 0.0, math.pi),
+                 v_w=0.05)
+    assert run(ExpertConfig(), [o])[0]["cruise_speed"] == pytest.approx(0.15)
+    assert run(ExpertConfig(cruise_speed_min=0.5), [o])[0]["cruise_speed"] == pytest.approx(0.5)
+
+
+def test_predict_on_comms_loss_moves_the_held_waypoint_along_21_23():
+    """Leader link down for 10 periods with the held waypoint 1 m ahead moving at 0.4 m/s: the
+    tracked waypoint moves 10 * 0.02 * 0.4 = 0.08 m ahead; without prediction it stays."""
+    seq = [make_obs(make_spec(), E_q=(1.0, 0.0, 0.0), v_w=0.4, comms=False)] * 10
+    np.testing.assert_allclose(run(ExpertConfig(), seq)[-1]["tracking_error"][:2],
+                               [1.08, 0.0], atol=1e-6)
+    np.testing.assert_allclose(
+        run(ExpertConfig(predict_on_comms_loss=False), seq)[-1]["tracking_error"][:2],
+        [1.0, 0.0], atol=1e-6)
