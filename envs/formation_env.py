@@ -23,6 +23,7 @@ from pettingzoo import ParallelEnv
 
 from formation_marl.core.angles import TWO_PI, wrap_angle_scalar
 from formation_marl.envs.spec import AgentSpec, ObsSlices
+from formation_marl.sim.config import check_seed
 
 #: Observation clip of body-frame positions (waypoint error, neighbour offsets), m.
 POS_CLIP_M = 10.0
@@ -157,7 +158,8 @@ class FormationEnv(ParallelEnv):
     **Randomness.** ``reset(seed=s)`` builds a fresh World with ``numpy.random.default_rng(s)``
     (one Generator per env, no global RNG); the same seed gives a bit-identical episode for
     the same actions. ``reset(seed=None)`` reseeds from the previous Generator, or from OS
-    entropy on the first reset.
+    entropy on the first reset. A seed must be ``None`` or an integer ``>= 0`` (Python or
+    numpy); anything else (``-1``, ``1.5``, ``True``) raises ``ValueError`` naming the seed.
 
     **Version history.**
 
@@ -344,6 +346,7 @@ class FormationEnv(ParallelEnv):
         self._build_arrays()
 
     def reset(self, seed: int | None = None, options: dict | None = None):
+        seed = check_seed(seed, "reset: seed")
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         elif self._rng is None:

@@ -462,3 +462,18 @@ def test_hot_path_math_agrees_with_core_functions():
         if not env.agents:
             break
         obs, _, _, _, infos = env.step(random_actions(env, rng))
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True, "3", np.float64(2.0), -np.int64(4)])
+def test_bad_seed_raises_naming_the_seed_and_the_allowed_values(bad):
+    env = FormationEnv(scenario=scenario())
+    with pytest.raises(ValueError, match=r"reset: seed: .* is not allowed; expected None or an "
+                                         r"integer >= 0") as err:
+        env.reset(seed=bad)
+    assert repr(bad) in str(err.value)
+    assert env.world is None and env.agents == []  # nothing was reset
+
+
+def test_numpy_integer_seeds_equal_python_ints():
+    a, b = FormationEnv(scenario=scenario()), FormationEnv(scenario=scenario())
+    _assert_same(_rollout(a, 5, steps=3), _rollout(b, np.uint32(5), steps=3))

@@ -102,3 +102,55 @@ def test_non_editable_install_in_fresh_venv(tmp_path):
                          capture_output=True, text=True, env={**env, "MPLBACKEND": "Agg"})
     assert run.returncode == 0, run.stderr
     assert any((tmp_path / "track").iterdir())
+
+
+def _readme_example() -> str:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    match = re.search(r"## A short example\s*```python\n(.+?)\n```", readme, re.S)
+    assert match, "README.md must have a '## A short example' section with a python block"
+    return match.group(1)
+
+
+# Run from the checkout root as a non-editable install would be: setuptools' editable finder
+# (if this venv has one) is removed first, so only the checkout's own folders can supply
+# formation_marl.envs etc.
+_NO_EDITABLE = ("import sys\n"
+                "sys.meta_path[:] = [f for f in sys.meta_path if not\n"
+                "                    getattr(f, '__module__', '').startswith('__editable__')]\n")
+
+
+def test_readme_example_runs_from_the_checkout_root():
+    code = _NO_EDITABLE + "import formation_marl\n" + _readme_example()
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    float(out.stdout.strip().splitlines()[-1])  # prints the final distance error (m)
+    check = subprocess.run([sys.executable, "-c", _NO_EDITABLE + (
+        "import formation_marl, formation_marl.envs as e, formation_marl.configs as c\n"
+        "print(formation_marl.__file__, e.__file__, c.__file__)")],
+        cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert check.returncode == 0, check.stderr
+    files = check.stdout.split()
+    assert files == [str(ROOT / "formation_marl" / "__init__.py"),
+                     str(ROOT / "envs" / "__init__.py"), str(ROOT / "configs" / "__init__.py")]
+
+
+def test_python_dash_m_runs_from_the_checkout_root(tmp_path):
+    """``python -m formation_marl evaluate ...`` (it imports the env and the policies)."""
+    args = ["formation_marl", "evaluate", "--scenario", "paper_static", "--policy", "zero",
+            "--episodes", "1", "--max-cycles", "3", "--out", str(tmp_path / "eval")]
+    code = _NO_EDITABLE + (f"import runpy\nsys.argv = {args!r}\n"
+                           "runpy.run_module('formation_marl', run_name='__main__')\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, timeout=300, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "eval" / "summary.json").is_file()
+
+
+def test_checkout_mapping_is_pyprojects_package_dir():
+    from formation_marl import CHECKOUT_SUBPACKAGES
+
+    text = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    block = re.search(r"\[tool\.setuptools\.package-dir\]\n(.+?)\n\n", text, re.S).group(1)
+    mapping = dict(re.findall(r'"formation_marl\.(\w+)" = "(\w+)"', block))
+    assert mapping == CHECKOUT_SUBPACKAGES

@@ -197,11 +197,10 @@ def _preload_forkserver(ctx) -> None:
         ctx.set_forkserver_preload([*current, __name__])
     # Start the server now, from the directory holding the formation_marl package this process
     # imported: the server runs ``python -c ...``, which puts its current directory first on
-    # sys.path (Python <= 3.12 ignores the sys_path it is given). Started from a source
-    # checkout, whose formation_marl/ folder lacks the package-dir-mapped subpackages (train/,
-    # envs/, ...), it would import that folder instead of the installed package and every
-    # worker would inherit it. Workers still run in the caller's directory (multiprocessing
-    # chdirs each child to it).
+    # sys.path (Python <= 3.12 ignores the sys_path it is given), so from any other directory
+    # holding a formation_marl/ folder (a source checkout) the workers would run that copy of
+    # the code instead of this process's. Workers still run in the caller's directory
+    # (multiprocessing chdirs each child to it).
     import formation_marl
 
     home = os.path.dirname(os.path.dirname(os.path.abspath(formation_marl.__file__)))

@@ -372,6 +372,28 @@ class RewardWeights:
 
 
 # --------------------------------------------------------------------------- scenario
+def _int_or_none(value: Any, minimum: int) -> bool:
+    return value is None or (isinstance(value, (int, np.integer))
+                             and not isinstance(value, (bool, np.bool_)) and value >= minimum)
+
+
+def check_seed(seed: Any, where: str = "seed") -> int | None:
+    """``seed`` as an ``int`` (or ``None``): ``None`` or an integer >= 0, else a
+    :class:`ValueError` naming ``where``, the value and the allowed values."""
+    if not _int_or_none(seed, 0):
+        raise ValueError(f"{where}: {seed!r} is not allowed; expected None or an integer >= 0")
+    return None if seed is None else int(seed)
+
+
+def check_max_cycles(value: Any, where: str = "max_cycles") -> int | None:
+    """``value`` as an ``int`` (or ``None``): ``None`` or an integer >= 1 (episode steps), else
+    a :class:`ValueError` naming ``where``. The one rule every caller that takes a step limit
+    applies (``ScenarioConfig.max_cycles`` has the same bounds)."""
+    if not _int_or_none(value, 1):
+        raise ValueError(f"{where}: {value!r} must be an integer >= 1 or None")
+    return None if value is None else int(value)
+
+
 def follower_name(i: int) -> str:
     """Name of the ``i``-th follower (0-based): ``follower_i``."""
     return f"follower_{i}"
