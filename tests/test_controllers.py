@@ -22,6 +22,7 @@ from formation_marl.core.controllers import (
 )
 from formation_marl.core.robot import (
     PAPER_SIM_ROBOT,
+    RobotParams,
     body_velocity,
     kinematics,
     mass_matrix,
@@ -273,6 +274,28 @@ def test_safe_control_period_bound():
     assert bound == pytest.approx(
         2 * 0.0242 / (0.5 + (g.c0_max + g.c1_max * 20.0) / g.boundary_layer))
     assert DEFAULT_CONTROL_DT < bound
+
+
+def _kd_loop_peak(params, dt, steps=200):
+    """Largest |E_c| of the sampled ``-K_d E_c`` loop from a rotation-mode error (1, -1)."""
+    M_inv_K = np.linalg.inv(mass_matrix(params)) @ np.diag(TorqueGains.paper().K_d)
+    E, peak = np.array([1.0, -1.0]), 1.0
+    for _ in range(steps):
+        E = E - dt * (M_inv_K @ E)
+        peak = max(peak, float(np.abs(E).max()))
+    return peak
+
+
+def test_safe_control_period_is_bound_by_the_smallest_mode_of_mbar():
+    light = RobotParams(d=0.0, I_c=0.01)  # rotation mode M_r = 0.0145 < M_t = 0.0242
+    M = mass_matrix(light)
+    assert M[0, 0] + M[0, 1] == pytest.approx(0.0242, abs=1e-4)
+    assert M[0, 0] - M[0, 1] == pytest.approx(0.0145, abs=1e-4)
+    bound = max_stable_control_period(light, TorqueGains.paper())
+    assert bound == pytest.approx(2 * (M[0, 0] - M[0, 1]) / 0.5)  # 0.0579 s, not 0.0968 s
+    assert bound == pytest.approx(0.0579, abs=1e-4)
+    assert _kd_loop_peak(light, 0.95 * bound) <= 1.0  # stable just inside the bound
+    assert _kd_loop_peak(light, 1.05 * bound) > 1e3  # diverges just outside it
 
 
 def test_kinematic_projection_bounds_estimates():

@@ -131,3 +131,25 @@ def test_track_command_rejects_bad_args(tmp_path, capsys, argv, field):
 
     assert main(["track", "--out", str(tmp_path), *argv]) == 2
     assert field in capsys.readouterr().err
+
+
+def test_controllers_doc_divergence_table():
+    """docs/controllers.md's divergence times of the paper's exact law are what the code gives
+    (each entry, one decimal, within 0.05 s of the simulated time; "survives 60 s": none)."""
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "controllers.md").read_text()
+    table = doc.split("<!-- divergence-table:")[1].split("\n\n")[0]
+    rows = re.findall(r"^\| ([\d.]+) \| ([^|]+) \| ([^|]+) \|$", table, re.M)
+    assert len(rows) == 5
+    for dt, *cells in rows:
+        for dist, cell in zip((0.0, 3.0), cells, strict=True):
+            r = simulate_tracking(PAPER_SIM_ROBOT, initial_estimate_error=0.2,
+                                  disturbance_max=dist, duration_s=60.0, control_dt=float(dt),
+                                  torque_gains=TorqueGains.paper(), seed=0)
+            if cell.strip() == "survives 60 s":
+                assert not r.diverged, (dt, dist)
+            else:
+                assert r.diverged and abs(r.t[-1] - float(cell.split()[0])) <= 0.051, \
+                    (dt, dist, r.t[-1], cell)
