@@ -161,6 +161,13 @@ class FormationEnv(ParallelEnv):
     entropy on the first reset. A seed must be ``None`` or an integer ``>= 0`` (Python or
     numpy); anything else (``-1``, ``1.5``, ``True``) raises ``ValueError`` naming the seed.
 
+    **Copies.** The env pickles (``pickle``, ``cloudpickle``) and deep-copies at any point;
+    the copy continues bit-identically (same observations, rewards, infos, random stream).
+    The pymunk World is not pickled: the copy rebuilds it by replaying the current episode
+    from its start (the Generator state at ``reset`` and the checked torques of every step),
+    so unpickling costs one env step per step already taken in the episode. Attributes set
+    on the env from outside are not carried over.
+
     **Version history.**
 
     * v0: initial version.
@@ -182,6 +189,13 @@ class FormationEnv(ParallelEnv):
         if not isinstance(resample_world, bool):
             raise ValueError(f"resample_world: expected True or False, got {resample_world!r}")
         self.render_mode = render_mode
+        # the constructor's arguments and the episode so far (pickling replays them, below)
+        self._init_kwargs = dict(scenario=scenario, max_cycles=max_cycles,
+                                 render_mode=render_mode, resample_world=resample_world,
+                                 **overrides)
+        self._episode_rng_state: dict | None = None
+        self._episode_torques: list[dict[str, tuple[float, float]]] = []
+        self._replaying = False
         self._sampler = None
         self._max_cycles_arg = max_cycles
         if resample_world:
@@ -354,6 +368,13 @@ class FormationEnv(ParallelEnv):
         else:
             # deterministic continuation of this env's stream, independent of the global RNG
             self._rng = np.random.default_rng(self._rng.integers(0, 2 ** 63))
+        self._episode_rng_state = self._rng.bit_generator.state
+        self._episode_torques = []
+        return self._start_episode()
+
+    def _start_episode(self):
+        """The episode's start from ``self._rng`` (as :meth:`reset` left it): world, first
+        observations and infos."""
         if self._sampler is not None:
             self._resample_scenario(int(self._rng.integers(0, 2 ** 31 - 1)))
         self.world = _make_world(self.scenario, self._rng)
@@ -374,19 +395,22 @@ class FormationEnv(ParallelEnv):
         if self.render_mode is not None:
             self._trails = {n: [] for n in self.world.names}
             self._record_trails()
-            if self.render_mode == "human":
+            if self.render_mode == "human" and not self._replaying:
                 self.render()
         return obs, infos
 
     def step(self, actions: Mapping[str, Any]):
-        # Hot path: zip(strict=False) on lists that are parallel by construction (strict=True
-        # costs a raised and caught StopIteration on every call).
         if self.world is None:
             raise RuntimeError("formation_v0: call reset() before step()")
         if not self.agents:
             raise RuntimeError("formation_v0: the episode has ended (agents is empty); "
                                "call reset()")
         torques = self._check_actions(actions)
+        self._episode_torques.append(torques)
+        return self._advance(torques)
+
+    def _advance(self, torques: dict[str, tuple[float, float]]):
+        """One step with the checked torques (:meth:`_check_actions`)."""
         names = self.possible_agents
         self.world.step(torques)
         self._cycle += 1
@@ -405,9 +429,43 @@ class FormationEnv(ParallelEnv):
             self.agents = []
         if self.render_mode is not None:
             self._record_trails()
-            if self.render_mode == "human":
+            if self.render_mode == "human" and not self._replaying:
                 self.render()
         return obs, rewards, terminations, truncations, infos
+
+    # ------------------------------------------------------------------ pickling
+    def __getstate__(self) -> dict:
+        """What rebuilds this env exactly: the constructor's arguments, the Generator state at
+        the current episode's start, the episode's checked torques and the Generator state
+        now (the pymunk World itself is not pickled: its C handles cannot be)."""
+        return {"version": 0, "init_kwargs": self._init_kwargs,
+                "episode_rng_state": self._episode_rng_state,
+                "episode_torques": self._episode_torques,
+                "rng_state": None if self._rng is None else self._rng.bit_generator.state}
+
+    def __setstate__(self, state: dict) -> None:
+        """Rebuild by replay: construct, restart the episode from its Generator state and
+        repeat its torques; the copy then continues bit-identically (same World, same
+        Generator). Costs one env step per step already taken in the episode."""
+        self.__init__(**state["init_kwargs"])
+        if state["episode_rng_state"] is not None:
+            self._rng = np.random.default_rng()
+            self._rng.bit_generator.state = state["episode_rng_state"]
+            self._episode_rng_state = state["episode_rng_state"]
+            self._episode_torques = list(state["episode_torques"])
+            self._replaying = True
+            try:
+                self._start_episode()
+                for torques in self._episode_torques:
+                    self._advance(torques)
+            finally:
+                self._replaying = False
+            if self._rng.bit_generator.state != state["rng_state"]:
+                raise RuntimeError("formation_v0: replaying the pickled episode did not "
+                                   "reproduce its random stream (a changed env version?)")
+        elif state["rng_state"] is not None:
+            self._rng = np.random.default_rng()
+            self._rng.bit_generator.state = state["rng_state"]
 
     def state(self) -> np.ndarray:
         if self.world is None:
