@@ -139,13 +139,15 @@ def kinematic_error(q, q_w) -> np.ndarray:
     """Eq. (24): ``E_q = (x_E, y_E, theta_E)``, the waypoint ``q_w`` in the body frame of ``q``.
 
     ``x_E = cos(th)(x_w - x) + sin(th)(y_w - y)``, ``y_E = -sin(th)(x_w - x) + cos(th)(y_w - y)``,
-    ``theta_E = wrap(theta_w - theta)`` (m, m, rad).
+    ``theta_E = wrap(theta_w - theta)`` (m, m, rad). Batched: ``(..., 3)`` poses give
+    ``(..., 3)`` errors.
     """
     q = np.asarray(q, dtype=float)
     q_w = np.asarray(q_w, dtype=float)
-    dx, dy = q_w[0] - q[0], q_w[1] - q[1]
-    c, s = np.cos(q[2]), np.sin(q[2])
-    return np.array([c * dx + s * dy, -s * dx + c * dy, wrap_angle(q_w[2] - q[2])])
+    dx, dy = q_w[..., 0] - q[..., 0], q_w[..., 1] - q[..., 1]
+    c, s = np.cos(q[..., 2]), np.sin(q[..., 2])
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(q_w[..., 2] - q[..., 2])],
+                    axis=-1)
 
 
 def kinematic_law(E_q, v_w: float, w_w: float, gains: KinematicGains) -> tuple[float, float]:
@@ -340,21 +342,26 @@ def max_stable_control_period(params: RobotParams, gains: TorqueGains | None = N
                               wheel_speed_norm_max: float = 20.0) -> float:
     """Largest control period (s) for which the sampled torque loop is stable (linear bound).
 
-    With ``tau`` held over ``dt`` the fastest (translational) wheel-speed mode, inertia
-    ``M_t = Mbar_11 + Mbar_12 = r^2 m / 2 + I_w``, obeys ``E[k+1] = (1 - dt K / M_t) E[k]``
-    with the effective gain ``K = max(K_d) + A_max / phi`` (the boundary-layer slope of the
-    robust term; ``A_max = c0_max + c1_max |v|_max``). Stability needs ``dt < 2 M_t / K``.
+    With ``tau`` held over ``dt`` the velocity error of the ``-K E_c`` loop obeys
+    ``E[k+1] = (Id - dt Mbar^-1 K) E[k]`` with the effective gain ``K = max(K_d) + A_max / phi``
+    (the boundary-layer slope of the robust term; ``A_max = c0_max + c1_max |v|_max``). ``Mbar``
+    has two modes, translation ``(1, 1)`` with ``M_t = Mbar_11 + Mbar_12`` and rotation
+    ``(1, -1)`` with ``M_r = Mbar_11 - Mbar_12``; each is stable while ``dt < 2 M / K``, so the
+    binding one is the smallest eigenvalue ``lambda_min(Mbar) = min(M_t, M_r)``:
+    ``dt < 2 lambda_min / K`` (also sufficient for unequal ``K_d`` entries, since the largest
+    eigenvalue of ``Mbar^-1 K_d`` is at most ``max(K_d) / lambda_min``). For the paper's
+    robot ``M_t = 0.0242 < M_r`` (translation binds); a light body (``d = 0``,
+    ``I_c = 0.01``) has ``M_r = 0.0145 < M_t`` and the rotation mode binds.
     For the paper's ``sgn`` law (``phi = 0``) or unbounded ``c_hat`` only the ``K_d`` part is
     returned, a necessary condition (the ``sgn`` term then chatters with amplitude
-    ``A dt / M_t`` and ``c_hat`` grows, see docs/controllers.md).
+    ``A dt / lambda_min`` and ``c_hat`` grows, see docs/controllers.md).
     """
     g = gains if gains is not None else TorqueGains()
-    M = mass_matrix(params)
-    m_t = float(M[0, 0] + M[0, 1])
+    lam_min = float(np.linalg.eigvalsh(mass_matrix(params)).min())
     k = max(g.K_d)
     if g.boundary_layer > 0.0 and g.c0_max is not None and g.c1_max is not None:
         k += (g.c0_max + g.c1_max * wheel_speed_norm_max) / g.boundary_layer
-    return 2.0 * m_t / k
+    return 2.0 * lam_min / k
 
 
 def lyapunov_v1(E_q, a_tilde, params: RobotParams, gains: KinematicGains) -> float:

@@ -55,19 +55,27 @@ class FormationLink:
 
 def _pose(pose, name: str) -> np.ndarray:
     arr = np.asarray(pose, dtype=float)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: expected a finite (x, y, theta) pose, got {pose!r}")
+    if arr.ndim == 0 or arr.shape[-1] != 3 or not np.isfinite(arr).all():
+        raise ValueError(f"{name}: expected finite (x, y, theta) pose(s), shape (..., 3), "
+                         f"got {pose!r}")
     return arr
 
 
-def formation_waypoint(leader_pose, l: float, beta: float) -> np.ndarray:
+def _scalar_or_array(x):
+    return float(x) if np.ndim(x) == 0 else x
+
+
+def formation_waypoint(leader_pose, l, beta) -> np.ndarray:
     """Follower waypoint ``q_iw = (x_iw, y_iw, theta_iw)`` of eq. (8) (m, m, rad).
 
-    ``theta_iw = theta_L`` (the paper's ``theta_i(t) = theta_{i-1}(t)``), wrapped.
+    ``theta_iw = theta_L`` (the paper's ``theta_i(t) = theta_{i-1}(t)``), wrapped. Batched:
+    ``leader_pose`` may be ``(..., 3)`` with ``l``, ``beta`` broadcasting against ``(...)``;
+    the result has the shape of ``leader_pose``.
     """
-    x, y, th = _pose(leader_pose, "leader_pose")
+    P = _pose(leader_pose, "leader_pose")
+    x, y, th = P[..., 0], P[..., 1], P[..., 2]
     a = beta + th
-    return np.array([x - l * math.cos(a), y - l * math.sin(a), wrap_angle(th)])
+    return np.stack([x - l * np.cos(a), y - l * np.sin(a), wrap_angle(th)], axis=-1)
 
 
 def waypoint_xy_velocity(leader_pose, leader_v: float, leader_w: float, l: float,
@@ -86,8 +94,7 @@ def waypoint_xy_velocity(leader_pose, leader_v: float, leader_w: float, l: float
                      leader_v * math.sin(th) - l * leader_w * math.cos(a)])
 
 
-def waypoint_velocity(leader_pose, leader_v: float, leader_w: float, l: float,
-                      beta: float) -> tuple[float, float]:
+def waypoint_velocity(leader_pose, leader_v, leader_w, l, beta):
     """Waypoint inputs ``(v_iw, w_iw)`` (m/s, rad/s) of the waypoint model (21)-(23).
 
     The waypoint of (8) is a rigidly attached point of the leader, so when ``w != 0`` its
@@ -95,17 +102,18 @@ def waypoint_velocity(leader_pose, leader_v: float, leader_w: float, l: float,
     ``theta_iw = theta_L`` and (21)-(22) cannot hold exactly. We use the projection of the
     true waypoint velocity on the waypoint heading::
 
-        v_iw = (xdot_iw, ydot_iw) . (cos theta_L, sin theta_L) = v_L + l w_L sin(beta)
+        v_iw = (xdot_iw, ydot_iw) . (cos theta_L, sin theta_L) = v_L + l sin(beta) w_L
         w_iw = w_L                                              (from theta_iw = theta_L)
 
     The neglected lateral part is ``-l w_L cos(beta)``; it is what the feedback terms of (26)
-    must absorb.
+    must absorb. Batched: arrays broadcast elementwise (then the two results are arrays).
     """
     _pose(leader_pose, "leader_pose")
-    return float(leader_v + l * leader_w * math.sin(beta)), float(leader_w)
+    return _scalar_or_array(leader_v + l * np.sin(beta) * leader_w), \
+        _scalar_or_array(leader_w * 1.0)
 
 
-def formation_errors(leader_pose, follower_pose, l: float, beta: float) -> tuple[float, float]:
+def formation_errors(leader_pose, follower_pose, l, beta):
     """Formation errors ``(distance_error_m, bearing_error_rad)`` of a follower.
 
     ``distance_error = |P_L - P_F| - l`` and
@@ -113,14 +121,13 @@ def formation_errors(leader_pose, follower_pose, l: float, beta: float) -> tuple
     ``beta_meas = wrap(atan2(y_L - y_F, x_L - x_F) - theta_L)`` (module docstring). Both are
     zero exactly when ``follower_pose[:2]`` equals the eq. (8) waypoint. If the follower sits on
     the leader (zero distance) the bearing is undefined and reported as ``0 - beta``
-    (wrapped) with ``atan2(0, 0) = 0``.
+    (wrapped) with ``atan2(0, 0) = 0``. Batched: poses ``(..., 3)`` give arrays ``(...)``.
     """
-    xl, yl, thl = _pose(leader_pose, "leader_pose")
-    xf, yf, _ = _pose(follower_pose, "follower_pose")
-    dx, dy = xl - xf, yl - yf
-    dist = math.hypot(dx, dy)
-    measured = wrap_angle(math.atan2(dy, dx) - thl)
-    return float(dist - l), float(wrap_angle(measured - beta))
+    L = _pose(leader_pose, "leader_pose")
+    F = _pose(follower_pose, "follower_pose")
+    dx, dy = L[..., 0] - F[..., 0], L[..., 1] - F[..., 1]
+    measured = wrap_angle(np.arctan2(dy, dx) - L[..., 2])
+    return _scalar_or_array(np.hypot(dx, dy) - l), _scalar_or_array(wrap_angle(measured - beta))
 
 
 def resolve_formation(links: Mapping[str, FormationLink], root: str = "leader",

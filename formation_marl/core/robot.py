@@ -112,10 +112,12 @@ def kinematics(q, v: float, w: float) -> np.ndarray:
     return np.array([v * np.cos(theta), v * np.sin(theta), w])
 
 
-def wheel_speeds(v: float, w: float, params: RobotParams) -> np.ndarray:
+def wheel_speeds(v, w, params: RobotParams) -> np.ndarray:
     """Eq. (2): wheel angular speeds (rad/s)
-    ``(w_right, w_left) = ((v + b w) / r, (v - b w) / r)``."""
-    return np.array([(v + params.b * w) / params.r, (v - params.b * w) / params.r])
+    ``(w_right, w_left) = ((v + b w) / r, (v - b w) / r)``. Batched: arrays ``v``, ``w`` of
+    shape ``(...)`` give ``(..., 2)``."""
+    bw = params.b * w
+    return np.stack([(v + bw) / params.r, (v - bw) / params.r], axis=-1)
 
 
 def body_velocity(wheel_vel, params: RobotParams) -> tuple[float, float]:
