@@ -367,7 +367,9 @@ def test_schema_lists_every_agent_metric(tmp_path):
 
 def test_mixed_team_obstacle_rows_name_each_followers_own_policy(tmp_path):
     # issue #14 item 6: both rows used to say "random,tracker"
-    md = (_evaluate(tmp_path, episodes=1, max_cycles=30).out_dir / "summary.md").read_text()
+    res = _evaluate(tmp_path, episodes=1, max_cycles=30, make_plots=False,
+                    save_timeseries=False)
+    md = (res.out_dir / "summary.md").read_text()
     section = md.split("## Path length while avoiding each obstacle (Table 1)")[1]
     rows = [ln for ln in section.splitlines() if ln.startswith("| follower_")]
     assert len(rows) == 4  # two tables (until regained / flag only) x two followers
