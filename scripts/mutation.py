@@ -70,7 +70,8 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
                           ["tests/test_trajectories.py", "tests/test_controllers.py",
                            "tests/test_world_fastpaths.py"]),
     "metrics": (["formation_marl/evaluation/metrics.py"],
-                ["tests/test_metrics.py", "tests/test_metrics_aggregates.py"]),
+                ["tests/test_metrics.py", "tests/test_metrics_aggregates.py",
+                 "tests/test_metrics_edges.py"]),
     # the env's task / observation / reward code (envs/ is being restructured: update the path)
     "env": (["formation_marl/envs/formation_env.py"],
             ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_behaviour.py",
