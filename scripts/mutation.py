@@ -89,9 +89,9 @@ def installed_path(repo_path: str) -> str:
     return f"formation_marl/{repo_path}" if first in MAPPED else repo_path
 
 
-def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Path:
-    """Fresh staging folder for one target: installed layout + tests + mutmut config."""
-    dest = workdir / name
+def copy_layout(dest: Path) -> Path:
+    """A fresh ``dest`` holding the installed layout (``formation_marl/`` with the mapped
+    folders inside it) and a copy of ``tests/``."""
     if dest.exists():
         shutil.rmtree(dest)
     dest.mkdir(parents=True)
@@ -101,7 +101,18 @@ def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Pat
         if not (dest / "formation_marl" / folder).exists():
             shutil.copytree(ROOT / folder, dest / "formation_marl" / folder, ignore=ignore)
     shutil.copytree(ROOT / "tests", dest / "tests", ignore=ignore)
-    pytest_ini = _pytest_section(ROOT / "pyproject.toml")
+    return dest
+
+
+def pytest_section() -> str:
+    """pyproject's ``[tool.pytest.ini_options]`` section (markers, addopts)."""
+    return _pytest_section(ROOT / "pyproject.toml")
+
+
+def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Path:
+    """Fresh staging folder for one target: installed layout + tests + mutmut config."""
+    dest = copy_layout(workdir / name)
+    pytest_ini = pytest_section()
 
     def toml_list(items):
         return "[" + ", ".join(json.dumps(i) for i in items) + "]"

@@ -1,0 +1,144 @@
+#!/usr/bin/env python3
+"""Break the code on purpose, one hand-written break at a time, and check the fast tests
+catch each (issue #15). Complements ``scripts/mutation.py``: these are the semantic mistakes
+a person makes (a sign, a dropped weight, ``<`` for ``<=``, a reused seed), not mutmut's
+token edits.
+
+    python scripts/break_in.py            # every break against its test files
+    python scripts/break_in.py --full     # every break against the whole fast tier (slow)
+    python scripts/break_in.py -k seed    # the breaks whose name contains "seed"
+    python scripts/break_in.py --full --tests-rev main   # were they caught before?
+
+Each break is applied to a staged copy of the installed layout (``out/break_in/``, as in
+``scripts/mutation.py``; the worktree is never modified) and ``pytest -m "not slow" -x`` runs
+on it. A break whose text no longer occurs in the source (the code moved) is reported as
+``stale``: update its entry. Exit status 1 if any break was not caught.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mutation import ROOT, copy_layout, installed_path, pytest_section  # noqa: E402
+
+ENV = "envs/formation_env.py"
+WORLD = "formation_marl/sim/world.py"
+METRICS = "formation_marl/evaluation/metrics.py"
+PPO = "train/ppo.py"
+ENV_TESTS = ["tests/test_rewards.py", "tests/test_comms_range.py",
+             "tests/test_env_behaviour.py"]
+METRIC_TESTS = ["tests/test_metrics.py", "tests/test_metrics_aggregates.py",
+                "tests/test_metrics_edges.py"]
+
+#: (name, file, original text, broken text, test files)
+BREAKS: list[tuple[str, str, str, str, list[str]]] = [
+    ("intrusion sign flipped", ENV,
+     "intrusion = min(0.0, clear[i] + body_radius - r_p) / r_p",
+     "intrusion = -min(0.0, clear[i] + body_radius - r_p) / r_p", ENV_TESTS),
+    ("intrusion measured from the hull, not from M", ENV,
+     "intrusion = min(0.0, clear[i] + body_radius - r_p) / r_p",
+     "intrusion = min(0.0, clear[i] - r_p) / r_p", ENV_TESTS),
+    ("intrusion not normalised by r_p", ENV,
+     "intrusion = min(0.0, clear[i] + body_radius - r_p) / r_p",
+     "intrusion = min(0.0, clear[i] + body_radius - r_p)", ENV_TESTS),
+    ("collision weight dropped from the sum", ENV,
+     "w_f * formation + w_c * collision + w_i * intrusion",
+     "w_f * formation + collision + w_i * intrusion", ENV_TESTS),
+    ("collision term dropped from the sum", ENV,
+     "w_f * formation + w_c * collision + w_i * intrusion",
+     "w_f * formation + w_i * intrusion", ENV_TESTS),
+    ("intrusion weighted by the collision weight", ENV,
+     "w_c * collision + w_i * intrusion", "w_c * collision + w_c * intrusion", ENV_TESTS),
+    ("collision flag from the running count", ENV,
+     "collision = -1.0 if collided[i] else 0.0",
+     "collision = -1.0 if readout.collisions[i] else 0.0", ENV_TESTS),
+    ("bearing part of the formation term not scaled by l", ENV,
+     "formation = -(abs(ed) + l * abs(eb))", "formation = -(abs(ed) + abs(eb))", ENV_TESTS),
+    ("truncation one step late", ENV,
+     "truncated = (not terminated) and self._cycle >= self.max_cycles",
+     "truncated = (not terminated) and self._cycle > self.max_cycles", ENV_TESTS),
+    ("held waypoint overwritten while the link is down", ENV,
+     "            if up:\n                held_wp[i] = wp",
+     "            if True:\n                held_wp[i] = wp", ENV_TESTS),
+    ("neighbour presence at the range boundary: < for <=", ENV,
+     "if dx * dx + dy * dy <= r2i:", "if dx * dx + dy * dy < r2i:",
+     ["tests/test_comms_range.py"]),
+    ("leader radio range: < for <=", WORLD,
+     "return math.sqrt(dx**2 + dy**2) <= comms.range_m",
+     "return math.sqrt(dx**2 + dy**2) < comms.range_m", ["tests/test_comms_range.py"]),
+    ("clearance from M, hull radius not subtracted", WORLD,
+     "clear = NO_OBSTACLE_CLEARANCE if best == math.inf else best - self._radius",
+     "clear = NO_OBSTACLE_CLEARANCE if best == math.inf else best",
+     ["tests/test_world_geometry.py", "tests/test_rewards.py"]),
+    ("ppo.evaluate samples stochastic actions", PPO,
+     "model.predict(batch, deterministic=True)", "model.predict(batch, deterministic=False)",
+     ["tests/test_ppo_evaluate.py"]),
+    ("ppo.evaluate reuses one seed for every episode", PPO,
+     "env.reset(seed=seed + k)", "env.reset(seed=seed)", ["tests/test_ppo_evaluate.py"]),
+    ("ppo.evaluate sums instead of averaging over followers", PPO,
+     "returns.append(float(np.mean(list(total.values()))))",
+     "returns.append(float(np.sum(list(total.values()))))", ["tests/test_ppo_evaluate.py"]),
+    ("team regain time: fastest follower instead of slowest", METRICS,
+     'regain = (max(v["regain_time_s"] for v in avoided)',
+     'regain = (min(v["regain_time_s"] for v in avoided)', METRIC_TESTS),
+    ("team least clearance: max instead of min", METRICS,
+     '"min_clearance_m": min(clear) if clear else None,',
+     '"min_clearance_m": max(clear) if clear else None,', METRIC_TESTS),
+    ("team regain time ignores followers that never regained", METRICS,
+     "if avoided and all_regained else None)", "if avoided else None)", METRIC_TESTS),
+]
+
+
+def run(name, file, old, new, tests, full: bool, workdir: Path, tests_rev: str | None) -> str:
+    dest = copy_layout(workdir)
+    if tests_rev:  # the tests of another revision against this source (before / after)
+        shutil.rmtree(dest / "tests")
+        archive = subprocess.run(["git", "archive", tests_rev, "tests"], cwd=ROOT,
+                                 capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    (dest / "pyproject.toml").write_text(pytest_section(), encoding="utf-8")
+    target = dest / installed_path(file)
+    text = target.read_text(encoding="utf-8")
+    if text.count(old) != 1:
+        return f"stale ({text.count(old)} matches of the original text in {file})"
+    target.write_text(text.replace(old, new), encoding="utf-8")
+    selection = ["tests"] if full else [t for t in tests if (dest / t).exists()]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-m", "not slow", "-x", "-q",
+                           "-p", "no:cacheprovider", *selection], cwd=dest, env=env,
+                          capture_output=True, text=True)
+    if proc.returncode == 0:
+        return "NOT CAUGHT"
+    failed = [ln.split(" ", 1)[1].split(" - ")[0] for ln in proc.stdout.splitlines()
+              if ln.startswith("FAILED ")]
+    return "caught by " + (failed[0] if failed else f"pytest exit {proc.returncode}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("-k", default="", help="only the breaks whose name contains this")
+    ap.add_argument("--full", action="store_true", help="run the whole fast tier per break")
+    ap.add_argument("--workdir", type=Path, default=ROOT / "out" / "break_in")
+    ap.add_argument("--tests-rev", help="use tests/ of this git revision (e.g. main)")
+    a = ap.parse_args(argv)
+    missed = 0
+    for name, file, old, new, tests in BREAKS:
+        if a.k not in name:
+            continue
+        started = time.time()
+        verdict = run(name, file, old, new, tests, a.full, a.workdir, a.tests_rev)
+        missed += verdict.startswith(("NOT", "stale"))
+        print(f"{name:60s} {verdict}  ({time.time() - started:.0f} s)", flush=True)
+    return 1 if missed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
