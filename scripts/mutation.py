@@ -7,6 +7,7 @@ Not part of CI (CPU-heavy: minutes to an hour per module on this 2-core machine)
     python scripts/mutation.py core.angles metrics     # run two targets
     python scripts/mutation.py core                    # every core.* target, one after another
     python scripts/mutation.py --summary               # table of the last results
+    python scripts/mutation.py --survivors metrics     # after adding tests: re-run survivors
     python scripts/mutation.py --source envs/formation_env.py \\
         --tests tests/test_rewards.py tests/test_env_behaviour.py --name env   # ad hoc target
 
@@ -80,6 +81,11 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
     "expert": (["formation_marl/baselines/expert.py"], ["tests/test_expert.py"]),
 }
 
+# every core target also runs the mutation-found edge cases of tests/test_core_edges.py
+for _name, (_src, _tests) in TARGETS.items():
+    if _name.startswith("core."):
+        _tests.append("tests/test_core_edges.py")
+
 STATUS_KILLED = {"killed", "timeout"}
 
 
@@ -112,8 +118,11 @@ def pytest_section() -> str:
 def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Path:
     """Fresh staging folder for one target: installed layout + tests + mutmut config."""
     dest = copy_layout(workdir / name)
-    pytest_ini = pytest_section()
+    _write_config(dest, sources, tests)
+    return dest
 
+
+def _write_config(dest: Path, sources: list[str], tests: list[str]) -> None:
     def toml_list(items):
         return "[" + ", ".join(json.dumps(i) for i in items) + "]"
 
@@ -124,8 +133,7 @@ def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Pat
         f"pytest_add_cli_args_test_selection = {toml_list(tests)}\n"
         'pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"]\n'
         "timeout_multiplier = 5.0\n"
-        "timeout_constant = 20.0\n\n" + pytest_ini, encoding="utf-8")
-    return dest
+        "timeout_constant = 20.0\n\n" + pytest_section(), encoding="utf-8")
 
 
 def _pytest_section(pyproject: Path) -> str:
@@ -141,23 +149,41 @@ def mutmut(args: list[str], cwd: Path, log=None) -> subprocess.CompletedProcess:
                           stdout=log or subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def statuses(dest: Path) -> dict[str, str]:
-    out = mutmut(["results", "--all", "true"], dest).stdout
-    res = {}
-    for line in out.splitlines():
-        m = re.match(r"\s*(\S+__mutmut_\d+): (.+)$", line)
-        if m:
-            res[m.group(1)] = m.group(2).strip()
-    return res
+#: run in the staging folder: every mutant's status, and the diff of each one not killed
+_RESULTS_SNIPPET = """
+import json, sys
+import mutmut.__main__ as mm
+out = {}
+for path in mm.walk_mutatable_files():
+    data = mm.SourceFileMutationData(path=path)
+    data.load()
+    for key, code in data.exit_code_by_key.items():
+        status = mm.status_by_exit_code[code]
+        out[key] = {"status": status}
+        if status not in KILLED:
+            out[key]["diff"] = mm.get_diff_for_mutant(key, path=path)
+json.dump(out, sys.stdout)
+"""
 
 
-def diff_of(dest: Path, mutant: str) -> str:
-    out = mutmut(["show", mutant], dest).stdout
-    return "\n".join(ln for ln in out.splitlines() if ln.startswith(("-", "+", "@")))
+def results(dest: Path) -> dict[str, dict]:
+    """mutant -> {"status", "diff" (not killed only)}, from mutmut's stored results (one
+    process: ``mutmut show`` per mutant costs a second each)."""
+    code = f"KILLED = {sorted(STATUS_KILLED)!r}\n" + _RESULTS_SNIPPET
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=dest, env=env, text=True,
+                          capture_output=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"reading mutmut results in {dest} failed:\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout)
 
 
 def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
-               jobs: int) -> dict:
+               jobs: int, survivors_only: bool = False) -> dict:
+    """Mutate ``sources`` against ``tests`` and write the report. ``survivors_only``: keep
+    the previous staging folder and its results, refresh its tests and re-run only the
+    mutants not killed last time (after adding tests; the sources must be unchanged)."""
     sources = [installed_path(s) for s in sources]
     missing = [s for s in sources if not (ROOT / _repo_path(s)).exists()]
     if missing:
@@ -167,24 +193,38 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
         print(f"  warning: {name}: test file {t} not found, skipped", flush=True)
     if not present:
         raise SystemExit(f"{name}: none of its test files exist: {tests}")
-    dest = stage(name, sources, present, workdir)
-    print(f"== {name}: mutating {', '.join(sources)} against {len(present)} test file(s) "
-          f"(staging {dest})", flush=True)
+    dest = workdir / name
+    rerun: list[str] = []
+    if survivors_only:
+        rerun = _previous_survivors(dest, sources)
+        if not rerun:
+            print(f"== {name}: no survivors to re-run", flush=True)
+            return json.loads((dest / "report.json").read_text(encoding="utf-8"))
+        shutil.rmtree(dest / "tests")
+        shutil.copytree(ROOT / "tests", dest / "tests",
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        _write_config(dest, sources, present)
+        (dest / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)  # new tests: re-map
+        print(f"== {name}: re-running {len(rerun)} surviving mutants against {len(present)} "
+              f"test file(s) (staging {dest})", flush=True)
+    else:
+        dest = stage(name, sources, present, workdir)
+        print(f"== {name}: mutating {', '.join(sources)} against {len(present)} test file(s) "
+              f"(staging {dest})", flush=True)
     started = time.time()
-    with open(dest / "mutmut.log", "w", encoding="utf-8") as log:
-        proc = mutmut(["run", "--max-children", str(jobs)], dest, log)
+    with open(dest / "mutmut.log", "a" if rerun else "w", encoding="utf-8") as log:
+        proc = mutmut(["run", "--max-children", str(jobs), *rerun], dest, log)
     wall = time.time() - started
-    res = statuses(dest)
-    if proc.returncode != 0 or not res:
+    res = results(dest) if proc.returncode == 0 else {}
+    if not res:
         tail = (dest / "mutmut.log").read_text(encoding="utf-8", errors="replace")[-3000:]
         raise SystemExit(f"{name}: mutmut run failed (exit {proc.returncode}); log tail:\n{tail}")
     counts: dict[str, int] = {}
-    for st in res.values():
-        counts[st] = counts.get(st, 0) + 1
+    for r in res.values():
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
     killed = sum(n for st, n in counts.items() if st in STATUS_KILLED)
-    survivors = {m: {"status": st, "diff": diff_of(dest, m)}
-                 for m, st in sorted(res.items(), key=lambda kv: _mutant_key(kv[0]))
-                 if st not in STATUS_KILLED}
+    survivors = {m: r for m, r in sorted(res.items(), key=lambda kv: _mutant_key(kv[0]))
+                 if r["status"] not in STATUS_KILLED}
     report = {"target": name, "sources": sources, "tests": present, "total": len(res),
               "killed": killed, "killed_frac": killed / len(res), "counts": counts,
               "wall_s": round(wall, 1), "commit": _commit(), "survivors": survivors}
@@ -193,6 +233,16 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
     print(f"   {killed}/{len(res)} killed ({100 * killed / len(res):.1f} %), {counts}, "
           f"{wall:.0f} s; survivors in {dest / 'report.md'}", flush=True)
     return report
+
+
+def _previous_survivors(dest: Path, sources: list[str]) -> list[str]:
+    if not (dest / "mutants").is_dir():
+        raise SystemExit(f"--survivors: no previous run in {dest}; run the target first")
+    for s in sources:
+        if (dest / s).read_bytes() != (ROOT / _repo_path(s)).read_bytes():
+            raise SystemExit(f"--survivors: {s} changed since the last run (mutant numbers "
+                             "would not match); run the target again in full")
+    return [m for m, r in results(dest).items() if r["status"] not in STATUS_KILLED]
 
 
 def _repo_path(installed: str) -> str:
@@ -263,6 +313,8 @@ def main(argv=None) -> int:
     ap.add_argument("-j", "--jobs", type=int, default=1, help="mutmut --max-children")
     ap.add_argument("--workdir", type=Path, default=ROOT / "out" / "mutation")
     ap.add_argument("--install", action="store_true", help=f"pip install {MUTMUT_SPEC}")
+    ap.add_argument("--survivors", action="store_true",
+                    help="re-run only the mutants the last run of each target did not kill")
     a = ap.parse_args(argv)
     if a.list:
         for name, (src, tests) in TARGETS.items():
@@ -285,7 +337,7 @@ def main(argv=None) -> int:
         ap.error("name at least one target (or --list / --summary / --source)")
     ensure_mutmut(a.install)
     for name, src, tests in jobs:
-        run_target(name, src, tests, a.workdir, a.jobs)
+        run_target(name, src, tests, a.workdir, a.jobs, survivors_only=a.survivors)
     summary(a.workdir)
     return 0
 
