@@ -14,16 +14,19 @@ import pytest
 from test_metrics import DT, make_trace
 
 from formation_marl.evaluation.metrics import (
+    SUMMARY_METRICS,
     AgentTrace,
     EpisodeRecord,
     Thresholds,
     agent_metrics,
     avoidance_segments,
+    bootstrap_ci,
     episode_metrics,
     finite_or_none,
     in_formation,
     regained_mask,
     summarize,
+    tracking_error_eq24,
 )
 
 
@@ -286,10 +289,12 @@ def test_summarize_is_reproducible_and_seeded():
 def test_summarize_orders_obstacles_numerically_then_named():
     eps = spread_episodes(4)  # obstacles "2" and "10"
     doc = {"agents": {"f": {"path_length_by_obstacle_m": {"none": 1.0, "-3": 2.0, "10": 3.0},
-                            "flag_path_length_by_obstacle_m": {"zz": 1.0, "abc": 2.0}}}}
+                            "flag_path_length_by_obstacle_m": {"zz": 1.0, "X2": 4.0,
+                                                               "abc": 2.0}}}}
     s = summarize([*eps, doc])
     assert list(s["agents"]["f"]["path_length_by_obstacle_m"]) == ["-3", "2", "10", "none"]
-    assert list(s["agents"]["f"]["flag_path_length_by_obstacle_m"]) == ["2", "10", "abc", "zz"]
+    assert list(s["agents"]["f"]["flag_path_length_by_obstacle_m"]) == ["2", "10", "X2", "abc",
+                                                                          "zz"]
     assert s["agents"]["f"]["flag_path_length_by_obstacle_m"]["abc"]["mean"] == 2.0
 
 
@@ -307,3 +312,180 @@ def test_summarize_takes_wrapped_and_partial_documents():
     assert s["team"]["path_length_m"]["n"] == 3
     assert s["team"]["all_regained_frac"] == 1.0
     assert set(s["agents"]["f"]["path_length_by_obstacle_m"]) == {"2", "10"}
+
+
+def test_time_tolerance_scales_with_long_control_periods():
+    """Above 1 s the tolerance is 1e-9 dt: with dt = 4 s, 3e-9 s beyond the window's end
+    is still inside it."""
+    hold = Thresholds(hold_s=8.0)
+    inside = timed_trace([4.0, 8.0, (4.0 + 8.0) + 3e-9, 16.0], bad=[2])
+    assert not regained_mask(inside, 4.0, hold)[0]
+    outside = timed_trace([4.0, 8.0, (4.0 + 8.0) + 5e-9, 16.0], bad=[2])
+    assert regained_mask(outside, 4.0, hold)[0]
+
+
+# ---------------------------------------------------------------------- trace validation
+FIELDS = {"pose": (3,), "leader_pose": (3,), "waypoint": (3,), "distance_error": (),
+          "bearing_error": (), "min_clearance": (), "collision": (), "torque": (2,),
+          "avoiding": (), "path_length": (), "nearest_obstacle": (), "collisions": (),
+          "comms": (), "wheel_velocity": (2,), "tracking_error": (3,), "velocity_error": (2,),
+          "goacm_waypoint": (3,), "reward": ()}
+
+
+def trace_kwargs(n: int) -> dict:
+    kw = {f: np.zeros((n, *tail)) for f, tail in FIELDS.items()}
+    kw.update(time=DT * np.arange(1, n + 1), desired_distance=1.0)
+    return kw
+
+
+@pytest.mark.parametrize("field", sorted(FIELDS))
+def test_every_field_of_a_trace_is_shape_checked_by_name(field):
+    kw = trace_kwargs(5)
+    kw[field] = np.zeros((4, *FIELDS[field]))  # one sample short
+    with pytest.raises(ValueError, match=rf"^{field}: expected shape \(5,"):
+        AgentTrace(**kw)
+    kw[field] = []  # empty for a non-empty trace is an error too
+    with pytest.raises(ValueError, match=rf"^{field}: expected shape"):
+        AgentTrace(**kw)
+
+
+def test_trace_fields_are_converted_to_their_dtypes():
+    kw = trace_kwargs(4)
+    kw.update(time=[1, 2, 3, 4], collision=[0, 1, 1, 0], avoiding=[0, 1, 1, 0],
+              nearest_obstacle=[0.0, 1.0, 2.0, -1.0], collisions=[0, 1.0, 1, 1],
+              comms=[1, 1, 0, 1], initial_pose=[1, 2, 3])
+    tr = AgentTrace(**kw)
+    assert tr.time.dtype == float and tr.pose.dtype == float
+    for f in ("collision", "avoiding", "comms"):
+        assert getattr(tr, f).dtype == bool, f
+    assert tr.nearest_obstacle.dtype == np.int64 and tr.collisions.dtype == np.int64
+    assert tr.initial_pose.dtype == float and tr.initial_pose.shape == (3,)
+    # the same numbers as a trace built from booleans
+    kw_bool = dict(kw, collision=[False, True, True, False], avoiding=[False, True, True, False])
+    assert agent_metrics(tr, 1.0) == agent_metrics(AgentTrace(**kw_bool), 1.0)
+
+
+def test_empty_trace_from_plain_lists_and_bad_scalars():
+    kw = {f: [] for f in FIELDS}
+    kw.update(time=[], desired_distance=1.0)
+    tr = AgentTrace(**kw)
+    assert tr.pose.shape == (0, 3) and tr.torque.shape == (0, 2) and len(tr) == 0
+    kw["pose"] = [[1.0, 2.0, 3.0]]  # one sample where the trace has none
+    with pytest.raises(ValueError, match=r"^pose: expected shape \(0, 3\)"):
+        AgentTrace(**kw)
+    with pytest.raises(ValueError, match=r"^time: expected a 1-D array, got shape \(2, 2\)"):
+        AgentTrace(**dict(trace_kwargs(2), time=np.zeros((2, 2))))
+    with pytest.raises(ValueError, match=r"desired_distance: nan must be a finite number > 0"):
+        AgentTrace(**dict(trace_kwargs(2), desired_distance=math.nan))
+    with pytest.raises(ValueError, match=r"avoidance_source: 'flag' is not one of "
+                                         r"\['policy', 'clearance'\]"):
+        AgentTrace(**dict(trace_kwargs(2), avoidance_source="flag"))
+    assert AgentTrace(**dict(trace_kwargs(2), avoidance_source="clearance")).avoidance_source \
+        == "clearance"
+
+
+# ---------------------------------------------------------------------- more segment edges
+def test_single_sample_trace_that_avoids():
+    tr = make_trace(1, avoiding=np.array([True]), nearest=np.array([0]),
+                    clearance=np.array([0.3]))
+    (s,) = avoidance_segments(tr, DT)
+    assert (s.start, s.end, s.regained, s.obstacle) == (0, 0, False, 0)
+    assert s.start_time_s == pytest.approx(0.0)  # time[0] - dt
+
+
+def test_segment_obstacle_attribution_rules():
+    """Obstacle 0 is an obstacle; the least-clearance sample with no obstacle id (a wall) does
+    not name the segment; with nothing in range the first named obstacle does."""
+    n = 30
+    avoid = np.zeros(n, bool)
+    avoid[2:5] = True
+    nearest = np.full(n, -1)
+    nearest[2:4] = 0
+    clear = np.full(n, 1.0)
+    clear[3] = 0.4  # obstacle 0 at 0.4 m
+    clear[4] = 0.1  # but the wall (id -1) closer
+    (s,) = avoidance_segments(make_trace(n, avoiding=avoid, nearest=nearest, clearance=clear),
+                              DT)
+    assert s.obstacle == 0 and s.obstacles_seen == (0,) and s.min_clearance_m == 0.1
+    nearest2 = np.full(n, -1)
+    nearest2[3], nearest2[4] = 7, 9
+    (s2,) = avoidance_segments(make_trace(n, avoiding=avoid, nearest=nearest2,
+                                          clearance=np.full(n, np.inf)), DT)
+    assert s2.obstacle == 7 and s2.obstacles_seen == (7, 9) and s2.min_clearance_m is None
+
+
+def test_avoidance_right_after_a_regain_starts_a_new_segment():
+    n = 30
+    avoid = np.zeros(n, bool)
+    avoid[3] = True
+    avoid[5] = True  # regained at sample 4 (hold 0), avoiding again at step 5
+    segs = avoidance_segments(make_trace(n, avoiding=avoid), DT, Thresholds(hold_s=0.0))
+    assert [(s.start, s.end) for s in segs] == [(3, 4), (5, 6)]
+
+
+def test_tracking_error_eq24_rotates_both_components():
+    """Robot at (1, 2) facing +y; a waypoint 3 m along world +x is 3 m to its right."""
+    pose = np.array([[1.0, 2.0, math.pi / 2]])
+    e = tracking_error_eq24(pose, np.array([[4.0, 2.0, math.pi / 2]]))
+    np.testing.assert_allclose(e, [[0.0, -3.0, 0.0]], atol=1e-12)
+    th = 0.4
+    e2 = tracking_error_eq24(np.array([[0.5, -1.0, th]]), np.array([[2.5, 2.0, th - 0.2]]))
+    dx, dy = 2.0, 3.0
+    np.testing.assert_allclose(e2, [[math.cos(th) * dx + math.sin(th) * dy,
+                                     -math.sin(th) * dx + math.cos(th) * dy, -0.2]], atol=1e-12)
+
+
+def test_agent_metrics_keys_and_avoiding_statistics():
+    n = 40
+    avoid = np.zeros(n, bool)
+    avoid[10:13] = True
+    b = np.zeros(n)
+    b[10:14] = [0.3, -0.4, 0.0, 0.0]
+    m = agent_metrics(make_trace(n, avoiding=avoid, bear_err=b,
+                                 velocity_error=np.tile([0.3, -0.4], (n, 1))), DT)
+    assert set(m) == set(SUMMARY_METRICS) | {
+        "n_steps", "desired_distance_m", "r_p_m", "avoidance_source", "regained",
+        "tracking_error_rms", "tracking_error_max", "tracking_error_source",
+        "velocity_error_rms", "velocity_error_max", "segments", "path_length_by_obstacle_m",
+        "flag_path_length_by_obstacle_m", "segments_by_obstacle"}
+    assert m["desired_distance_m"] == 1.2 and m["avoidance_source"] == "policy"
+    assert m["avoidance_path_length_m"] == pytest.approx(4 * DT)
+    # samples 10..13 of the segment: bearing errors 0.3, -0.4, 0, 0
+    assert m["bearing_error_rms_avoiding_rad"] == pytest.approx(math.sqrt(0.25 / 4))
+    assert m["bearing_error_max_avoiding_rad"] == pytest.approx(0.4)
+    assert m["velocity_error_rms"] == pytest.approx([0.3, 0.4])
+
+
+# ---------------------------------------------------------------------- bootstrap
+def test_bootstrap_defaults_and_argument_ranges():
+    x = np.random.default_rng(5).normal(size=30)
+    assert bootstrap_ci(x) == bootstrap_ci(x, n_resamples=2000, ci=0.95, rng=0)
+    assert bootstrap_ci(x) == bootstrap_ci(x)  # no OS entropy anywhere
+    assert bootstrap_ci(x, rng=None) == bootstrap_ci(x, rng=0)
+    assert bootstrap_ci(x, rng=7) != bootstrap_ci(x, rng=0)
+    assert bootstrap_ci(x, rng=7) == bootstrap_ci(x, rng=np.random.default_rng(7))
+    assert bootstrap_ci(x, n_resamples=1).n == 30  # one resample is allowed
+    for bad in (0.0, 1.0, -0.5, 1.5):
+        with pytest.raises(ValueError, match=r"ci: .* outside the allowed range \(0, 1\)"):
+            bootstrap_ci(x, ci=bad)
+
+
+def test_bootstrap_collapses_only_for_one_or_identical_values():
+    m = float(np.mean([0.1, 0.1, 0.1]))
+    assert bootstrap_ci([0.1, 0.1, 0.1]) == (m, m, m, 3)
+    two = bootstrap_ci([1.0, 3.0])
+    assert two.mean == 2.0 and two.low < 2.0 < two.high
+
+
+def test_bootstrap_resamples_every_value_and_uses_the_requested_level():
+    """An outlier at index 0 must appear in resamples; the 95 % percentile interval of a
+    normal sample's mean is 2 * 1.96 s / sqrt(n) wide."""
+    assert bootstrap_ci([1000.0, 0.0, 0.5, 0.2, 0.1]).high > 100.0
+    x = np.random.default_rng(11).normal(size=200)
+    c = bootstrap_ci(x, n_resamples=20000)
+    assert c.high - c.low == pytest.approx(2 * 1.959964 * np.std(x) / math.sqrt(200), rel=0.04)
+
+
+def test_summarize_forwards_the_resample_count():
+    eps = spread_episodes(6)
+    assert summarize(eps, n_resamples=300)["team"] != summarize(eps)["team"]
