@@ -6,8 +6,19 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
+from formation_marl.configio import ConfigError
 from formation_marl.core.angles import body_to_world, rotation, world_to_body, wrap_angle
+from formation_marl.core.apfm import (
+    APFMParams,
+    apfm_force,
+    apfm_waypoint,
+    apfm_waypoint_from_hits,
+    repulsive_force,
+    repulsive_magnitude,
+)
+from formation_marl.core.sensing import Intersections
 
 
 # ---------------------------------------------------------------------- angles
@@ -39,3 +50,73 @@ def test_wrap_angle_returns_a_float_for_a_scalar_and_an_array_otherwise():
     out = wrap_angle(np.array([4.0]))
     assert isinstance(out, np.ndarray) and out.shape == (1,)
     assert wrap_angle(3) == 3.0 and wrap_angle([7]).tolist() == [7.0 - 2.0 * math.pi]
+
+
+def test_wrap_angle_computes_in_float64_whatever_the_input_precision():
+    a = np.array([3.5, -7.25, 100.1], dtype=np.float32)
+    out = wrap_angle(a)
+    assert out.dtype == np.float64
+    np.testing.assert_array_equal(out, wrap_angle(a.astype(np.float64)))
+
+
+# ---------------------------------------------------------------------- apfm
+def test_apfm_points_accept_3_vectors_and_1x2_arrays_and_name_bad_arguments():
+    p = APFMParams()
+    flat = apfm_waypoint((0.5, 0.1), [], p)
+    np.testing.assert_array_equal(apfm_waypoint((0.5, 0.1, 2.0), [], p), flat)  # (x, y, theta)
+    np.testing.assert_array_equal(apfm_waypoint((0.5, 0.1, math.nan), [], p), flat)
+    np.testing.assert_array_equal(apfm_waypoint(np.array([[0.5, 0.1]]), [], p), flat)
+    np.testing.assert_array_equal(apfm_force((1, 2), [], p), [1.0, 2.0])  # integers
+    for call, name in ((lambda v: apfm_force(v, [], p), "goal_body_xy"),
+                       (lambda v: apfm_waypoint(v, [], p), "goal_body_xy"),
+                       (lambda v: repulsive_force(v, (1.0, 0.0), p), "nearest_point_body"),
+                       (lambda v: repulsive_force((0.3, 0.0), v, p), "obstacle_center_body")):
+        with pytest.raises(ValueError, match=rf"^{name}: expected a finite body-frame point"):
+            call((math.nan, 0.0))
+        with pytest.raises(ValueError):
+            call(["a", "b"])
+
+
+def test_apfm_repulsion_direction_is_the_unit_vector_from_the_centre():
+    p = APFMParams()
+    mag = repulsive_magnitude(0.3, p)
+    f = repulsive_force((0.3, 0.0), (0.4, 0.1), p)
+    np.testing.assert_allclose(f, -mag * np.array([0.4, 0.1]) / math.hypot(0.4, 0.1), atol=1e-15)
+    # a centre 1e-12 m from the robot gives no direction: the nearest point's is used
+    g = repulsive_force((0.0, 0.3), (1e-12, 0.0), p)
+    np.testing.assert_allclose(g, [0.0, -mag], atol=1e-15)
+
+
+def test_apfm_waypoint_when_the_goal_is_at_the_robot_or_tiny():
+    p = APFMParams()
+    # goal at the robot, an obstacle ahead: a full step straight back
+    wp = apfm_waypoint((0.0, 0.0), [((0.3, 0.0), (0.5, 0.0))], p)
+    np.testing.assert_allclose(wp, [-p.step, 0.0, math.pi], atol=1e-12)
+    # a goal 1e-12 m ahead is still a step towards it (of that length)
+    np.testing.assert_array_equal(apfm_waypoint((1e-12, 0.0), [], p), [1e-12, 0.0, 0.0])
+
+
+def test_apfm_from_hits_uses_the_fitted_circle_centre_when_the_radius_is_known():
+    B, rad = np.array([0.55, 0.25]), 0.3
+    ang = np.linspace(-0.1, 0.9, 12)
+    u = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    b = u @ B
+    disc = b * b - (B @ B - rad**2)
+    keep = disc > 0
+    r = b[keep] - np.sqrt(disc[keep])
+    inter = Intersections.from_polar(r, ang[keep])
+    nearest = inter.points[int(np.argmin(inter.ranges))]
+    p = APFMParams()
+    want = apfm_waypoint((1.0, 0.0), [(nearest, B)], p)
+    got = apfm_waypoint_from_hits((1.0, 0.0), [inter], p, radius=rad)
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    centroid = apfm_waypoint_from_hits((1.0, 0.0), [inter], p)
+    assert np.abs(centroid - want).max() > 1e-3  # the two centres really differ here
+
+
+def test_apfm_params_reject_booleans_strings_and_a_clamp_at_the_influence_distance():
+    for bad in (True, "1.0"):
+        with pytest.raises(ConfigError, match=r"k_att: expected a number, got "):
+            APFMParams(k_att=bad)
+    with pytest.raises(ConfigError, match=r"rho_min: 0.5 must be smaller than rho_0 \(0.5\)"):
+        APFMParams(rho_0=0.5, rho_min=0.5)
