@@ -101,6 +101,7 @@ def test_smooth_disturbance_bounded():
     ({"q0": (0.0, 0.0)}, "q0"),
 ])
 def test_bad_arguments(kw, field):
+    kw = dict(kw)  # the parameter dict is shared by every run of this test in a process
     with pytest.raises(ValueError, match=field):
         simulate_tracking(duration_s=kw.pop("duration_s", 1.0), **kw)
 
