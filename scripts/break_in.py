@@ -34,6 +34,7 @@ METRICS = "formation_marl/evaluation/metrics.py"
 PPO = "train/ppo.py"
 ENV_TESTS = ["tests/test_rewards.py", "tests/test_comms_range.py",
              "tests/test_env_behaviour.py"]
+OBS_TESTS = ["tests/test_env_observations.py"]
 METRIC_TESTS = ["tests/test_metrics.py", "tests/test_metrics_aggregates.py",
                 "tests/test_metrics_edges.py"]
 
@@ -67,6 +68,20 @@ BREAKS: list[tuple[str, str, str, str, list[str]]] = [
     ("held waypoint overwritten while the link is down", ENV,
      "            if up:\n                held_wp[i] = wp",
      "            if True:\n                held_wp[i] = wp", ENV_TESTS),
+    ("waypoint error rotated the wrong way into the body frame", ENV,
+     "mid.append((c * ex + s * ey, -s * ex + c * ey,",
+     "mid.append((c * ex - s * ey, s * ex + c * ey,", OBS_TESTS),
+    ("wheel speeds swapped (left, right)", ENV,
+     "w_r, w_lw = (v + b_r * w) * inv_r, (v - b_r * w) * inv_r",
+     "w_lw, w_r = (v + b_r * w) * inv_r, (v - b_r * w) * inv_r", OBS_TESTS),
+    ("waypoint speed without the l sin(beta) w term of eqs. (21)-(23)", ENV,
+     "held_wpv[i] = (v_l + l_sin_beta * w_l, w_l)", "held_wpv[i] = (v_l, w_l)", OBS_TESTS),
+    ("neighbour offset rotated the wrong way", ENV,
+     "u, v = c * dx + s * dy, c * dy - s * dx", "u, v = c * dx - s * dy, c * dy + s * dx",
+     OBS_TESTS),
+    ("ranges not normalised by r_d", ENV,
+     "np.multiply(self.world.scans(names), self._inv_rd, out=self._obs_ranges)",
+     "np.multiply(self.world.scans(names), 1.0, out=self._obs_ranges)", OBS_TESTS),
     ("neighbour presence at the range boundary: < for <=", ENV,
      "if dx * dx + dy * dy <= r2i:", "if dx * dx + dy * dy < r2i:",
      ["tests/test_comms_range.py"]),

@@ -75,8 +75,8 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
                  "tests/test_metrics_edges.py"]),
     # the env's task / observation / reward code (envs/ is being restructured: update the path)
     "env": (["formation_marl/envs/formation_env.py"],
-            ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_behaviour.py",
-             "tests/test_env_api.py", "tests/test_env_docs.py"]),
+            ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_observations.py",
+             "tests/test_env_behaviour.py", "tests/test_env_api.py", "tests/test_env_docs.py"]),
     # the expert's perception and decision code
     "expert": (["formation_marl/baselines/expert.py"], ["tests/test_expert.py"]),
 }
