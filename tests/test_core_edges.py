@@ -18,7 +18,15 @@ from formation_marl.core.apfm import (
     repulsive_force,
     repulsive_magnitude,
 )
+from formation_marl.core.controllers import (
+    AdaptiveTrackingController,
+    KinematicGains,
+    TorqueGains,
+    max_stable_control_period,
+)
+from formation_marl.core.robot import PAPER_SIM_ROBOT as ROBOT
 from formation_marl.core.sensing import Intersections
+from formation_marl.core.trajectories import paper_leader_reference
 
 
 # ---------------------------------------------------------------------- angles
@@ -120,3 +128,46 @@ def test_apfm_params_reject_booleans_strings_and_a_clamp_at_the_influence_distan
             APFMParams(k_att=bad)
     with pytest.raises(ConfigError, match=r"rho_min: 0.5 must be smaller than rho_0 \(0.5\)"):
         APFMParams(rho_0=0.5, rho_min=0.5)
+
+
+# ---------------------------------------------------------------------- controllers
+def test_gains_errors_name_the_class_and_field_and_paper_gains_are_the_papers():
+    with pytest.raises(ConfigError, match=r"KinematicGains\.K1"):
+        KinematicGains(K1=0.0)
+    with pytest.raises(ConfigError, match=r"TorqueGains\.gamma3"):
+        TorqueGains(gamma3=-1.0)
+    g = KinematicGains.paper()  # Sections 5 / 6
+    assert (g.K1, g.K2, g.K3, g.gamma1, g.gamma2, g.a_rel_bound) == (0.1, 0.2, 0.28, 0.001,
+                                                                      0.001, None)
+    assert KinematicGains.paper(K3=0.5).K3 == 0.5
+
+
+def test_max_stable_control_period_cases():
+    """2 M_t / K with M_t = r^2 m / 2 + I_w and K = max(K_d) + A_max / phi only when the
+    boundary layer and both projection bounds are set."""
+    m_t = ROBOT.r ** 2 * (ROBOT.m_c + 2 * ROBOT.m_w) / 2 + ROBOT.I_w
+    assert max_stable_control_period(ROBOT) == max_stable_control_period(ROBOT, TorqueGains())
+    kd_only = 2 * m_t / 0.7
+    for g in (TorqueGains(K_d=(0.7, 0.2), boundary_layer=0.0),
+              TorqueGains(K_d=(0.2, 0.7), c0_max=None),
+              TorqueGains(K_d=(0.7, 0.7), c1_max=None)):
+        assert max_stable_control_period(ROBOT, g) == pytest.approx(kd_only, rel=1e-12)
+    g = TorqueGains(K_d=(0.7, 0.7), boundary_layer=0.5, c0_max=2.0, c1_max=0.1)
+    assert max_stable_control_period(ROBOT, g, wheel_speed_norm_max=10.0) == pytest.approx(
+        2 * m_t / (0.7 + (2.0 + 0.1 * 10.0) / 0.5), rel=1e-12)
+
+
+def test_tracking_controller_reset_is_a_fresh_start():
+    ref = paper_leader_reference()
+    fresh = AdaptiveTrackingController.from_params(ROBOT, 0.2)
+    used = AdaptiveTrackingController.from_params(ROBOT, 0.2)
+    for k in range(20):  # adapt the estimates and build up a previous v_c
+        t = 0.02 * k
+        used.step(ref.pose(t) + (0.3, -0.2, 0.1), ref.pose(t), *ref.unicycle(t), [3.0, 2.0],
+                  0.1, 0.02)
+    used.reset()
+    np.testing.assert_array_equal(used.dv_c, np.zeros(2))
+    args = (ref.pose(0.0) + (0.1, 0.1, 0.0), ref.pose(0.0), *ref.unicycle(0.0), [1.0, 1.0],
+            0.0, 0.02)
+    np.testing.assert_array_equal(used.step(*args), fresh.step(*args))
+    np.testing.assert_array_equal(used.dv_c, np.zeros(2))  # no finite difference across reset
