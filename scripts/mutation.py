@@ -8,6 +8,7 @@ Not part of CI (CPU-heavy: minutes to an hour per module on this 2-core machine)
     python scripts/mutation.py core                    # every core.* target, one after another
     python scripts/mutation.py --summary               # table of the last results
     python scripts/mutation.py --survivors metrics     # after adding tests: re-run survivors
+    python scripts/mutation.py env --only "*_read_world*"   # a partial pass (name globs)
     python scripts/mutation.py --source envs/formation_env.py \\
         --tests tests/test_rewards.py tests/test_env_behaviour.py --name env   # ad hoc target
 
@@ -132,8 +133,8 @@ def _write_config(dest: Path, sources: list[str], tests: list[str]) -> None:
         f"only_mutate = {toml_list(sources)}\n"
         f"pytest_add_cli_args_test_selection = {toml_list(tests)}\n"
         'pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"]\n'
-        "timeout_multiplier = 5.0\n"
-        "timeout_constant = 20.0\n\n" + pytest_section(), encoding="utf-8")
+        "timeout_multiplier = 3.0\n"
+        "timeout_constant = 5.0\n\n" + pytest_section(), encoding="utf-8")
 
 
 def _pytest_section(pyproject: Path) -> str:
@@ -180,10 +181,12 @@ def results(dest: Path) -> dict[str, dict]:
 
 
 def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
-               jobs: int, survivors_only: bool = False) -> dict:
+               jobs: int, survivors_only: bool = False, only: list[str] | None = None) -> dict:
     """Mutate ``sources`` against ``tests`` and write the report. ``survivors_only``: keep
     the previous staging folder and its results, refresh its tests and re-run only the
-    mutants not killed last time (after adding tests; the sources must be unchanged)."""
+    mutants not killed last time (after adding tests; the sources must be unchanged).
+    ``only``: mutant-name globs (e.g. ``*FormationEnv*_read_world*``): a partial first pass;
+    the other mutants stay "not checked" and are left out of the counts."""
     sources = [installed_path(s) for s in sources]
     missing = [s for s in sources if not (ROOT / _repo_path(s)).exists()]
     if missing:
@@ -209,8 +212,9 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
               f"test file(s) (staging {dest})", flush=True)
     else:
         dest = stage(name, sources, present, workdir)
+        rerun = list(only or [])
         print(f"== {name}: mutating {', '.join(sources)} against {len(present)} test file(s) "
-              f"(staging {dest})", flush=True)
+              f"(staging {dest}){' only ' + ' '.join(rerun) if rerun else ''}", flush=True)
     started = time.time()
     with open(dest / "mutmut.log", "a" if rerun else "w", encoding="utf-8") as log:
         proc = mutmut(["run", "--max-children", str(jobs), *rerun], dest, log)
@@ -219,6 +223,9 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
     if not res:
         tail = (dest / "mutmut.log").read_text(encoding="utf-8", errors="replace")[-3000:]
         raise SystemExit(f"{name}: mutmut run failed (exit {proc.returncode}); log tail:\n{tail}")
+    unchecked = [m for m, r in res.items() if r["status"] == "not checked"]
+    for m in unchecked:
+        del res[m]
     counts: dict[str, int] = {}
     for r in res.values():
         counts[r["status"]] = counts.get(r["status"], 0) + 1
@@ -227,7 +234,8 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
                  if r["status"] not in STATUS_KILLED}
     report = {"target": name, "sources": sources, "tests": present, "total": len(res),
               "killed": killed, "killed_frac": killed / len(res), "counts": counts,
-              "wall_s": round(wall, 1), "commit": _commit(), "survivors": survivors}
+              "wall_s": round(wall, 1), "commit": _commit(), "only": only or None,
+              "not_checked": len(unchecked), "survivors": survivors}
     (dest / "report.json").write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
     (dest / "report.md").write_text(_markdown(report), encoding="utf-8")
     print(f"   {killed}/{len(res)} killed ({100 * killed / len(res):.1f} %), {counts}, "
@@ -313,6 +321,8 @@ def main(argv=None) -> int:
     ap.add_argument("-j", "--jobs", type=int, default=1, help="mutmut --max-children")
     ap.add_argument("--workdir", type=Path, default=ROOT / "out" / "mutation")
     ap.add_argument("--install", action="store_true", help=f"pip install {MUTMUT_SPEC}")
+    ap.add_argument("--only", nargs="+", metavar="GLOB",
+                    help="only the mutants whose names match (partial first pass)")
     ap.add_argument("--survivors", action="store_true",
                     help="re-run only the mutants the last run of each target did not kill")
     a = ap.parse_args(argv)
@@ -337,7 +347,8 @@ def main(argv=None) -> int:
         ap.error("name at least one target (or --list / --summary / --source)")
     ensure_mutmut(a.install)
     for name, src, tests in jobs:
-        run_target(name, src, tests, a.workdir, a.jobs, survivors_only=a.survivors)
+        run_target(name, src, tests, a.workdir, a.jobs, survivors_only=a.survivors,
+                   only=a.only)
     summary(a.workdir)
     return 0
 
