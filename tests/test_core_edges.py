@@ -22,6 +22,8 @@ from formation_marl.core.controllers import (
     AdaptiveTrackingController,
     KinematicGains,
     TorqueGains,
+    lyapunov_v1,
+    lyapunov_v2,
     max_stable_control_period,
 )
 from formation_marl.core.robot import PAPER_SIM_ROBOT as ROBOT
@@ -171,3 +173,21 @@ def test_tracking_controller_reset_is_a_fresh_start():
             0.0, 0.02)
     np.testing.assert_array_equal(used.step(*args), fresh.step(*args))
     np.testing.assert_array_equal(used.dv_c, np.zeros(2))  # no finite difference across reset
+
+
+@pytest.mark.parametrize("bad", [dict(Gamma=(0.0, 0.01, 0.01)), dict(Gamma=(0.01, 0.01, 0.0)),
+                                 dict(gamma3=0.0), dict(gamma4=0.0)])
+def test_lyapunov_v2_needs_every_torque_adaptation_rate_positive(bad):
+    args = (np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(3), 0.0, 0.0, ROBOT,
+            KinematicGains())
+    assert lyapunov_v2(*args, TorqueGains()) == 0.0
+    with pytest.raises(ValueError, match=r"^lyapunov_v2: Gamma, gamma3 and gamma4 must be > 0 "
+                                         r"for eq\. \(38\)$"):
+        lyapunov_v2(*args, TorqueGains(**bad))
+
+
+@pytest.mark.parametrize("bad", [dict(gamma1=0.0), dict(gamma2=0.0)])
+def test_lyapunov_v1_needs_both_kinematic_adaptation_rates_positive(bad):
+    assert lyapunov_v1(np.zeros(3), np.zeros(2), ROBOT, KinematicGains()) == 0.0
+    with pytest.raises(ValueError, match=r"^lyapunov_v1: gamma1 and gamma2 must be > 0"):
+        lyapunov_v1(np.zeros(3), np.zeros(2), ROBOT, KinematicGains(**bad))
