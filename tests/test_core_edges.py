@@ -77,6 +77,11 @@ def test_apfm_points_accept_3_vectors_and_1x2_arrays_and_name_bad_arguments():
     np.testing.assert_array_equal(apfm_waypoint((0.5, 0.1, math.nan), [], p), flat)
     np.testing.assert_array_equal(apfm_waypoint(np.array([[0.5, 0.1]]), [], p), flat)
     np.testing.assert_array_equal(apfm_force((1, 2), [], p), [1.0, 2.0])  # integers
+    obstacle = [((0.3, 0.05), (0.5, 0.1))]
+    np.testing.assert_array_equal(apfm_force((0.5, 0.1, 2.0), obstacle, p),
+                                  apfm_force((0.5, 0.1), obstacle, p))
+    np.testing.assert_array_equal(apfm_waypoint((0.5, 0.1, 2.0), obstacle, p),
+                                  apfm_waypoint((0.5, 0.1), obstacle, p))
     for call, name in ((lambda v: apfm_force(v, [], p), "goal_body_xy"),
                        (lambda v: apfm_waypoint(v, [], p), "goal_body_xy"),
                        (lambda v: repulsive_force(v, (1.0, 0.0), p), "nearest_point_body"),
