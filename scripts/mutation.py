@@ -79,7 +79,8 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
             ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_observations.py",
              "tests/test_env_behaviour.py", "tests/test_env_api.py", "tests/test_env_docs.py"]),
     # the expert's perception and decision code
-    "expert": (["formation_marl/baselines/expert.py"], ["tests/test_expert.py"]),
+    "expert": (["formation_marl/baselines/expert.py"],
+               ["tests/test_expert.py", "tests/test_expert_switches.py"]),
 }
 
 # every core target also runs the mutation-found edge cases of tests/test_core_edges.py
