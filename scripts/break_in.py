@@ -32,6 +32,8 @@ ENV = "envs/formation_env.py"
 WORLD = "formation_marl/sim/world.py"
 METRICS = "formation_marl/evaluation/metrics.py"
 PPO = "train/ppo.py"
+EXPERT = "baselines/expert.py"
+EXPERT_TESTS = ["tests/test_expert_switches.py", "tests/test_expert.py"]
 ENV_TESTS = ["tests/test_rewards.py", "tests/test_comms_range.py",
              "tests/test_env_behaviour.py"]
 OBS_TESTS = ["tests/test_env_observations.py"]
@@ -92,6 +94,12 @@ BREAKS: list[tuple[str, str, str, str, list[str]]] = [
      "clear = NO_OBSTACLE_CLEARANCE if best == math.inf else best - self._radius",
      "clear = NO_OBSTACLE_CLEARANCE if best == math.inf else best",
      ["tests/test_world_geometry.py", "tests/test_rewards.py"]),
+    ("expert: obstacle velocity rotated the wrong way into the body frame", EXPERT,
+     "velocities[k] = np.array([cth * v[0] + sth * v[1], -sth * v[0] + cth * v[1]])",
+     "velocities[k] = np.array([cth * v[0] - sth * v[1], sth * v[0] + cth * v[1]])",
+     EXPERT_TESTS),
+    ("expert: leader masking off", EXPERT,
+     "if c.ignore_leader and ob.comms:", "if False:", EXPERT_TESTS),
     ("ppo.evaluate samples stochastic actions", PPO,
      "model.predict(batch, deterministic=True)", "model.predict(batch, deterministic=False)",
      ["tests/test_ppo_evaluate.py"]),
@@ -143,10 +151,17 @@ def main(argv=None) -> int:
     ap.add_argument("--full", action="store_true", help="run the whole fast tier per break")
     ap.add_argument("--workdir", type=Path, default=ROOT / "out" / "break_in")
     ap.add_argument("--tests-rev", help="use tests/ of this git revision (e.g. main)")
+    ap.add_argument("--check", action="store_true",
+                    help="only check that every break still applies (no tests run)")
     a = ap.parse_args(argv)
     missed = 0
     for name, file, old, new, tests in BREAKS:
         if a.k not in name:
+            continue
+        if a.check:
+            n = (ROOT / file).read_text(encoding="utf-8").count(old)
+            missed += n != 1
+            print(f"{name:60s} {'applies' if n == 1 else f'stale ({n} matches)'}")
             continue
         started = time.time()
         verdict = run(name, file, old, new, tests, a.full, a.workdir, a.tests_rev)
