@@ -360,6 +360,7 @@ def test_trace_fields_are_converted_to_their_dtypes():
         assert getattr(tr, f).dtype == bool, f
     assert tr.nearest_obstacle.dtype == np.int64 and tr.collisions.dtype == np.int64
     assert tr.initial_pose.dtype == float and tr.initial_pose.shape == (3,)
+    assert AgentTrace(**dict(kw, initial_pose=[[1, 2, 3]])).initial_pose.shape == (3,)
     # the same numbers as a trace built from booleans
     kw_bool = dict(kw, collision=[False, True, True, False], avoiding=[False, True, True, False])
     assert agent_metrics(tr, 1.0) == agent_metrics(AgentTrace(**kw_bool), 1.0)
