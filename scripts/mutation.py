@@ -89,6 +89,8 @@ for _name, (_src, _tests) in TARGETS.items():
         _tests.append("tests/test_core_edges.py")
 
 STATUS_KILLED = {"killed", "timeout"}
+#: copied beside the package and tests (and into mutmut's mutants/ by also_copy)
+EXTRA_FILES = ("docs", "README.md", "configs")
 
 
 def installed_path(repo_path: str) -> str:
@@ -109,6 +111,12 @@ def copy_layout(dest: Path) -> Path:
         if not (dest / "formation_marl" / folder).exists():
             shutil.copytree(ROOT / folder, dest / "formation_marl" / folder, ignore=ignore)
     shutil.copytree(ROOT / "tests", dest / "tests", ignore=ignore)
+    for extra in EXTRA_FILES:  # read by some tests (docs tables, README examples)
+        src = ROOT / extra
+        if src.is_dir():
+            shutil.copytree(src, dest / extra, ignore=ignore)
+        elif src.exists():
+            shutil.copy2(src, dest / extra)
     return dest
 
 
@@ -133,6 +141,7 @@ def _write_config(dest: Path, sources: list[str], tests: list[str]) -> None:
         'source_paths = ["formation_marl"]\n'
         f"only_mutate = {toml_list(sources)}\n"
         f"pytest_add_cli_args_test_selection = {toml_list(tests)}\n"
+        f"also_copy = {toml_list(EXTRA_FILES)}\n"
         'pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"]\n'
         "timeout_multiplier = 3.0\n"
         "timeout_constant = 5.0\n\n" + pytest_section(), encoding="utf-8")
