@@ -131,35 +131,57 @@ def _load_builtin() -> None:
 
 
 class Team:
-    """Several policies, each answering for its own agents (a mixed team)."""
+    """A mixed team: several policies, each answering for its own agents.
 
-    def __init__(self, members: Sequence[Policy]):
-        seen: dict[str, str] = {}
-        for p in members:
-            for a in p.agents:
-                if a in seen:
-                    raise ValueError(f"team: agent {a!r} is assigned to two policies")
-                seen[a] = type(p).__name__
-        self.members = tuple(members)
-        self.agents = tuple(seen)
+    Built from ``agent -> policy`` (the same object may serve several agents) or from a list of
+    policies (each serving its ``agents``; an agent claimed twice is an error). Each distinct
+    policy gets exactly its own agents' observations and infos, is reset once per episode with
+    the episode seed, and only its own agents' actions are kept.
+    """
+
+    def __init__(self, members: Mapping[str, Any] | Sequence[Policy]):
+        if isinstance(members, Mapping):
+            assignment = dict(members)
+        else:
+            assignment = {}
+            for p in members:
+                for a in p.agents:
+                    if a in assignment:
+                        raise ValueError(f"team: agent {a!r} is assigned to two policies")
+                    assignment[a] = p
+        if not assignment:
+            raise ValueError("team: no agents assigned")
+        groups: dict[int, tuple[Any, list[str]]] = {}
+        for agent, policy in assignment.items():
+            for meth in ("reset", "act"):
+                if not callable(getattr(policy, meth, None)):
+                    raise TypeError(f"team: policy for {agent!r} ({type(policy).__name__}) has "
+                                    f"no {meth}() method (see docs/architecture.md)")
+            groups.setdefault(id(policy), (policy, []))[1].append(agent)
+        self.groups = [(p, tuple(a)) for p, a in groups.values()]
+        self.members = tuple(p for p, _ in self.groups)
+        self.agents = tuple(assignment)
 
     def reset(self, seed: int | None = None) -> None:
-        for i, p in enumerate(self.members):
-            p.reset(None if seed is None else seed + 7919 * i)
+        for policy, _ in self.groups:
+            policy.reset(seed)
 
     def act(self, observations, infos=None) -> dict[str, np.ndarray]:
         actions: dict[str, np.ndarray] = {}
-        for p in self.members:
-            obs = {a: observations[a] for a in p.agents if a in observations}
-            if obs:
-                sub = None if infos is None else {a: infos.get(a, {}) for a in obs}
-                actions.update(p.act(obs, sub))
+        for policy, agents in self.groups:
+            obs = {a: observations[a] for a in agents if a in observations}
+            if not obs:
+                continue
+            sub = None if infos is None else {a: infos.get(a, {}) for a in obs}
+            out = policy.act(obs, sub)
+            actions.update({a: out[a] for a in obs if a in out})
         return actions
 
     def diagnostics(self) -> dict[str, dict]:
         out: dict[str, dict] = {}
-        for p in self.members:
-            diag = getattr(p, "diagnostics", None)
-            if diag is not None:
-                out.update(diag())
+        for policy, agents in self.groups:
+            diag = getattr(policy, "diagnostics", None)
+            if callable(diag):
+                d = diag() or {}
+                out.update({a: d[a] for a in agents if a in d})
         return out

@@ -35,3 +35,22 @@ def test_scalar_wrap_is_bit_identical_and_half_open():
     for a in [*rng.uniform(-50, 50, 2000), np.pi, -np.pi, np.nextafter(-np.pi, -4), 0.0]:
         w = wrap_angle_scalar(float(a))
         assert w == wrap_angle(float(a)) and -np.pi <= w < np.pi
+
+
+def test_scalar_and_array_kernel_modes_give_the_same_bits():
+    """core.angles.SCALAR / ARRAY: the kernels' elementary functions agree bit for bit (what
+    lets the task layer evaluate the core kernels on floats); hypot is not promised."""
+    import math
+
+    from formation_marl.core.angles import ARRAY, SCALAR
+
+    rng = np.random.default_rng(7)
+    edges = [math.pi, -math.pi, 0.0, -0.0, math.nextafter(-math.pi, -4.0), 3 * math.pi]
+    x = np.concatenate([rng.uniform(-40.0, 40.0, 4000), edges])
+    y = rng.uniform(-5.0, 5.0, x.size)
+    for name in ("cos", "sin", "wrap"):
+        arr = getattr(ARRAY, name)(x)
+        assert arr.tobytes() == np.array([getattr(SCALAR, name)(float(v)) for v in x]).tobytes()
+    arr = ARRAY.atan2(y, x)
+    assert arr.tobytes() == np.array([SCALAR.atan2(float(a), float(b))
+                                      for a, b in zip(y, x, strict=True)]).tobytes()

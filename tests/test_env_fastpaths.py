@@ -1,9 +1,9 @@
-"""The step hot path of formation_v0 (envs/formation_env.py) against its general forms.
+"""The step path of formation_v0 (envs/formation_env.py, envs/task.py): actions, outputs.
 
-The env reads the common action (a float ndarray of shape (2,)) without ``np.asarray``,
-builds observations in one reused float64 buffer and infos from a few per-step arrays. These
-tests pin what that must not change: the same bits as the general path, the same errors,
-and outputs a caller can keep (no aliasing across steps or between agents)."""
+The env reads the common action (a float ndarray of shape (2,)) without ``np.asarray``, and
+builds observations and infos from a few per-step arrays. These tests pin the same bits as
+the general action path, the same errors, and outputs a caller can keep (no aliasing across
+steps or between agents)."""
 
 from __future__ import annotations
 
@@ -95,7 +95,7 @@ def test_ndarray_subclass_goes_through_the_general_path():
         env.step(acts)
 
 
-@pytest.mark.parametrize("n_followers", [2, 7])  # scalar and numpy neighbour paths
+@pytest.mark.parametrize("n_followers", [2, 7])
 def test_outputs_kept_by_a_caller_never_change_and_agents_share_no_memory(n_followers):
     env = make_env(n_followers)
     rng = np.random.default_rng(1)
@@ -153,20 +153,3 @@ def test_nan_observation_raises_naming_the_agent_and_inf_is_clipped(monkeypatch)
     monkeypatch.setattr(env.world, "scans", scans_with(np.nan, 2))
     with pytest.raises(FloatingPointError, match=f"non-finite observation for '{env.agents[2]}'"):
         env.step(acts)
-
-
-@pytest.mark.parametrize("n_followers", [6, 9])
-def test_numpy_neighbour_block_bit_identical_to_scalar_form_for_large_teams(n_followers):
-    env = make_env(n_followers)
-    r = env.agent_spec(env.possible_agents[0]).comms_range
-    rng = np.random.default_rng(n_followers)
-    n_neg_zero = 0
-    for _ in range(50):
-        P = rng.uniform(-r, r, (n_followers, 3))
-        P[:, 2] *= 4.0 / r
-        P[0, :2] = P[1, :2]  # coincident robots: zero offsets (signed zeros)
-        ref = np.array(env._neighbours_scalar(P))  # noqa: SLF001 - the two internal paths
-        fast = env._neighbours_numpy(P).copy()  # noqa: SLF001
-        assert fast.tobytes() == ref.tobytes()
-        n_neg_zero += int(np.signbit(ref[ref == 0.0]).sum())
-    assert n_neg_zero > 0

@@ -69,25 +69,3 @@ def test_cast_with_precomputed_rays_equals_cast_of_every_ray(world):
         # rays=[] casts nothing: every range is max_range
         assert (rf.cast(world.space, x, y, a, rb.ray_filter, rays=[]) == rf.max_range).all()
     assert any((world.scan(n) < rf.max_range).any() for n in world.followers)
-
-
-@pytest.mark.parametrize("n_followers", [2, 3, 5])
-def test_env_neighbour_block_scalar_path_is_bit_identical_to_numpy(n_followers):
-    from formation_marl.envs.formation_env import FormationEnv
-
-    env = FormationEnv(scenario=clutter_scenario(n_followers, 10, 8, seed=0))
-    env.reset(seed=0)
-    r = env.agent_spec(env.possible_agents[0]).comms_range
-    rng = np.random.default_rng(n_followers)
-    n_absent = n_present = n_neg_zero = 0
-    for _ in range(200):
-        P = rng.uniform(-r, r, (n_followers, 3))
-        P[:, 2] *= 4.0 / r  # headings in (-4, 4) rad: the wrap is exercised
-        ref = env._neighbours_numpy(P).copy()  # noqa: SLF001 - the two internal paths
-        fast = np.array(env._neighbours_scalar(P))  # noqa: SLF001
-        assert fast.tobytes() == ref.tobytes()  # same bits, signed zeros included
-        present = ref[:, 3::4]
-        n_present += int(present.sum())
-        n_absent += int((present == 0).sum())
-        n_neg_zero += int(np.signbit(ref[ref == 0.0]).sum())
-    assert n_present > 50 and n_absent > 50 and n_neg_zero > 10

@@ -10,14 +10,11 @@ import pytest
 from formation_marl.commands.bench import clutter_scenario
 from formation_marl.configio import from_mapping
 from formation_marl.core.angles import wrap_angle
-from formation_marl.core.trajectories import Linear, Piecewise, Segment, Sinusoid, Stationary
 from formation_marl.sim.config import ScenarioConfig
 from formation_marl.sim.world import (
     NO_OBSTACLE_CLEARANCE,
     World,
     _wrap,
-    scalar_motion,
-    scalar_unicycle,
 )
 
 
@@ -83,41 +80,6 @@ def test_no_obstacles_no_walls_gives_sentinel():
     w.step({})
     assert w.min_clearance("follower_0") == NO_OBSTACLE_CLEARANCE
     assert w.nearest_obstacle("follower_0") == -1
-
-
-TRAJECTORIES = [
-    Sinusoid(),  # eq. (42)
-    Sinusoid(vx=-0.2, amplitude=0.7, omega=1.3, x0=2.0, y0=-1.0, phase=0.4, heading=2.1),
-    Linear(x0=-0.35, y0=2.42, vx=0.1, vy=-0.1),
-    Stationary(x0=1.5, y0=-2.0),
-    Piecewise(x0=5.0, y0=-3.0, segments=(Segment(1.0, 0.0, 0.3, -0.3),
-                                         Segment(1.0, math.pi, 0.0, 0.5),
-                                         Segment(0.7, 1.1, 0.2, 0.1))),
-]
-
-
-@pytest.mark.parametrize("traj", TRAJECTORIES, ids=lambda t: type(t).__name__)
-def test_scalar_motion_is_bit_identical_to_core(traj):
-    pos, vel = scalar_motion(traj)
-    ts = np.concatenate([[0.0, 1.0, 2.0, 2.7, -0.5], np.random.default_rng(0).uniform(0, 60, 500)])
-    for t in ts:
-        t = float(t)
-        assert pos(t) == tuple(traj.position(t)), t
-        assert vel(t) == tuple(traj.velocity(t)), t
-    uni = scalar_unicycle(traj)
-    for t in ts:
-        assert uni(float(t)) == traj.unicycle(float(t)), t
-
-
-def test_scalar_motion_falls_back_to_methods_of_unknown_trajectories():
-    class Circle(Linear):
-        def position(self, t):
-            return np.array([math.cos(t), math.sin(t)])
-
-    pos, vel = scalar_motion(Circle(vx=0.5))
-    assert pos(1.0) == (math.cos(1.0), math.sin(1.0))
-    assert vel(3.0) == (0.5, 0.0)
-    assert scalar_unicycle(Circle(vx=0.5))(1.0) == Circle(vx=0.5).unicycle(1.0)
 
 
 def test_wrap_is_bit_identical_to_core_wrap_angle():

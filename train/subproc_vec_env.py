@@ -64,15 +64,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import (
-    VecEnv,
     VecEnvIndices,
     VecEnvObs,
     VecEnvStepReturn,
 )
 
-from formation_marl.train.vec_env import _SEED_MAX, ParallelEnvVecEnv
+from formation_marl.train.vec_env import ParallelEnvVecEnv, SlotVecEnv, envelope
 
 __all__ = ["SubprocParallelVecEnv", "SubprocWorkerError", "split_copies"]
 
@@ -246,7 +244,7 @@ def _check_picklable(name: str, obj: Any) -> None:
             "(or use ParallelEnvVecEnv / n_workers=1)") from None
 
 
-class SubprocParallelVecEnv(VecEnv):
+class SubprocParallelVecEnv(SlotVecEnv):
     """``n_envs`` PettingZoo ParallelEnv copies in ``n_workers`` processes, one slot per agent.
 
     Same slots, spaces, seeding and results as
@@ -292,7 +290,6 @@ class SubprocParallelVecEnv(VecEnv):
             _check_picklable("fixed_policy_fn", fixed_policy_fn)
         controlled = None if controlled_agents is None else list(controlled_agents)
 
-        self.n_copies = n_envs
         self.n_workers = n_workers
         self.start_method = start_method
         self.blocks = split_copies(n_envs, n_workers)
@@ -329,23 +326,16 @@ class SubprocParallelVecEnv(VecEnv):
                     raise ValueError(f"worker {k} built env copies with {key} {other[key]}, "
                                      f"worker 0 has {meta[key]}; env_fn must build identical "
                                      "envs")
-        obs0 = meta["observation_space"]
-        low, high = obs0.low.copy(), obs0.high.copy()
-        for other in metas[1:]:
-            np.minimum(low, other["observation_space"].low, out=low)
-            np.maximum(high, other["observation_space"].high, out=high)
-        obs_space = spaces.Box(low, high, obs0.shape, obs0.dtype)
         self.possible_agents: list[str] = list(meta["possible_agents"])
-        self.agents: list[str] = list(meta["agents"])
         self.fixed_agents: list[str] = list(meta["fixed_agents"])
-        self.n_agents = len(self.agents)
-        self._slot_copy = np.repeat(np.arange(n_envs), self.n_agents)
-        # slot range [lo, hi) of each worker
-        self._slot_ranges = [(first * self.n_agents, (first + m) * self.n_agents)
+        # slot range [lo, hi) of each worker (VecEnv.__init__ already asks the workers)
+        n_agents = len(meta["agents"])
+        self._slot_ranges = [(first * n_agents, (first + m) * n_agents)
                              for first, m in self.blocks]
         self._slot_worker = np.repeat(np.arange(n_workers),
-                                      [m * self.n_agents for _, m in self.blocks])
-        super().__init__(n_envs * self.n_agents, obs_space, meta["action_space"])
+                                      [m * n_agents for _, m in self.blocks])
+        self._init_slots(n_envs, meta["agents"],
+                         envelope([m["observation_space"] for m in metas]), meta["action_space"])
 
     # ----------------------------------------------------------------- worker messaging
     def _worker_text(self, k: int) -> str:
@@ -423,14 +413,6 @@ class SubprocParallelVecEnv(VecEnv):
         return dict(zip(payloads, self._gather(payloads, cmd, reraise=reraise), strict=True))
 
     # ----------------------------------------------------------------- slot mapping
-    def copy_of_slot(self, slot: int) -> int:
-        """Index of the env copy that owns VecEnv slot ``slot``."""
-        return int(self._slot_copy[slot])
-
-    def agent_of_slot(self, slot: int) -> str:
-        """Agent name driven by VecEnv slot ``slot``."""
-        return self.agents[slot % self.n_agents]
-
     def worker_of_slot(self, slot: int) -> int:
         """Index of the worker process holding VecEnv slot ``slot``."""
         return int(self._slot_worker[slot])
@@ -442,9 +424,7 @@ class SubprocParallelVecEnv(VecEnv):
         As :meth:`ParallelEnvVecEnv.seed` (worker ``k`` whose first copy is ``c_k`` is seeded
         with ``seed + c_k``). ``seed=None`` draws a random base seed.
         """
-        if seed is None:
-            seed = int(np.random.default_rng().integers(0, _SEED_MAX))
-        seed = int(seed)
+        seed = self._base_seed(seed)
         replies = self._call("seed", {k: seed + first for k, (first, _) in
                                       enumerate(self.blocks)})
         self._seeds = [s for k in range(self.n_workers) for s in replies[k]]
@@ -469,10 +449,7 @@ class SubprocParallelVecEnv(VecEnv):
         self._check_usable()
         if self._waiting:
             raise RuntimeError("step_async called twice without step_wait")
-        actions = np.asarray(actions)
-        expected = (self.num_envs, *self.action_space.shape)
-        if actions.shape != expected:
-            raise ValueError(f"actions: shape {actions.shape}, expected {expected}")
+        actions = self._checked_actions(actions)
         for k, (lo, hi) in enumerate(self._slot_ranges):
             self._send(k, "step", actions[lo:hi])
         self._waiting = True

@@ -49,7 +49,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-__all__ = ["AgentEndError", "FunctionPolicy", "ParallelEnvVecEnv"]
+__all__ = ["AgentEndError", "FunctionPolicy", "ParallelEnvVecEnv", "SlotVecEnv", "envelope"]
 
 _SEED_MAX = 2**31 - 1  # episode seeds stay in the int32 range every env accepts
 
@@ -97,7 +97,6 @@ def _shared_spaces(envs: Sequence[Any], agents: Sequence[str]) -> tuple[spaces.B
     if not isinstance(obs0, spaces.Box) or not isinstance(act0, spaces.Box):
         raise TypeError("ParallelEnvVecEnv needs Box observation and action spaces, got "
                         f"{type(obs0).__name__} and {type(act0).__name__} for agent {ref!r}")
-    low, high = obs0.low.copy(), obs0.high.copy()
     for i, env in enumerate(envs):
         for a in agents:
             obs, act = env.observation_space(a), env.action_space(a)
@@ -109,12 +108,56 @@ def _shared_spaces(envs: Sequence[Any], agents: Sequence[str]) -> tuple[spaces.B
             if act != act0:
                 raise ValueError(f"agent {a!r} (copy {i}) has action space {act}, agent {ref!r} "
                                  f"has {act0}; parameter sharing needs identical action spaces")
-            np.minimum(low, obs.low, out=low)
-            np.maximum(high, obs.high, out=high)
-    return spaces.Box(low, high, obs0.shape, obs0.dtype), act0
+    return envelope([env.observation_space(a) for env in envs for a in agents]), act0
 
 
-class ParallelEnvVecEnv(VecEnv):
+def envelope(boxes: Sequence[spaces.Box]) -> spaces.Box:
+    """The ``Box`` holding every box of ``boxes`` (one shape and dtype): elementwise min of
+    the lows, max of the highs."""
+    low, high = boxes[0].low.copy(), boxes[0].high.copy()
+    for box in boxes[1:]:
+        np.minimum(low, box.low, out=low)
+        np.maximum(high, box.high, out=high)
+    return spaces.Box(low, high, boxes[0].shape, boxes[0].dtype)
+
+
+class SlotVecEnv(VecEnv):
+    """What both VecEnvs share: ``n_copies`` env copies x ``n_agents`` learner agents flattened
+    into slots ``s = copy * n_agents + j`` (agent ``agents[j]`` of that copy), the action check
+    and the base seed."""
+
+    def _init_slots(self, n_copies: int, agents: Sequence[str], observation_space: spaces.Box,
+                    action_space: spaces.Box) -> None:
+        self.n_copies = n_copies
+        self.agents: list[str] = list(agents)  # learner agents, slot order within a copy
+        self.n_agents = len(self.agents)
+        self._slot_copy = np.repeat(np.arange(n_copies), self.n_agents)
+        VecEnv.__init__(self, n_copies * self.n_agents, observation_space, action_space)
+
+    def copy_of_slot(self, slot: int) -> int:
+        """Index of the env copy that owns VecEnv slot ``slot``."""
+        return int(self._slot_copy[slot])
+
+    def agent_of_slot(self, slot: int) -> str:
+        """Agent name driven by VecEnv slot ``slot``."""
+        return self.agents[slot % self.n_agents]
+
+    def _checked_actions(self, actions) -> np.ndarray:
+        actions = np.asarray(actions)
+        expected = (self.num_envs, *self.action_space.shape)
+        if actions.shape != expected:
+            raise ValueError(f"actions: shape {actions.shape}, expected {expected}")
+        return actions
+
+    @staticmethod
+    def _base_seed(seed: int | None) -> int:
+        """``seed`` as an int; ``None`` draws a random base seed (as SB3 does)."""
+        if seed is None:
+            return int(np.random.default_rng().integers(0, _SEED_MAX))
+        return int(seed)
+
+
+class ParallelEnvVecEnv(SlotVecEnv):
     """``n_envs`` copies of a PettingZoo ParallelEnv as one SB3 VecEnv, one slot per agent.
 
     :param env_fn: factory returning a fresh (not yet reset) ``ParallelEnv``; called ``n_envs``
@@ -138,7 +181,6 @@ class ParallelEnvVecEnv(VecEnv):
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs: {n_envs!r} must be an integer >= 1")
         self.envs = [env_fn() for _ in range(n_envs)]
-        self.n_copies = n_envs
         possible = list(self.envs[0].possible_agents)
         for i, env in enumerate(self.envs[1:], start=1):
             if list(env.possible_agents) != possible:
@@ -153,7 +195,6 @@ class ParallelEnvVecEnv(VecEnv):
                 raise ValueError(f"controlled_agents: {controlled} must be a non-empty list of "
                                  f"distinct agents from possible_agents {possible}")
         self.possible_agents = possible
-        self.agents: list[str] = controlled  # learner agents, slot order within a copy
         self.fixed_agents: list[str] = [a for a in possible if a not in controlled]
         if self.fixed_agents and fixed_policy_fn is None:
             raise ValueError(f"agents {self.fixed_agents} are not in controlled_agents; pass "
@@ -162,11 +203,8 @@ class ParallelEnvVecEnv(VecEnv):
             raise ValueError("fixed_policy_fn given but every agent is controlled")
         self.fixed_policies = ([fixed_policy_fn(env, list(self.fixed_agents)) for env in self.envs]
                                if self.fixed_agents else [])
-        self.n_agents = len(controlled)
-
         obs_space, act_space = _shared_spaces(self.envs, controlled)
-        num_slots = n_envs * self.n_agents
-        self._slot_copy = np.repeat(np.arange(n_envs), self.n_agents)
+        num_slots = n_envs * len(controlled)
         self._obs_buf = np.zeros((num_slots, *obs_space.shape), dtype=obs_space.dtype)
         self._rew_buf = np.zeros(num_slots, dtype=np.float32)
         self._done_buf = np.zeros(num_slots, dtype=bool)
@@ -176,16 +214,7 @@ class ParallelEnvVecEnv(VecEnv):
         self._episode_rngs: list[np.random.Generator | None] = [None] * n_envs
         self._fixed_obs: list[dict[str, Any]] = [{} for _ in range(n_envs)]
         self._fixed_infos: list[dict[str, Any]] = [{} for _ in range(n_envs)]
-        super().__init__(num_slots, obs_space, act_space)
-
-    # ----------------------------------------------------------------- slot mapping
-    def copy_of_slot(self, slot: int) -> int:
-        """Index of the env copy that owns VecEnv slot ``slot``."""
-        return int(self._slot_copy[slot])
-
-    def agent_of_slot(self, slot: int) -> str:
-        """Agent name driven by VecEnv slot ``slot``."""
-        return self.agents[slot % self.n_agents]
+        self._init_slots(n_envs, controlled, obs_space, act_space)
 
     # ----------------------------------------------------------------- seeding
     def seed(self, seed: int | None = None) -> list[int | None]:
@@ -194,9 +223,7 @@ class ParallelEnvVecEnv(VecEnv):
         Also seeds each copy's episode-seed generator, so every later episode (auto-reset) is
         reproducible too. ``seed=None`` draws a random base seed (as SB3 does).
         """
-        if seed is None:
-            seed = int(np.random.default_rng().integers(0, _SEED_MAX))
-        seed = int(seed)
+        seed = self._base_seed(seed)
         self._copy_seeds = [seed + i for i in range(self.n_copies)]
         self._episode_rngs = [np.random.default_rng(np.random.SeedSequence([seed + i, 0x5EED]))
                               for i in range(self.n_copies)]
@@ -242,11 +269,7 @@ class ParallelEnvVecEnv(VecEnv):
         """Store the actions, shape ``(num_envs, *action_shape)``."""
         if self._needs_reset:
             raise RuntimeError("ParallelEnvVecEnv.step called before reset()")
-        actions = np.asarray(actions)
-        expected = (self.num_envs, *self.action_space.shape)
-        if actions.shape != expected:
-            raise ValueError(f"actions: shape {actions.shape}, expected {expected}")
-        self._actions = actions
+        self._actions = self._checked_actions(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
         """Step every copy; auto-reset copies whose episode ended (SB3 semantics)."""

@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 
 TWO_PI = 2.0 * np.pi
 
 
+def wrap_angles(angle_rad: np.ndarray) -> np.ndarray:
+    """:func:`wrap_angle` of a float array (no conversion or checks: the batched hot paths)."""
+    wrapped = (angle_rad + np.pi) % TWO_PI - np.pi
+    # Rounding can land exactly on +pi (inputs just below -pi): keep the half-open contract.
+    return np.where(wrapped >= np.pi, wrapped - TWO_PI, wrapped)
+
+
 def wrap_angle(angle_rad):
     """Wrap an angle (scalar or array, rad) into ``[-pi, pi)``."""
-    wrapped = (np.asarray(angle_rad, dtype=float) + np.pi) % TWO_PI - np.pi
-    # Rounding can land exactly on +pi (inputs just below -pi): keep the half-open contract.
-    wrapped = np.where(wrapped >= np.pi, wrapped - TWO_PI, wrapped)
+    wrapped = wrap_angles(np.asarray(angle_rad, dtype=float))
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
 
@@ -22,6 +28,18 @@ def wrap_angle_scalar(angle_rad: float) -> float:
     bit-identical to :func:`wrap_angle`; about 20x faster on a single value, for hot paths)."""
     wrapped = (angle_rad + math.pi) % TWO_PI - math.pi
     return wrapped - TWO_PI if wrapped >= math.pi else wrapped
+
+
+#: Elementary functions of the batched formula kernels (``formation_marl.core``), which take
+#: ``ops=`` one of these: ``ARRAY`` evaluates a kernel on numpy arrays (many followers in one
+#: call), ``SCALAR`` on Python floats (one follower, no numpy call overhead: cheaper below a
+#: few dozen elements). The formula is the same text either way; +, -, *, /, cos, sin, atan2
+#: and the wrap give the same IEEE values in both (``tests/test_angles.py``); hypot may differ
+#: in the last bit (CPython's vs the C library's).
+ARRAY = SimpleNamespace(cos=np.cos, sin=np.sin, atan2=np.arctan2, hypot=np.hypot,
+                        wrap=wrap_angles)
+SCALAR = SimpleNamespace(cos=math.cos, sin=math.sin, atan2=math.atan2, hypot=math.hypot,
+                         wrap=wrap_angle_scalar)
 
 
 def rotation(theta_rad: float) -> np.ndarray:

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation_marl.configio import bounds, validate
-from formation_marl.core.angles import wrap_angle
+from formation_marl.core.angles import ARRAY
 from formation_marl.core.robot import RobotParams, mass_matrix, parameter_vector, regressor
 
 #: Default control period of the whole project (s): 50 Hz. The paper's torque loop with the
@@ -135,6 +135,15 @@ def _finite(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
+def body_frame_error(x, y, th, x_w, y_w, th_w, ops=ARRAY):
+    """Eq. (24) kernel (no checks): ``(x_E, y_E, theta_E)`` of waypoint ``(x_w, y_w, th_w)``
+    seen from pose ``(x, y, th)``; on arrays (``ops=ARRAY``) or Python floats
+    (``ops=SCALAR``, :mod:`formation_marl.core.angles`)."""
+    c, s = ops.cos(th), ops.sin(th)
+    dx, dy = x_w - x, y_w - y
+    return c * dx + s * dy, -s * dx + c * dy, ops.wrap(th_w - th)
+
+
 def kinematic_error(q, q_w) -> np.ndarray:
     """Eq. (24): ``E_q = (x_E, y_E, theta_E)``, the waypoint ``q_w`` in the body frame of ``q``.
 
@@ -144,10 +153,8 @@ def kinematic_error(q, q_w) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     q_w = np.asarray(q_w, dtype=float)
-    dx, dy = q_w[..., 0] - q[..., 0], q_w[..., 1] - q[..., 1]
-    c, s = np.cos(q[..., 2]), np.sin(q[..., 2])
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(q_w[..., 2] - q[..., 2])],
-                    axis=-1)
+    return np.stack(body_frame_error(q[..., 0], q[..., 1], q[..., 2], q_w[..., 0], q_w[..., 1],
+                                     q_w[..., 2]), axis=-1)
 
 
 def kinematic_law(E_q, v_w: float, w_w: float, gains: KinematicGains) -> tuple[float, float]:

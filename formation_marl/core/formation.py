@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation_marl.configio import ConfigError, bounds, validate
-from formation_marl.core.angles import wrap_angle
+from formation_marl.core.angles import ARRAY
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,14 @@ def _scalar_or_array(x):
     return float(x) if np.ndim(x) == 0 else x
 
 
+def waypoints(x_l, y_l, th_l, l, beta, ops=ARRAY):
+    """Eq. (8) kernel (no checks): ``(x_iw, y_iw, theta_iw)`` from the leader pose
+    components, on arrays (``ops=ARRAY``) or Python floats (``ops=SCALAR``, see
+    :mod:`formation_marl.core.angles`)."""
+    a = beta + th_l
+    return x_l - l * ops.cos(a), y_l - l * ops.sin(a), ops.wrap(th_l)
+
+
 def formation_waypoint(leader_pose, l, beta) -> np.ndarray:
     """Follower waypoint ``q_iw = (x_iw, y_iw, theta_iw)`` of eq. (8) (m, m, rad).
 
@@ -73,9 +81,7 @@ def formation_waypoint(leader_pose, l, beta) -> np.ndarray:
     the result has the shape of ``leader_pose``.
     """
     P = _pose(leader_pose, "leader_pose")
-    x, y, th = P[..., 0], P[..., 1], P[..., 2]
-    a = beta + th
-    return np.stack([x - l * np.cos(a), y - l * np.sin(a), wrap_angle(th)], axis=-1)
+    return np.stack(waypoints(P[..., 0], P[..., 1], P[..., 2], l, beta), axis=-1)
 
 
 def waypoint_xy_velocity(leader_pose, leader_v: float, leader_w: float, l: float,
@@ -94,6 +100,12 @@ def waypoint_xy_velocity(leader_pose, leader_v: float, leader_w: float, l: float
                      leader_v * math.sin(th) - l * leader_w * math.cos(a)])
 
 
+def waypoint_inputs(leader_v, leader_w, l, beta, ops=ARRAY):
+    """Eqs. (21)-(23) kernel (no checks): ``(v_iw, w_iw) = (v_L + l sin(beta) w_L, w_L)``
+    (see :func:`waypoint_velocity`); arrays or floats as :func:`waypoints`."""
+    return leader_v + l * ops.sin(beta) * leader_w, leader_w * 1.0
+
+
 def waypoint_velocity(leader_pose, leader_v, leader_w, l, beta):
     """Waypoint inputs ``(v_iw, w_iw)`` (m/s, rad/s) of the waypoint model (21)-(23).
 
@@ -109,8 +121,15 @@ def waypoint_velocity(leader_pose, leader_v, leader_w, l, beta):
     must absorb. Batched: arrays broadcast elementwise (then the two results are arrays).
     """
     _pose(leader_pose, "leader_pose")
-    return _scalar_or_array(leader_v + l * np.sin(beta) * leader_w), \
-        _scalar_or_array(leader_w * 1.0)
+    v, w = waypoint_inputs(leader_v, leader_w, l, beta)
+    return _scalar_or_array(v), _scalar_or_array(w)
+
+
+def errors(x_l, y_l, th_l, x, y, l, beta, ops=ARRAY):
+    """:func:`formation_errors` kernel (no checks): ``(distance_error, bearing_error)``;
+    arrays or floats as :func:`waypoints`."""
+    dx, dy = x_l - x, y_l - y
+    return ops.hypot(dx, dy) - l, ops.wrap(ops.wrap(ops.atan2(dy, dx) - th_l) - beta)
 
 
 def formation_errors(leader_pose, follower_pose, l, beta):
@@ -125,9 +144,8 @@ def formation_errors(leader_pose, follower_pose, l, beta):
     """
     L = _pose(leader_pose, "leader_pose")
     F = _pose(follower_pose, "follower_pose")
-    dx, dy = L[..., 0] - F[..., 0], L[..., 1] - F[..., 1]
-    measured = wrap_angle(np.arctan2(dy, dx) - L[..., 2])
-    return _scalar_or_array(np.hypot(dx, dy) - l), _scalar_or_array(wrap_angle(measured - beta))
+    e_d, e_b = errors(L[..., 0], L[..., 1], L[..., 2], F[..., 0], F[..., 1], l, beta)
+    return _scalar_or_array(e_d), _scalar_or_array(e_b)
 
 
 def resolve_formation(links: Mapping[str, FormationLink], root: str = "leader",

@@ -112,12 +112,18 @@ def kinematics(q, v: float, w: float) -> np.ndarray:
     return np.array([v * np.cos(theta), v * np.sin(theta), w])
 
 
+def wheel_speed_pair(v, w, b: float, r: float):
+    """Eq. (2) on floats or arrays (no checks): ``(w_right, w_left)`` (rad/s) from ``v``
+    (m/s), ``w`` (rad/s), half axle ``b`` and wheel radius ``r`` (m)."""
+    bw = b * w
+    return (v + bw) / r, (v - bw) / r
+
+
 def wheel_speeds(v, w, params: RobotParams) -> np.ndarray:
     """Eq. (2): wheel angular speeds (rad/s)
     ``(w_right, w_left) = ((v + b w) / r, (v - b w) / r)``. Batched: arrays ``v``, ``w`` of
     shape ``(...)`` give ``(..., 2)``."""
-    bw = params.b * w
-    return np.stack([(v + bw) / params.r, (v - bw) / params.r], axis=-1)
+    return np.stack(wheel_speed_pair(v, w, params.b, params.r), axis=-1)
 
 
 def body_velocity(wheel_vel, params: RobotParams) -> tuple[float, float]:

@@ -21,7 +21,9 @@ Kinds (all used by the paper):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -30,16 +32,28 @@ REST_SPEED2 = 1e-12
 
 
 class Trajectory:
-    """Base class: subclasses provide position/velocity/acceleration."""
+    """Base class. Subclasses provide ``position_xy``, ``velocity_xy`` and ``acceleration_xy``
+    (``t`` in s -> a pair of Python floats, written with :mod:`math`: the World evaluates every
+    kinematic body several times per control period); the array methods and ``unicycle``
+    follow from them."""
 
-    def position(self, t: float) -> np.ndarray:  # pragma: no cover - abstract
+    def position_xy(self, t: float) -> tuple[float, float]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def velocity(self, t: float) -> np.ndarray:  # pragma: no cover - abstract
+    def velocity_xy(self, t: float) -> tuple[float, float]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def acceleration(self, t: float) -> np.ndarray:  # pragma: no cover - abstract
+    def acceleration_xy(self, t: float) -> tuple[float, float]:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def position(self, t: float) -> np.ndarray:
+        return np.array(self.position_xy(t))
+
+    def velocity(self, t: float) -> np.ndarray:
+        return np.array(self.velocity_xy(t))
+
+    def acceleration(self, t: float) -> np.ndarray:
+        return np.array(self.acceleration_xy(t))
 
     def pose(self, t: float) -> np.ndarray:
         """(x, y, theta) with theta the direction of travel (kept from t=0 direction if at rest)."""
@@ -52,12 +66,12 @@ class Trajectory:
 
     def unicycle(self, t: float) -> tuple[float, float]:
         """(v, w): speed along the path (m/s) and turn rate (rad/s)."""
-        v = self.velocity(t)
-        a = self.acceleration(t)
-        speed2 = float(v[0] ** 2 + v[1] ** 2)
+        vx, vy = self.velocity_xy(t)
+        ax, ay = self.acceleration_xy(t)
+        speed2 = vx ** 2 + vy ** 2
         if speed2 < REST_SPEED2:
             return 0.0, 0.0
-        return float(np.sqrt(speed2)), float((v[0] * a[1] - v[1] * a[0]) / speed2)
+        return math.sqrt(speed2), (vx * ay - vy * ax) / speed2
 
 
 @dataclass(frozen=True)
@@ -65,14 +79,14 @@ class Stationary(Trajectory):
     x0: float = 0.0
     y0: float = 0.0
 
-    def position(self, t: float) -> np.ndarray:
-        return np.array([self.x0, self.y0])
+    def position_xy(self, t: float) -> tuple[float, float]:
+        return self.x0, self.y0
 
-    def velocity(self, t: float) -> np.ndarray:
-        return np.zeros(2)
+    def velocity_xy(self, t: float) -> tuple[float, float]:
+        return 0.0, 0.0
 
-    def acceleration(self, t: float) -> np.ndarray:
-        return np.zeros(2)
+    def acceleration_xy(self, t: float) -> tuple[float, float]:
+        return 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -84,14 +98,14 @@ class Linear(Trajectory):
     vx: float = 0.0
     vy: float = 0.0
 
-    def position(self, t: float) -> np.ndarray:
-        return np.array([self.x0 + self.vx * t, self.y0 + self.vy * t])
+    def position_xy(self, t: float) -> tuple[float, float]:
+        return self.x0 + self.vx * t, self.y0 + self.vy * t
 
-    def velocity(self, t: float) -> np.ndarray:
-        return np.array([self.vx, self.vy])
+    def velocity_xy(self, t: float) -> tuple[float, float]:
+        return self.vx, self.vy
 
-    def acceleration(self, t: float) -> np.ndarray:
-        return np.zeros(2)
+    def acceleration_xy(self, t: float) -> tuple[float, float]:
+        return 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -110,21 +124,21 @@ class Sinusoid(Trajectory):
     phase: float = 0.0
     heading: float = 0.0
 
-    def _rot(self, v: np.ndarray) -> np.ndarray:
-        c, s = np.cos(self.heading), np.sin(self.heading)
-        return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+    def _rot(self, lx: float, ly: float) -> tuple[float, float]:
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        return c * lx - s * ly, s * lx + c * ly
 
-    def position(self, t: float) -> np.ndarray:
-        local = np.array([self.vx * t, self.amplitude * np.sin(self.omega * t + self.phase)])
-        return self._rot(local) + np.array([self.x0, self.y0])
+    def position_xy(self, t: float) -> tuple[float, float]:
+        x, y = self._rot(self.vx * t, self.amplitude * math.sin(self.omega * t + self.phase))
+        return x + self.x0, y + self.y0
 
-    def velocity(self, t: float) -> np.ndarray:
-        return self._rot(np.array([
-            self.vx, self.amplitude * self.omega * np.cos(self.omega * t + self.phase)]))
+    def velocity_xy(self, t: float) -> tuple[float, float]:
+        return self._rot(self.vx,
+                         self.amplitude * self.omega * math.cos(self.omega * t + self.phase))
 
-    def acceleration(self, t: float) -> np.ndarray:
-        return self._rot(np.array([
-            0.0, -self.amplitude * self.omega ** 2 * np.sin(self.omega * t + self.phase)]))
+    def acceleration_xy(self, t: float) -> tuple[float, float]:
+        return self._rot(0.0, -self.amplitude * self.omega ** 2
+                         * math.sin(self.omega * t + self.phase))
 
 
 @dataclass(frozen=True)
@@ -151,31 +165,42 @@ class Piecewise(Trajectory):
     y0: float
     segments: tuple[Segment, ...]
 
-    def _locate(self, t: float) -> tuple[np.ndarray, Segment, float]:
-        start = np.array([self.x0, self.y0], dtype=float)
-        t = max(float(t), 0.0)
-        for i, seg in enumerate(self.segments):
-            last = i == len(self.segments) - 1
-            if t <= seg.duration or last:
-                return start, seg, t
+    @cached_property
+    def _pieces(self) -> tuple[tuple[float, ...], ...]:
+        """Per segment ``(duration, speed, accel, cos heading, sin heading, start x, start y)``."""
+        if not self.segments:
+            raise ValueError("Piecewise trajectory needs at least one segment")
+        out, x, y = [], float(self.x0), float(self.y0)
+        for seg in self.segments:
+            ch, sh = math.cos(seg.heading), math.sin(seg.heading)
+            out.append((seg.duration, seg.speed, seg.accel, ch, sh, x, y))
             d = seg.speed * seg.duration + 0.5 * seg.accel * seg.duration ** 2
-            start = start + d * np.array([np.cos(seg.heading), np.sin(seg.heading)])
-            t -= seg.duration
-        raise ValueError("Piecewise trajectory needs at least one segment")
+            x, y = x + d * ch, y + d * sh
+        return tuple(out)
 
-    def position(self, t: float) -> np.ndarray:
-        start, seg, tau = self._locate(t)
-        d = seg.speed * tau + 0.5 * seg.accel * tau ** 2
-        return start + d * np.array([np.cos(seg.heading), np.sin(seg.heading)])
+    def _locate(self, t: float) -> tuple[tuple[float, ...], float]:
+        """The segment containing ``t`` and the time into it."""
+        pieces = self._pieces
+        t = max(float(t), 0.0)
+        for piece in pieces[:-1]:
+            if t <= piece[0]:
+                return piece, t
+            t -= piece[0]
+        return pieces[-1], t
 
-    def velocity(self, t: float) -> np.ndarray:
-        _, seg, tau = self._locate(t)
-        s = seg.speed + seg.accel * tau
-        return s * np.array([np.cos(seg.heading), np.sin(seg.heading)])
+    def position_xy(self, t: float) -> tuple[float, float]:
+        (_, speed, accel, ch, sh, x, y), tau = self._locate(t)
+        d = speed * tau + 0.5 * accel * tau ** 2
+        return x + d * ch, y + d * sh
 
-    def acceleration(self, t: float) -> np.ndarray:
-        _, seg, _ = self._locate(t)
-        return seg.accel * np.array([np.cos(seg.heading), np.sin(seg.heading)])
+    def velocity_xy(self, t: float) -> tuple[float, float]:
+        (_, speed, accel, ch, sh, _, _), tau = self._locate(t)
+        v = speed + accel * tau
+        return v * ch, v * sh
+
+    def acceleration_xy(self, t: float) -> tuple[float, float]:
+        (_, _, accel, ch, sh, _, _), _ = self._locate(t)
+        return accel * ch, accel * sh
 
 
 def paper_leader_reference() -> Sinusoid:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from formation_marl import __version__
+from formation_marl.baselines.base import Team
 from formation_marl.core.angles import body_to_world, wrap_angle
 from formation_marl.evaluation.metrics import (
     DEFAULT_THRESHOLDS,
@@ -34,6 +35,7 @@ from formation_marl.evaluation.metrics import (
     episode_metrics,
     summarize,
 )
+from formation_marl.sim.config import check_max_cycles
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -62,57 +64,16 @@ PolicyFactory = Callable[[str, Any, list[str]], Any]
 # Teams
 # ----------------------------------------------------------------------------------------------
 
-class AgentTeam:
-    """A team given as ``agent -> policy``; the same object may serve several agents.
-
-    Each distinct policy gets exactly its own agents' observations and infos and is reset once
-    per episode with the episode seed. Actions for agents outside a policy's assignment are
-    dropped.
-    """
-
-    def __init__(self, assignment: Mapping[str, Any]):
-        if not assignment:
-            raise ValueError("team: no agents assigned")
-        groups: dict[int, tuple[Any, list[str]]] = {}
-        for agent, policy in assignment.items():
-            for meth in ("reset", "act"):
-                if not callable(getattr(policy, meth, None)):
-                    raise TypeError(f"team: policy for {agent!r} ({type(policy).__name__}) has "
-                                    f"no {meth}() method (see docs/architecture.md)")
-            groups.setdefault(id(policy), (policy, []))[1].append(agent)
-        self.groups = [(p, tuple(a)) for p, a in groups.values()]
-        self.agents = tuple(assignment)
-
-    def reset(self, seed: int | None = None) -> None:
-        for policy, _ in self.groups:
-            policy.reset(seed)
-
-    def act(self, observations, infos=None) -> dict[str, np.ndarray]:
-        actions: dict[str, np.ndarray] = {}
-        for policy, agents in self.groups:
-            obs = {a: observations[a] for a in agents if a in observations}
-            if not obs:
-                continue
-            sub = None if infos is None else {a: infos.get(a, {}) for a in obs}
-            out = policy.act(obs, sub)
-            actions.update({a: out[a] for a in obs if a in out})
-        return actions
-
-    def diagnostics(self) -> dict[str, dict]:
-        out: dict[str, dict] = {}
-        for policy, agents in self.groups:
-            diag = getattr(policy, "diagnostics", None)
-            if callable(diag):
-                d = diag() or {}
-                out.update({a: d[a] for a in agents if a in d})
-        return out
+#: The team abstraction is :class:`formation_marl.baselines.base.Team` (one class); this name
+#: is kept for callers of the evaluation API.
+AgentTeam = Team
 
 
 def as_team(team: Any) -> Any:
-    """A mapping ``agent -> policy`` becomes an :class:`AgentTeam`; a team object (anything with
-    ``reset`` and ``act``, e.g. :class:`formation_marl.baselines.Team`) is returned as is."""
+    """A mapping ``agent -> policy`` becomes a :class:`~formation_marl.baselines.base.Team`; a
+    team object (anything with ``reset`` and ``act``) is returned as is."""
     if isinstance(team, Mapping):
-        return AgentTeam(team)
+        return Team(team)
     if callable(getattr(team, "act", None)) and callable(getattr(team, "reset", None)):
         return team
     raise TypeError(f"team: expected a mapping agent -> policy or an object with reset()/act(), "
@@ -532,7 +493,7 @@ def resolve_policy_spec(policy_spec: str | Mapping[str, str], agents: Sequence[s
 
 
 def build_team(env, assignment: Mapping[str, str],
-               policy_factory: PolicyFactory | None = None) -> AgentTeam:
+               policy_factory: PolicyFactory | None = None) -> Team:
     """One policy per distinct name, built for all agents that use it (so a multi-agent expert
     can coordinate, paper Section 3.1.4), combined into an :class:`AgentTeam`."""
     if policy_factory is None:
@@ -544,16 +505,16 @@ def build_team(env, assignment: Mapping[str, str],
     for name, agents in by_name.items():
         policy = policy_factory(name, env, list(agents))
         team.update({a: policy for a in agents})
-    return AgentTeam({a: team[a] for a in assignment})
+    return Team({a: team[a] for a in assignment})
 
 
 def resolve_scenario(scenario) -> tuple[Any, str | None, str | None]:
     """``(config, name, source)``: a name or YAML path is loaded with
-    ``formation_marl.sim.scenarios.load_scenario``; a config object is used as is."""
+    ``formation_marl.sim.scenarios.resolve_scenario``; a config object is used as is."""
     if isinstance(scenario, (str, Path)):
-        from formation_marl.sim.scenarios import load_scenario
+        from formation_marl.sim.scenarios import resolve_scenario as load
 
-        cfg = load_scenario(str(scenario))
+        cfg = load(str(scenario))
         source = str(scenario)
     else:
         cfg, source = scenario, None
@@ -688,9 +649,7 @@ def evaluate(scenario, policy_spec: str | Mapping[str, str], episodes: int = 1, 
         raise ValueError(f"episodes: {episodes!r} must be an integer >= 1")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed: {seed!r} must be an integer >= 0")
-    if max_cycles is not None and (isinstance(max_cycles, bool) or not isinstance(max_cycles, int)
-                                   or max_cycles < 1):
-        raise ValueError(f"max_cycles: {max_cycles!r} must be an integer >= 1 or None")
+    max_cycles = check_max_cycles(max_cycles)
     cfg, scen_name, source = resolve_scenario(scenario)
     env = (env_factory or _default_env_factory)(cfg, max_cycles)
     try:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import importlib.resources
 import math
+import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
@@ -32,7 +33,12 @@ from formation_marl.configio import (
     to_dict,
     validate,
 )
-from formation_marl.sim.config import ObstacleConfig, ScenarioConfig, TrajectoryConfig
+from formation_marl.sim.config import (
+    ObstacleConfig,
+    ScenarioConfig,
+    TrajectoryConfig,
+    check_max_cycles,
+)
 
 _PACKAGE = "formation_marl.configs.scenarios"
 
@@ -120,6 +126,29 @@ def load_scenario(name_or_path: str | Path, **overrides: Any) -> ScenarioConfig:
     except ConfigError as exc:
         raise ConfigError(f"{label}: {exc}") from None
     return scenario.with_overrides(**overrides) if overrides else scenario
+
+
+def resolve_scenario(scenario: Any, max_cycles: int | None = None,
+                     **overrides: Any) -> ScenarioConfig:
+    """The one place a scenario argument becomes a validated :class:`ScenarioConfig`.
+
+    ``scenario`` is a name (:func:`list_scenarios`), a YAML path or a ``ScenarioConfig``;
+    ``overrides`` are dotted field overrides (``ScenarioConfig.with_overrides``); ``max_cycles``
+    (``None`` or an integer >= 1, :func:`~formation_marl.sim.config.check_max_cycles`)
+    replaces the episode length, re-validating the config (the leader's velocity limits are
+    checked over the new horizon). Callers trust the result.
+    """
+    max_cycles = check_max_cycles(max_cycles)
+    if isinstance(scenario, ScenarioConfig):
+        cfg = scenario.with_overrides(**overrides) if overrides else scenario
+    elif isinstance(scenario, (str, os.PathLike)):
+        cfg = load_scenario(scenario, **overrides)
+    else:
+        raise ValueError(f"scenario: expected a scenario name, a YAML path or a ScenarioConfig, "
+                         f"got {type(scenario).__name__} {scenario!r}")
+    if max_cycles is not None and max_cycles != cfg.max_cycles:
+        cfg = cfg.with_overrides(max_cycles=max_cycles)
+    return cfg
 
 
 def scenario_sampler(name_or_path: str | Path, **overrides: Any):

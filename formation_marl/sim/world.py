@@ -55,7 +55,6 @@ import pymunk
 
 from formation_marl.core.angles import wrap_angle_scalar
 from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
-from formation_marl.core.trajectories import REST_SPEED2, Linear, Piecewise, Sinusoid, Stationary
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
 from formation_marl.sim.fastcalls import CALLS as _cp
 from formation_marl.sim.sensors import RangeFinder
@@ -129,131 +128,6 @@ class ObstacleState:
 
 
 _wrap = wrap_angle_scalar
-
-
-def scalar_motion(traj):
-    """``(position(t), velocity(t))`` of a :mod:`formation_marl.core.trajectories` object as
-    closures returning Python float pairs (m, m/s).
-
-    For the core classes (:class:`Linear`, :class:`Sinusoid` of eq. (42), :class:`Piecewise`,
-    :class:`Stationary`) they repeat the numpy methods' floating-point operations in the same
-    order on Python floats (bit-identical results, ~10x cheaper per call: the World evaluates
-    every kinematic body twice per substep); any other trajectory uses its own methods.
-    """
-    kind = type(traj)
-    if kind is Stationary:
-        x0, y0 = float(traj.x0), float(traj.y0)
-        return (lambda t: (x0, y0)), (lambda t: (0.0, 0.0))
-    if kind is Linear:
-        x0, y0, vx, vy = float(traj.x0), float(traj.y0), float(traj.vx), float(traj.vy)
-        return (lambda t: (x0 + vx * t, y0 + vy * t)), (lambda t: (vx, vy))
-    if kind is Sinusoid:
-        vx, amp, om, ph = float(traj.vx), float(traj.amplitude), float(traj.omega), \
-            float(traj.phase)
-        x0, y0 = float(traj.x0), float(traj.y0)
-        c, s = float(np.cos(traj.heading)), float(np.sin(traj.heading))
-        amp_om = amp * om
-
-        def sin_pos(t):
-            lx, ly = vx * t, amp * math.sin(om * t + ph)
-            return c * lx - s * ly + x0, s * lx + c * ly + y0
-
-        def sin_vel(t):
-            ly = amp_om * math.cos(om * t + ph)
-            return c * vx - s * ly, s * vx + c * ly
-
-        return sin_pos, sin_vel
-    if kind is Piecewise and traj.segments:
-        locate = _piecewise_locator(traj)
-
-        def pw_pos(t):
-            (_, speed, accel, ch, sh, x, y), tau = locate(t)
-            d = speed * tau + 0.5 * accel * tau ** 2
-            return x + d * ch, y + d * sh
-
-        def pw_vel(t):
-            (_, speed, accel, ch, sh, _, _), tau = locate(t)
-            v = speed + accel * tau
-            return v * ch, v * sh
-
-        return pw_pos, pw_vel
-
-    def generic_pos(t):
-        p = traj.position(t)
-        return float(p[0]), float(p[1])
-
-    def generic_vel(t):
-        v = traj.velocity(t)
-        return float(v[0]), float(v[1])
-
-    return generic_pos, generic_vel
-
-
-def _piecewise_locator(traj: Piecewise):
-    """``locate(t) -> (segment row, time into it)`` of a :class:`Piecewise` path on Python
-    floats; a row is ``(duration, speed, accel, cos heading, sin heading, start x, start y)``
-    (the same operations as ``Piecewise._locate``)."""
-    segs, sx, sy = [], float(traj.x0), float(traj.y0)
-    for seg in traj.segments:
-        ch, sh = float(np.cos(seg.heading)), float(np.sin(seg.heading))
-        segs.append((seg.duration, seg.speed, seg.accel, ch, sh, sx, sy))
-        d = seg.speed * seg.duration + 0.5 * seg.accel * seg.duration ** 2
-        sx, sy = sx + d * ch, sy + d * sh
-    last = len(segs) - 1
-
-    def locate(t):
-        t = max(float(t), 0.0)
-        for i, sg in enumerate(segs):
-            if t <= sg[0] or i == last:
-                return sg, t
-            t -= sg[0]
-        raise AssertionError  # unreachable: the last segment always matches
-
-    return locate
-
-
-def scalar_unicycle(traj):
-    """``unicycle(t) -> (v, w)`` (m/s, rad/s) of a trajectory as a closure on Python floats.
-
-    For the core classes it repeats ``Trajectory.unicycle``'s floating-point operations (with
-    :func:`scalar_motion`'s velocity and the classes' accelerations) in the same order:
-    bit-identical, ~10x cheaper; any other trajectory uses its own method."""
-    kind = type(traj)
-    if kind is Stationary or kind is Linear:
-        def acc(t):
-            return 0.0, 0.0
-    elif kind is Sinusoid:
-        amp, om, ph = float(traj.amplitude), float(traj.omega), float(traj.phase)
-        c, s = float(np.cos(traj.heading)), float(np.sin(traj.heading))
-        k = -amp * om ** 2
-
-        def acc(t):
-            ly = k * math.sin(om * t + ph)
-            return c * 0.0 - s * ly, s * 0.0 + c * ly
-    elif kind is Piecewise and traj.segments:
-        locate = _piecewise_locator(traj)
-
-        def acc(t):
-            (_, _, accel, ch, sh, _, _), _ = locate(t)
-            return accel * ch, accel * sh
-    else:
-        def generic(t):
-            v, w = traj.unicycle(t)
-            return float(v), float(w)
-
-        return generic
-    _, vel = scalar_motion(traj)
-    eps = REST_SPEED2
-
-    def unicycle(t):
-        vx, vy = vel(t)
-        ax, ay = acc(t)
-        speed2 = vx ** 2 + vy ** 2
-        if speed2 < eps:
-            return 0.0, 0.0
-        return math.sqrt(speed2), (vx * ay - vy * ax) / speed2
-
-    return unicycle
 
 
 class _Robot:
@@ -339,8 +213,9 @@ class World:
         self._robots: dict[str, _Robot] = {}
         self._shape_robot: dict[pymunk.Shape, _Robot] = {}
         self._leader_traj = scenario.leader.trajectory.build()
-        self._leader_pos, self._leader_vel = scalar_motion(self._leader_traj)
-        self._leader_unicycle = scalar_unicycle(self._leader_traj)
+        self._leader_pos = self._leader_traj.position_xy
+        self._leader_vel = self._leader_traj.velocity_xy
+        self._leader_unicycle = self._leader_traj.unicycle
         self._leader_uni: tuple[int, tuple[float, float]] = (-1, (0.0, 0.0))
         self._b, self._r = float(p.b), float(p.r)
         self._limits = bool(scenario.enforce_velocity_limits)
@@ -542,7 +417,8 @@ class World:
             self._obstacle_shapes.append(shape)
             if oc.is_moving:
                 self._moving.append((st, body, traj))
-                self._moving_fast.append((st, _cp.body_handle(body), *scalar_motion(traj)))
+                self._moving_fast.append((st, _cp.body_handle(body), traj.position_xy,
+                                          traj.velocity_xy))
         self.obstacles: tuple[ObstacleState, ...] = tuple(states)
 
     @staticmethod
