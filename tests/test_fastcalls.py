@@ -10,8 +10,7 @@ import pymunk
 import pytest
 
 from formation_marl.commands.bench import clutter_scenario
-from formation_marl.sim import fastcalls, sensors
-from formation_marl.sim import world as world_mod
+from formation_marl.sim import fastcalls, physics, queries, sensors
 from formation_marl.sim.world import World
 
 NATIVE = fastcalls.native_calls()
@@ -103,9 +102,10 @@ def test_world_is_bit_identical_on_the_public_table(monkeypatch):
     native = run()
     for name in ("get_angle", "get_angular_velocity", "get_velocity", "get_position",
                  "set_position", "set_angle", "set_velocity", "set_angular_velocity"):
-        monkeypatch.setattr(world_mod, "_" + name, getattr(PUBLIC, name))
-    monkeypatch.setattr(world_mod, "_apply_force", PUBLIC.apply_force_at_local_point)
-    monkeypatch.setattr(world_mod, "_cp", PUBLIC)
+        monkeypatch.setattr(physics, "_" + name, getattr(PUBLIC, name))
+    monkeypatch.setattr(physics, "_apply_force", PUBLIC.apply_force_at_local_point)
+    monkeypatch.setattr(physics, "_cp", PUBLIC)
+    monkeypatch.setattr(queries, "_cp", PUBLIC)
     monkeypatch.setattr(fastcalls, "CALLS", PUBLIC)
     monkeypatch.setattr(sensors, "CALLS", PUBLIC)  # RangeFinder.cast without a caster
     assert run() == native

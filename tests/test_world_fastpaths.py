@@ -9,12 +9,10 @@ import pytest
 
 from formation_marl.commands.bench import clutter_scenario
 from formation_marl.configio import from_mapping
-from formation_marl.core.angles import wrap_angle
 from formation_marl.sim.config import ScenarioConfig
 from formation_marl.sim.world import (
     NO_OBSTACLE_CLEARANCE,
     World,
-    _wrap,
 )
 
 
@@ -80,14 +78,6 @@ def test_no_obstacles_no_walls_gives_sentinel():
     w.step({})
     assert w.min_clearance("follower_0") == NO_OBSTACLE_CLEARANCE
     assert w.nearest_obstacle("follower_0") == -1
-
-
-def test_wrap_is_bit_identical_to_core_wrap_angle():
-    xs = np.concatenate([np.random.default_rng(1).uniform(-40, 40, 2000),
-                         [math.pi, -math.pi, 0.0, math.nextafter(-math.pi, -4.0), 3 * math.pi]])
-    for x in xs:
-        assert _wrap(float(x)) == wrap_angle(float(x))
-        assert -math.pi <= _wrap(float(x)) < math.pi
 
 
 def ray_test_world() -> World:

@@ -23,18 +23,25 @@ from __future__ import annotations
 import math
 from bisect import bisect_left, bisect_right
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pymunk
 
-from formation_marl.sim.config import SensorConfig
+from formation_marl.sim.config import ScenarioConfig, SensorConfig
 from formation_marl.sim.fastcalls import CALLS
+
+if TYPE_CHECKING:
+    from formation_marl.sim.physics import _Robot
 
 #: Safety margin (m) of the ray prefilter: a ray is cast if it passes within a bounding circle
 #: grown by this much (or this close to a wall), so rounding can never skip a real hit.
 PREFILTER_MARGIN_M = 1e-6
 #: Angular safety margin (rad) added to every prefilter sector (rounding of bearings).
 PREFILTER_MARGIN_RAD = 1e-7
+#: Ray prefilter: robots x (moving obstacles + robots) from which the step's dynamic circles
+#: are reduced per robot by one numpy distance test (below it a Python loop is cheaper).
+_NEAR_BATCH_MIN = 96
 
 _HALF_PI = 0.5 * math.pi
 _TWO_PI = 2.0 * math.pi
@@ -208,3 +215,166 @@ class RangeFinder:
         ranges = self.cast(space, x, y, heading, shape_filter, circles=circles, bounds=bounds,
                            rays=rays, caster=caster)
         return self.corrupt(ranges, rng) if self.noisy else ranges
+
+
+class Sensing:
+    """The range finders of a :class:`~formation_marl.sim.physics.Physics` world's robots,
+    with the ray prefilter (a grid of static-obstacle bounding circles, the moving obstacles'
+    and robots' circles of the current step) and the step's scans.
+
+    A part of :class:`~formation_marl.sim.world.World`: it reads the physics' robots, bodies,
+    step index and Generator (for noise).
+    """
+
+    def _init_sensing(self, scenario: ScenarioConfig) -> None:
+        self.range_finder = RangeFinder(scenario.sensor)
+        self.ray_angles = self.range_finder.angles
+        self._scan_cache: dict[str, tuple[int, np.ndarray]] = {}
+        for rb in self._robots.values():
+            rb.caster = CALLS.segment_caster(self.space, rb.ray_filter)
+        self._build_ray_circles()
+
+    def _build_ray_circles(self) -> None:
+        """Bounding circles ``(cx, cy, rho)`` (m) of every shape a ray can hit but the walls
+        (the range finder's prefilter input, :meth:`_ray_circles_for`): static obstacles in a
+        grid of cells built lazily, moving obstacles and robot hulls at their current
+        positions."""
+        static, moving = [], []
+        for st, shape in zip(self.obstacles, self._obstacle_shapes, strict=True):
+            # body-frame geometry: static shapes live in the world frame (body at the origin)
+            centre = (0.0, 0.0) if st.moving else (float(st.position[0]), float(st.position[1]))
+            if isinstance(shape, pymunk.Circle):
+                ox, oy = shape.offset
+                rho = math.hypot(ox - centre[0], oy - centre[1]) + shape.radius
+            else:
+                rho = max(math.hypot(v.x - centre[0], v.y - centre[1])
+                          for v in shape.get_vertices()) + shape.radius
+            rho = max(rho, st.bounding_radius)
+            if st.moving:
+                moving.append((st, rho))
+            else:
+                static.append((float(st.position[0]), float(st.position[1]), rho))
+        self._ray_static = np.array(static, dtype=float).reshape(-1, 3)
+        reach2 = self.range_finder.reach2
+        self._ray_moving = [(st, rho, reach2(rho)) for st, rho in moving]
+        self._ray_robot_reach2 = reach2(self._radius)
+        #: side (m) of the static-obstacle grid cells of the ray prefilter
+        self._ray_cell_m = max(self.range_finder.max_range, 0.25)
+        self._ray_grid: dict[tuple[int, int], list[tuple[float, ...]]] = {}
+        self._ray_dyn: list[tuple[float, ...]] = []  # moving obstacles, then robots
+        self._ray_dyn_step = -1
+        self._ray_dyn_near: list[list[int]] | None = None
+        self._ray_robot_list = [self._robots[name] for name in self.names]
+        self._name_index = {name: k for k, name in enumerate(self.names)}
+
+    def _static_ray_circles(self, i: int, j: int) -> list[tuple[float, ...]]:
+        """Static obstacles' bounding circles that a ray cast from anywhere in grid cell
+        ``(i, j)`` (``[i G, (i + 1) G] x [j G, (j + 1) G]``, ``G`` = :attr:`_ray_cell_m`) may
+        reach: centre within ``max_range + rho`` of the cell (grown by 1 mm), cached per cell."""
+        cell = self._ray_grid.get((i, j))
+        if cell is None:
+            S = self._ray_static
+            g, pad = self._ray_cell_m, 1e-3
+            x0, x1, y0, y1 = i * g - pad, (i + 1) * g + pad, j * g - pad, (j + 1) * g + pad
+            dx = np.maximum(np.maximum(x0 - S[:, 0], S[:, 0] - x1), 0.0)
+            dy = np.maximum(np.maximum(y0 - S[:, 1], S[:, 1] - y1), 0.0)
+            reach = self.range_finder.max_range + S[:, 2] + pad
+            keep = dx * dx + dy * dy < reach * reach
+            reach2 = self.range_finder.reach2
+            cell = [(cx, cy, rho, reach2(rho)) for cx, cy, rho in S[keep].tolist()]
+            self._ray_grid[(i, j)] = cell
+        return cell
+
+    def _ray_circles_for(self, name: str, x: float, y: float) -> list[tuple[float, ...]]:
+        """Bounding circles ``(cx, cy, rho, reach2)`` (``RangeFinder.candidate_rays``) that the
+        rays of robot ``name`` at ``(x, y)`` may hit: the static obstacles near its grid cell,
+        every moving obstacle and every other robot's hull (never its own), at their positions
+        now."""
+        if self._ray_dyn_step != self._step_index:
+            self._refresh_dynamic_circles()
+        g = self._ray_cell_m
+        k = len(self._ray_moving) + self._name_index[name]
+        dyn = self._ray_dyn
+        return self._static_ray_circles(math.floor(x / g), math.floor(y / g)) + dyn[:k] \
+            + dyn[k + 1:]
+
+    def _scan_circles(self, rb: _Robot, x: float, y: float) -> list[tuple[float, ...]]:
+        """:meth:`_ray_circles_for` robot ``rb`` at its own position ``(x, y)`` now, with the
+        moving obstacles and robots already reduced to those within ray reach when the step's
+        batch test ran (:meth:`_refresh_dynamic_circles`); the candidate rays are the same."""
+        if self._ray_dyn_step != self._step_index:
+            self._refresh_dynamic_circles()
+        near = self._ray_dyn_near
+        if near is None:
+            return self._ray_circles_for(rb.name, x, y)
+        g = self._ray_cell_m
+        dyn = self._ray_dyn
+        return self._static_ray_circles(math.floor(x / g), math.floor(y / g)) + \
+            [dyn[j] for j in near[self._name_index[rb.name]]]
+
+    def _refresh_dynamic_circles(self) -> None:
+        """This step's moving-obstacle and robot circles (:attr:`_ray_dyn`) and, when there
+        are many (robots x circles >= :data:`_NEAR_BATCH_MIN`), for every robot the indices
+        of those whose centre is within ray reach of it (one numpy test, a superset of the
+        exact ``d2 < reach2`` test of ``RangeFinder.candidate_rays``; own hull excluded)."""
+        t_start, starts = self._moving_start
+        if t_start == self.t:  # the positions World.step just wrote (the same floats)
+            dyn = [(x, y, rho, reach2)
+                   for (x, y), (_st, rho, reach2) in zip(starts, self._ray_moving, strict=False)]
+        else:
+            dyn = [(float(st.position[0]), float(st.position[1]), rho, reach2)
+                   for st, rho, reach2 in self._ray_moving]
+        r, r2 = self._radius, self._ray_robot_reach2
+        snapshot, step = self._snapshot, self._step_index
+        dyn += [(*(rb.snap if rb.snap_step == step else snapshot(rb))[:2], r, r2)
+                for rb in self._ray_robot_list]
+        self._ray_dyn = dyn
+        self._ray_dyn_step = self._step_index
+        n_rob, n_mov = len(self._ray_robot_list), len(self._ray_moving)
+        if n_rob * len(dyn) < _NEAR_BATCH_MIN:
+            self._ray_dyn_near = None
+            return
+        D = np.array(dyn)
+        dx = D[None, :, 0] - D[n_mov:, None, 0]
+        dy = D[None, :, 1] - D[n_mov:, None, 1]
+        near = dx * dx + dy * dy < D[None, :, 3] * (1.0 + 1e-9)
+        own = np.arange(n_rob)
+        near[own, n_mov + own] = False
+        lists: list[list[int]] = [[] for _ in range(n_rob)]
+        rows, cols = np.nonzero(near)
+        for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
+            lists[i].append(j)
+        self._ray_dyn_near = lists
+
+    def scans(self, names=None) -> np.ndarray:
+        """:meth:`scan` of every robot in ``names`` (default :attr:`followers`), in that order
+        (the same noise draws as calling :meth:`scan` one by one): ``(len, n_rays)``."""
+        names = self.followers if names is None else names
+        out = np.empty((len(names), self.range_finder.n_rays))
+        for i, name in enumerate(names):
+            out[i] = self._scan_ref(name)
+        return out
+
+    def scan(self, name: str) -> np.ndarray:
+        """Range-finder reading of robot ``name``: ``(n_rays,)`` float64 in ``[0, max_range]``
+        (``max_range`` = no hit), rays from M at body angles :attr:`ray_angles`.
+
+        Cached per step, so repeated calls in one step return the same (noisy) scan."""
+        return self._scan_ref(name).copy()
+
+    def _scan_ref(self, name: str) -> np.ndarray:
+        """The cached scan array itself (callers must not modify it)."""
+        step = self._step_index
+        cached = self._scan_cache.get(name)
+        if cached is not None and cached[0] == step:
+            return cached[1]
+        rb = self._robots.get(name) or self._robot(name)
+        x, y, a = (rb.snap if rb.snap_step == step else self._snapshot(rb))[:3]
+        rf = self.range_finder
+        # RangeFinder.scan with the prefiltered rays and the robot's own caster
+        ranges = rf.cast_rays(x, y, a, rf.candidate_rays(x, y, a, self._scan_circles(rb, x, y),
+                                                         self._bounds), rb.caster)
+        if rf.noisy:
+            rf.corrupt(ranges, self.rng)
+        self._scan_cache[name] = (step, ranges)
+        return ranges
