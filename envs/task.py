@@ -22,6 +22,7 @@ adapter around this module.
 from __future__ import annotations
 
 import dataclasses
+import struct
 from math import hypot, isfinite
 
 import numpy as np
@@ -149,6 +150,11 @@ class FormationTask:
         # everything after the ranges is one row per follower (_observe)
         assert sl["ranges"].start == 0 and sl["neighbours"].start == sl["error"].start + 8
         self._n_rays = sl["ranges"].stop
+        size = sl["neighbours"].stop
+        self._pack_row = struct.Struct(f"{size - self._n_rays}d").pack_into
+        self._row_offsets = [8 * (i * size + self._n_rays) for i in range(F)]  # bytes
+        self._pack_P3 = struct.Struct(f"{9 * F}d").pack_into
+        self._pack_P2 = struct.Struct(f"{4 * F}d").pack_into
         self._b, self._r = self.robot.b, self.robot.r
         self._all_up = [True] * F
         self.max_cycles = int(cfg.max_cycles)
@@ -206,7 +212,10 @@ class FormationTask:
             wheels.append(wheel)
         obs = np.empty(self._lo.shape)
         np.multiply(world.scans(self.names), self._inv_rd, out=obs[:, :self._n_rays])
-        obs[:, self._n_rays:] = self._add_neighbours(q[1:], rows)
+        pack = self._pack_row  # the exact float64 bits, without numpy's list conversion
+        for offset, row in zip(self._row_offsets, self._add_neighbours(q[1:], rows),
+                               strict=True):
+            pack(obs, offset, *row)
         # np.clip (NaN stays NaN, inf is clipped) without its dispatch
         np.minimum(np.maximum(obs, self._lo, out=obs), self._hi, out=obs)
         if not isfinite(np.vdot(obs, obs)):  # the World raises first on a non-finite state
@@ -222,7 +231,9 @@ class FormationTask:
         self._readout, self._comms = readout, list(comms)
         self._e_d, self._e_b, self._wheels = e_d, e_b, wheels
         # rows 0:F poses, F:2F true waypoints, 2F:3F the leader pose (infos arrays, renderer)
-        self._P3 = np.array([*q[1:], *wps, *(q[:1] * len(wps))])
+        self._P3 = np.empty((3 * len(wps), 3))
+        self._pack_P3(self._P3, 0, *(v for row in (*q[1:], *wps, *(q[:1] * len(wps)))
+                                     for v in row))
         self.poses = q
         self.waypoints = self._P3[len(wps):2 * len(wps)]
         return obs.astype(np.float32)
@@ -273,7 +284,8 @@ class FormationTask:
         readout = self._readout
         P3 = self._P3
         F = len(self.names)
-        P2 = np.array([*self._wheels, *readout.torque])  # rows 0:F wheels, F:2F torques
+        P2 = np.empty((2 * F, 2))  # rows 0:F wheels, F:2F torques
+        self._pack_P2(P2, 0, *(v for row in (*self._wheels, *readout.torque) for v in row))
         t = float(world.t)
         return [{"distance_error": ed, "bearing_error": eb, "min_clearance": c,
                  "collision": hit, "collisions": n, "path_length": path, "comms": up,
