@@ -158,3 +158,26 @@ def test_experiment_robot_printed_values():
     assert p.r == pytest.approx(0.043 / 2)
     assert 2 * p.b == pytest.approx(0.069)
     assert p.m == pytest.approx(0.4)
+
+
+def test_drive_forces_make_the_rigid_body_obey_eq7():
+    """r F = Mbar_rigid dv/dt + Vbar v with dv/dt of eq. (7): the rigid body driven by
+    drive_forces accelerates its wheels as eq. (7) says (the spin inertia I_w included)."""
+    from formation_marl.core.robot import (
+        coriolis_matrix,
+        drive_forces,
+        rigid_body_mass_matrix,
+        spin_inertia_gain,
+        wheel_acceleration,
+        wheel_speed_pair,
+    )
+
+    P = PAPER_SIM_ROBOT
+    K, c = spin_inertia_gain(P), P.r ** 2 / (2.0 * P.b) * P.m_c * P.d
+    rng = np.random.default_rng(3)
+    for v, w, u1, u2 in rng.uniform(-2.0, 2.0, (50, 4)):
+        wheels = np.array(wheel_speed_pair(v, w, P.b, P.r))
+        dv = wheel_acceleration(P, wheels, (u1, u2))
+        rhs = rigid_body_mass_matrix(P) @ dv + coriolis_matrix(P, w) @ wheels
+        np.testing.assert_allclose(P.r * np.array(drive_forces(v, w, u1, u2, P.b, P.r, c, K)),
+                                   rhs, rtol=1e-9, atol=1e-12)

@@ -142,6 +142,15 @@ def S_matrix(theta: float, params: RobotParams) -> np.ndarray:
     return 0.5 * params.r * np.array([[c, c], [s, s], [1.0 / params.b, -1.0 / params.b]])
 
 
+def rigid_body_mass_matrix(params: RobotParams) -> np.ndarray:
+    """``Mbar`` of eq. (7) without the wheels' spin inertia ``I_w Id`` (kg m^2): the part a
+    single rigid body (mass ``m``, inertia ``I`` about M) holds,
+    ``(r/2b)^2 [[m b^2 + I, m b^2 - I], [m b^2 - I, m b^2 + I]]``."""
+    k = (params.r / (2.0 * params.b)) ** 2
+    mb2 = params.m * params.b ** 2
+    return k * np.array([[mb2 + params.I, mb2 - params.I], [mb2 - params.I, mb2 + params.I]])
+
+
 def mass_matrix(params: RobotParams) -> np.ndarray:
     """``Mbar`` of eq. (7) (kg m^2), constant, symmetric positive definite (Property 1).
 
@@ -149,11 +158,7 @@ def mass_matrix(params: RobotParams) -> np.ndarray:
     (``I_w`` outside the factor, as in eq. (36)). Eigen-modes: translation ``(1, 1)`` with
     ``r^2 m / 2 + I_w`` and rotation ``(1, -1)`` with ``r^2 I / (2 b^2) + I_w``.
     """
-    k = (params.r / (2.0 * params.b)) ** 2
-    mb2 = params.m * params.b ** 2
-    diag = k * (mb2 + params.I) + params.I_w
-    off = k * (mb2 - params.I)
-    return np.array([[diag, off], [off, diag]])
+    return rigid_body_mass_matrix(params) + params.I_w * np.eye(2)
 
 
 def coupling_coefficient(params: RobotParams) -> float:
@@ -166,6 +171,29 @@ def coriolis_matrix(params: RobotParams, theta_dot: float) -> np.ndarray:
     ``c = (r^2/2b) m_c d``. Skew-symmetric, so with constant ``Mbar`` Property 2 holds."""
     cw = coupling_coefficient(params) * float(theta_dot)
     return np.array([[0.0, cw], [-cw, 0.0]])
+
+
+def spin_inertia_gain(params: RobotParams) -> tuple[float, float, float, float]:
+    """``K = (Mbar - Mbar_rigid) Mbar^-1`` (row-major): with eq. (7) solved for the wheel
+    accelerations, ``dv/dt = Mbar^-1 g`` and ``g = u - Vbar v``, the wheels' spin inertia takes
+    ``(Mbar - Mbar_rigid) dv/dt = K g`` of the input torque ``u`` (:func:`drive_forces`)."""
+    m_bar = mass_matrix(params)
+    return tuple(map(float, ((m_bar - rigid_body_mass_matrix(params))
+                             @ np.linalg.inv(m_bar)).ravel()))
+
+
+def drive_forces(v, w, u1, u2, b, r, coupling, K):
+    """Wheel forces (N, right, left) that make a rigid body without the wheels' spin inertia
+    obey eq. (7) (the physics, ``sim/physics.py``): ``F = (u - K g) / r`` with
+    ``g = u - Vbar v`` (``Vbar = [[0, c w], [-c w, 0]]``, ``c`` =
+    :func:`coupling_coefficient`), ``u = tau - tau_d`` (N m), wheel speeds ``v`` of eq. (2)
+    from the forward speed ``v`` and yaw rate ``w``, ``K`` = :func:`spin_inertia_gain`. On
+    Python floats (no checks): the physics evaluates it per follower and substep."""
+    v1, v2 = wheel_speed_pair(v, w, b, r)
+    cw = coupling * w
+    g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
+    k11, k12, k21, k22 = K
+    return (u1 - (k11 * g1 + k12 * g2)) / r, (u2 - (k21 * g1 + k22 * g2)) / r
 
 
 def yaw_rate(wheel_vel, params: RobotParams) -> float:

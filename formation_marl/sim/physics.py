@@ -53,7 +53,12 @@ import numpy as np
 import pymunk
 
 from formation_marl.core.angles import wrap_angle_scalar
-from formation_marl.core.robot import coupling_coefficient, mass_matrix, wheel_speeds
+from formation_marl.core.robot import (
+    coupling_coefficient,
+    drive_forces,
+    spin_inertia_gain,
+    wheel_speeds,
+)
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
 from formation_marl.sim.fastcalls import CALLS as _cp
 
@@ -173,16 +178,8 @@ class Physics:
             raise ValueError(f"robot: inertia about M ({p.I}) is too small for its COG offset")
         self._inv_m = 1.0 / self._mass
         self._inv_i = 1.0 / self._moment_cog
-        # Mbar minus the rigid-body part: the wheels' spin inertia the rigid body cannot hold.
-        k = (p.r / (2.0 * p.b)) ** 2
-        mb2 = p.m * p.b ** 2
-        m_rigid = k * np.array([[mb2 + p.I, mb2 - p.I], [mb2 - p.I, mb2 + p.I]])
-        m_bar = mass_matrix(p)
-        self._dM = m_bar - m_rigid
-        # Hot-path form of core.robot.wheel_acceleration (eq. (7) solved for dv/dt):
-        # dv/dt = Mbar^-1 (u - Vbar v), u = tau - tau_d; so r F = u - dM dv/dt = u - K (u - Vbar v)
-        # with K = dM Mbar^-1 (tests check it against wheel_acceleration).
-        self._K = tuple(map(float, (self._dM @ np.linalg.inv(m_bar)).ravel()))
+        # the wheels' spin inertia, which the rigid body cannot hold, through the wheel forces
+        self._K = spin_inertia_gain(p)
         self._coupling = coupling_coefficient(p)
 
         self.space = pymunk.Space()
@@ -511,7 +508,7 @@ class Physics:
         d, h = self._d_cog, self._h
         b, r = self._b, self._r
         coupling = self._coupling
-        k11, k12, k21, k22 = self._K
+        K = self._K
         inv_m, inv_i = self._inv_m, self._inv_i
         limits = self._limits
         apply, space_step = _apply_force, self._space_step
@@ -529,14 +526,10 @@ class Physics:
                 vmx, vmy = vx + dw * s, vy - dw * c  # v_M = v_cog + w x (M - COG)
                 am = a + w * half_h
                 v = vmx * cos(am) + vmy * sin(am)
-                bw = b * w
-                v1, v2 = (v + bw) / r, (v - bw) / r  # eq. (2)
-                u1, u2 = rb.u
-                cw = coupling * w  # Vbar = [[0, c w], [-c w, 0]]
-                g1, g2 = u1 - cw * v2, u2 + cw * v1  # Mbar dv/dt = g
+                f1, f2 = drive_forces(v, w, *rb.u, b, r, coupling, K)  # eqs. (2), (7)
                 body = rb.h
-                apply(body, ((u1 - (k11 * g1 + k12 * g2)) / r, 0.0), right)
-                apply(body, ((u2 - (k21 * g1 + k22 * g2)) / r, 0.0), left)
+                apply(body, (f1, 0.0), right)
+                apply(body, (f2, 0.0), left)
             space_step(h)
             states = []
             for rb in robots:
