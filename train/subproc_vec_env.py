@@ -19,12 +19,9 @@ episode seeds from the generator of global copy ``c_k + j``: exactly the in-proc
 Messages are pickled over :func:`multiprocessing.Pipe` (the per-step infos have to be pickled
 anyway; the observations are small next to them).
 
-Cost (measured on a 2-core VM, ``formation-marl bench --workers``): per vector step each worker
-pays its copies' env steps plus pickling their infos (~0.04 ms per agent), and the main
-process a pipe round trip and unpickling (~0.03 ms per agent). With ~0.4 ms per env step at 2
-followers this overhead is ~30 % of the compute, so 2 workers on 2 cores only break even
-(0.55-1.1x in-process, best with >= 4 copies per worker); it should pay with more cores than
-2 or a heavier env step (not measured here).
+Cost: each worker pays its copies' env steps plus pickling their infos, the main process a
+pipe round trip and unpickling; on 2 cores that overhead makes 2 workers break even at best
+(measurements in docs/benchmarks.md, "Multi-process stepping").
 
 Processes start with the ``"forkserver"`` method (``"spawn"`` where it is unavailable or when
 asked); ``"fork"`` is refused, since forking a process that runs torch threads can deadlock.

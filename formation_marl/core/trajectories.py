@@ -124,8 +124,12 @@ class Sinusoid(Trajectory):
     phase: float = 0.0
     heading: float = 0.0
 
+    @cached_property
+    def _cos_sin(self) -> tuple[float, float]:
+        return math.cos(self.heading), math.sin(self.heading)
+
     def _rot(self, lx: float, ly: float) -> tuple[float, float]:
-        c, s = math.cos(self.heading), math.sin(self.heading)
+        c, s = self._cos_sin
         return c * lx - s * ly, s * lx + c * ly
 
     def position_xy(self, t: float) -> tuple[float, float]:
@@ -182,11 +186,12 @@ class Piecewise(Trajectory):
         """The segment containing ``t`` and the time into it."""
         pieces = self._pieces
         t = max(float(t), 0.0)
-        for piece in pieces[:-1]:
-            if t <= piece[0]:
+        last = len(pieces) - 1
+        for i, piece in enumerate(pieces):
+            if t <= piece[0] or i == last:
                 return piece, t
             t -= piece[0]
-        return pieces[-1], t
+        raise AssertionError  # unreachable: the last piece always matches
 
     def position_xy(self, t: float) -> tuple[float, float]:
         (_, speed, accel, ch, sh, x, y), tau = self._locate(t)

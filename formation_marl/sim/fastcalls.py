@@ -4,8 +4,7 @@ pymunk's public methods are thin wrappers over the C library: ``Body.velocity`` 
 ``cpBodyGetVelocity`` plus a ``Vec2d``; ``Space.segment_query_first`` is
 ``cpSpaceSegmentQueryFirst`` plus a ``Shape`` lookup, two ``Vec2d`` and a ``SegmentQueryInfo``.
 In the World's inner loops (every substep for every follower, every ray, every clearance) the
-wrapping costs more than the C call (measured on the 2-core reference machine: segment query
-6.5 us vs 1.7 us, nearest-point query 8.6 vs 1.3 us, velocity read 2.1 vs 0.8 us).
+wrapping costs more than the C call (timings in docs/benchmarks.md).
 
 ``Space.step`` is ``cpSpaceStep`` plus bookkeeping for objects added or removed from collision
 callbacks; :func:`native_calls`' ``space_stepper`` skips that bookkeeping when there is none.

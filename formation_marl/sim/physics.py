@@ -366,7 +366,7 @@ class Physics:
             self._draw_disturbances()  # (no draw depends on the torques)
         tm = self._tau_max
         robots = self._follower_list
-        # hot-path zips: equal lengths by construction (strict=True costs ~1.5k instructions)
+        # zip(strict=False) in the step loops: the lists are parallel by construction
         for rb, (t_r, t_l) in zip(robots, rows, strict=False):
             # np.clip(tau, -tau_max, tau_max) on Python floats (the same values)
             rb.tau_f = (t_r, t_l) = (min(max(t_r, -tm), tm), min(max(t_l, -tm), tm))
@@ -391,7 +391,7 @@ class Physics:
         t1 = step_index * self._dt  # self.t
         starts = []
         for st, _body, pos, vel in self._moving_fast:
-            p, v = st.position, st.velocity  # item writes: ~5x cheaper than slice writes
+            p, v = st.position, st.velocity  # updated in place (ObstacleState is shared)
             p[0], p[1] = xy = pos(t1)
             v[0], v[1] = vel(t1)
             starts.append(xy)
