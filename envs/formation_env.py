@@ -445,7 +445,7 @@ class FormationEnv(ParallelEnv):
         return out
 
     def _poses(self) -> dict[str, np.ndarray]:
-        return dict(zip(self.world.names, np.array(self._task.poses), strict=True))
+        return dict(zip(self.world.names, self.world.states().poses, strict=True))
 
     def _record_trails(self) -> None:
         for n, q in self._poses().items():

@@ -143,10 +143,10 @@ class Renderer:
         poses = info["poses"]
         specs = info["specs"]
         ray_angles = np.asarray(world.ray_angles, dtype=float)
-        for name in followers:
+        scans = world.scans()  # the step's scans (drawn once: no extra noise draws)
+        for name, ranges in zip(followers, scans, strict=True):
             q = poses[name]
             spec = specs[name]
-            ranges = world.scan(name)  # cached per step: no extra noise draws
             a = q[2] + ray_angles
             ex = q[0] + ranges * np.cos(a)
             ey = q[1] + ranges * np.sin(a)

@@ -173,7 +173,7 @@ class FormationTask:
 
     def step(self, world) -> tuple[np.ndarray, list[dict]]:
         obs = self._observe(world, first=False)
-        self.collided = self._readout.collided
+        self.collided = self._readout.collided[1:]
         return obs, self._infos(world, self._reward_terms())
 
     def episode_end(self, cycle: int) -> tuple[bool, bool]:
@@ -188,11 +188,11 @@ class FormationTask:
 
         The per-follower formulas are the :mod:`formation_marl.core` kernels evaluated on
         Python floats (``ops=SCALAR``): with a handful of followers one numpy call costs more
-        than a follower's whole row (docs/benchmarks.md); the pairwise neighbour block is one
-        numpy pass over all pairs."""
-        q, vw = world.robot_states()  # rows in ("leader", *followers) order
-        readout = world.follower_readout()
-        comms = self._all_up if first else readout.comms
+        than a follower's whole row (docs/benchmarks.md)."""
+        states = world.states()  # rows in ("leader", *followers) order
+        q, vw = states.poses.tolist(), states.velocities.tolist()
+        readout = world.readout()
+        comms = self._all_up if first else readout.comms[1:]
         b, r, ops = self._b, self._r, SCALAR
         held, rows, e_d, e_b, wps, wheels = self._held, [], [], [], [], []
         for i, (k, l, beta) in enumerate(self._links):
@@ -211,7 +211,7 @@ class FormationTask:
             wps.append(wp)
             wheels.append(wheel)
         obs = np.empty(self._lo.shape)
-        np.multiply(world.scans(self.names), self._inv_rd, out=obs[:, :self._n_rays])
+        np.multiply(world.scans(), self._inv_rd, out=obs[:, :self._n_rays])
         pack = self._pack_row  # the exact float64 bits, without numpy's list conversion
         for offset, row in zip(self._row_offsets, self._add_neighbours(q[1:], rows),
                                strict=True):
@@ -234,7 +234,6 @@ class FormationTask:
         self._P3 = np.empty((3 * len(wps), 3))
         self._pack_P3(self._P3, 0, *(v for row in (*q[1:], *wps, *(q[:1] * len(wps)))
                                      for v in row))
-        self.poses = q
         self.waypoints = self._P3[len(wps):2 * len(wps)]
         return obs.astype(np.float32)
 
@@ -265,8 +264,8 @@ class FormationTask:
         w_f, w_c, w_i, w_e = self._weights
         terms, rewards = [], []
         for (l, r_p, body, inv_2tau2), ed, eb, hit, clear, (t_r, t_l) in zip(
-                self._reward_consts, self._e_d, self._e_b, readout.collided, readout.clearance,
-                readout.torque, strict=True):
+                self._reward_consts, self._e_d, self._e_b, self.collided, readout.clearance[1:],
+                readout.torque[1:], strict=True):
             formation = -(abs(ed) + l * abs(eb))  # m
             collision = -1.0 if hit else 0.0
             # the nearest surface's intrusion into the shell of radius r_p around M
@@ -285,7 +284,7 @@ class FormationTask:
         P3 = self._P3
         F = len(self.names)
         P2 = np.empty((2 * F, 2))  # rows 0:F wheels, F:2F torques
-        self._pack_P2(P2, 0, *(v for row in (*self._wheels, *readout.torque) for v in row))
+        self._pack_P2(P2, 0, *(v for row in (*self._wheels, *readout.torque[1:]) for v in row))
         t = float(world.t)
         return [{"distance_error": ed, "bearing_error": eb, "min_clearance": c,
                  "collision": hit, "collisions": n, "path_length": path, "comms": up,
@@ -293,6 +292,6 @@ class FormationTask:
                  "wheel_velocity": P2[i], "torque": P2[F + i], "time": t,
                  "nearest_obstacle": k, "leader_pose": P3[2 * F + i]}
                 for i, (ed, eb, c, hit, n, path, up, k) in enumerate(zip(
-                    self._e_d, self._e_b, readout.clearance, self.collided,
-                    readout.collisions, self._path, self._comms, readout.nearest,
-                    strict=True))]
+                    self._e_d, self._e_b, readout.clearance[1:], self.collided,
+                    map(sum, readout.contacts[1:]), self._path, self._comms,
+                    readout.nearest[1:], strict=True))]

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+import world_facts as wf
 
 from formation_marl.configio import from_mapping
 from formation_marl.envs.formation_v0 import parallel_env
@@ -56,7 +57,7 @@ def test_leader_link_at_the_range_boundary(range_m, up):
     for a in (F0, F1):  # follower_1's formation leader is follower_0, also 5 m away
         assert infos[a]["comms"] is up
         assert obs[a][sl["comms"]][0] == (1.0 if up else 0.0)
-        assert env.world.comms_up(a) is up
+        assert wf.fact(env.world, "comms", a) is up
 
 
 @pytest.mark.parametrize("range_m, present", [

@@ -9,6 +9,7 @@ import pickle
 
 import numpy as np
 import pytest
+import world_facts as wf
 
 from formation_marl.configio import from_mapping
 from formation_marl.core.angles import wrap_angle
@@ -134,7 +135,7 @@ def test_initial_observation_closed_form():
     sl = env.obs_slices
     spec = env.agent_spec(F0)
     o = obs[F0]
-    lead = env.world.pose("leader")
+    lead = wf.pose(env.world, "leader")
     th_l = lead[2]
     wp = np.array([lead[0] - 1.2 * math.cos(-math.pi / 3 + th_l),
                    lead[1] - 1.2 * math.sin(-math.pi / 3 + th_l), th_l])
@@ -156,7 +157,7 @@ def test_initial_observation_closed_form():
                                [c * -1.0 + s * 3.4, -s * -1.0 + c * 3.4, -math.pi / 6, 1.0],
                                atol=1e-6)
     # leader v, w of the eq. (42) reference -> waypoint inputs (21)-(23)
-    v_l, w_l = env.world.leader_velocity()
+    v_l, w_l = wf.velocity(env.world, "leader")
     np.testing.assert_allclose(o[sl["waypoint_velocity"]],
                                [v_l + 1.2 * w_l * math.sin(-math.pi / 3), w_l], atol=1e-6)
 
@@ -261,7 +262,7 @@ def test_infos_keys_types_and_consistency():
                 assert info[key].shape == shape and np.all(np.isfinite(info[key]))
             assert set(info["reward_terms"]) == set(REWARD_TERMS)
             assert info["time"] == pytest.approx(step * env.dt)
-            np.testing.assert_array_equal(info["leader_pose"], env.world.pose("leader"))
+            np.testing.assert_array_equal(info["leader_pose"], wf.pose(env.world, "leader"))
             path[agent] += float(np.hypot(*(info["pose"][:2] - prev[agent][:2])))
             prev[agent] = info["pose"]
             assert info["path_length"] == pytest.approx(path[agent], rel=1e-12, abs=1e-12)
@@ -440,8 +441,8 @@ def test_hot_path_math_agrees_with_core_functions():
         for agent in env.possible_agents:
             spec = env.agent_spec(agent)
             info = infos[agent]
-            lead = world.pose(spec.leader)
-            np.testing.assert_allclose(info["pose"], world.pose(agent), rtol=0, atol=0)
+            lead = wf.pose(world, spec.leader)
+            np.testing.assert_allclose(info["pose"], wf.pose(world, agent), rtol=0, atol=0)
             np.testing.assert_allclose(info["waypoint"],
                                        formation_waypoint(lead, spec.l, spec.beta),
                                        rtol=1e-12, atol=1e-12)
@@ -451,13 +452,13 @@ def test_hot_path_math_agrees_with_core_functions():
             np.testing.assert_allclose(obs[agent][sl["error"]],
                                        kinematic_error(info["pose"], info["waypoint"]),
                                        rtol=1e-6, atol=1e-5)
-            v_l, w_l = world.body_velocity(spec.leader)
+            v_l, w_l = wf.velocity(world, spec.leader)
             np.testing.assert_allclose(obs[agent][sl["waypoint_velocity"]],
                                        waypoint_velocity(lead, v_l, w_l, spec.l, spec.beta),
                                        rtol=1e-6, atol=1e-6)
             np.testing.assert_allclose(obs[agent][sl["wheel_velocity"]],
-                                       world.wheel_velocity(agent), rtol=1e-6, atol=1e-5)
-            np.testing.assert_allclose(info["wheel_velocity"], world.wheel_velocity(agent),
+                                       wf.wheels(world, agent), rtol=1e-6, atol=1e-5)
+            np.testing.assert_allclose(info["wheel_velocity"], wf.wheels(world, agent),
                                        rtol=1e-12, atol=1e-12)
         if not env.agents:
             break

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import world_facts as wf
 
 from formation_marl.commands.bench import clutter_scenario
 from formation_marl.envs.formation_env import FormationEnv
@@ -68,7 +69,7 @@ def test_float16_and_integer_actions_read_exactly():
         out = env.step({a: np.array(vals, dtype=np.float16 if isinstance(vals[0], float)
                                     else np.int64) for a in env.agents})
         assert step_bytes(out) == step_bytes(out_ref)
-    np.testing.assert_array_equal(env.world.applied_torque(env.agents[0]),
+    np.testing.assert_array_equal(np.array(wf.fact(env.world, "torque", env.agents[0])),
                                   [env.agent_spec(env.agents[0]).tau_max, 0.0])
 
 
@@ -123,16 +124,16 @@ def test_infos_arrays_match_the_world_accessors(n_followers):
     _, _, _, _, infos = env.step({a: np.full(2, 0.3, np.float32) for a in env.agents})
     world = env.world
     for a, info in infos.items():
-        np.testing.assert_array_equal(info["pose"], world.pose(a))
-        np.testing.assert_array_equal(info["leader_pose"], world.pose("leader"))
-        np.testing.assert_array_equal(info["torque"], world.applied_torque(a))
-        np.testing.assert_allclose(info["wheel_velocity"], world.wheel_velocity(a),
+        np.testing.assert_array_equal(info["pose"], wf.pose(world, a))
+        np.testing.assert_array_equal(info["leader_pose"], wf.pose(world, "leader"))
+        np.testing.assert_array_equal(info["torque"], np.array(wf.fact(world, "torque", a)))
+        np.testing.assert_allclose(info["wheel_velocity"], wf.wheels(world, a),
                                    rtol=1e-12, atol=1e-12)
         for k in ARRAY_INFOS:
             assert info[k].dtype == np.float64 and info[k].ndim == 1
-        assert info["min_clearance"] == world.min_clearance(a)
-        assert info["collisions"] == world.collision_count(a)
-        assert info["nearest_obstacle"] == world.nearest_obstacle(a)
+        assert info["min_clearance"] == wf.fact(world, "clearance", a)
+        assert info["collisions"] == sum(wf.fact(world, "contacts", a))
+        assert info["nearest_obstacle"] == wf.fact(world, "nearest", a)
 
 
 def test_nan_observation_raises_naming_the_agent_and_inf_is_clipped(monkeypatch):
@@ -141,8 +142,8 @@ def test_nan_observation_raises_naming_the_agent_and_inf_is_clipped(monkeypatch)
     real_scans = env.world.scans
 
     def scans_with(value, row):
-        def scans(names):
-            out = real_scans(names).copy()
+        def scans():
+            out = real_scans().copy()
             out[row, 2] = value
             return out
         return scans

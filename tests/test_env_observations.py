@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+import world_facts as wf
 from test_world_geometry import mixed_world, reference_scan
 
 from formation_marl.envs.formation_v0 import parallel_env
@@ -48,8 +49,8 @@ def episode():
 
 def _state(env):
     w = env.world
-    return {"t": w.t, "pose": {n: w.pose(n) for n in w.names},
-            "vel": {n: w.body_velocity(n) for n in w.names},
+    return {"t": w.t, "pose": {n: wf.pose(w, n) for n in w.names},
+            "vel": {n: wf.velocity(w, n) for n in w.names},
             "scan": {n: reference_scan(w, n)[0] for n in env.possible_agents}}
 
 

@@ -95,8 +95,9 @@ def test_world_is_bit_identical_on_the_public_table(monkeypatch):
         out = []
         for _ in range(60):
             w.step(rng.uniform(-0.3, 0.3, (len(w.followers), 2)))
-            out.append((w.poses().tobytes(), w.scans().tobytes(),
-                        w.min_clearances().tobytes(), [w.nearest_obstacle(n) for n in w.followers]))
+            readout = w.readout()
+            out.append((w.states().poses.tobytes(), w.scans().tobytes(),
+                        readout.clearance, readout.nearest))
         return out
 
     native = run()

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import pytest
+import world_facts as wf
 
 from formation_marl.configio import from_mapping
 from formation_marl.envs.formation_v0 import parallel_env
@@ -113,7 +114,7 @@ def test_the_episode_really_enters_the_shell_and_touches(episode):
     assert gaps[-1] > R_P  # and backed out of the shell again
     # the pose the geometry reads is the World's, and it stays on the x axis (the closed
     # forms' premise)
-    np.testing.assert_array_equal(rows[-1][2]["pose"], env.world.pose(F0))
+    np.testing.assert_array_equal(rows[-1][2]["pose"], wf.pose(env.world, F0))
     assert all(abs(info["pose"][1]) < 1e-9 for _, _, info, _ in rows)
 
 
@@ -218,8 +219,8 @@ def test_box_face_and_arena_wall_intrude_by_their_distance_from_m():
         n_face += face_x - x < BODY_R
         n_wall += x - wall_x < BODY_R
     assert n_face >= 10 and n_wall >= 10 and n_hit >= 20  # both really touched
-    assert env.world.collision_counts(F0)["obstacle"] >= 1
-    assert env.world.collision_counts(F0)["wall"] >= 1
+    assert wf.contacts(env.world, F0)["obstacle"] >= 1
+    assert wf.contacts(env.world, F0)["wall"] >= 1
 
 
 def test_moving_obstacle_intrudes_by_its_current_position():
@@ -270,7 +271,7 @@ def test_touching_another_robot_is_a_collision_but_not_an_intrusion():
                 assert infos[a]["reward_terms"]["collision"] == (-1.0 if touched else 0.0)
                 hit[a] += touched
     assert hit[F0] >= 10 and hit[F1] >= 10
-    assert env.world.collision_counts(F0)["robot"] >= 1
+    assert wf.contacts(env.world, F0)["robot"] >= 1
     # the leader is a robot: follower_0 driven into the parked leader collides with it
     env = parallel_env(scenario=world(obstacles=[]))
     env.reset(seed=0)

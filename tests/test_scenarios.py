@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import world_facts as wf
 
 from formation_marl.configio import ConfigError, from_mapping
 from formation_marl.sim.config import ScenarioConfig, TrajectoryConfig
@@ -44,10 +45,12 @@ def test_scenario_loads_and_runs_500_random_steps(name):
     for _ in range(500):
         w.step({n: act.uniform(-1, 1, 2) * sc.robot.tau_max for n in w.followers})
         for n in w.followers:
-            s = w.scan(n)
+            s = wf.scan(w, n)
             assert np.all(np.isfinite(s)) and np.all((s >= 0) & (s <= sc.sensor.max_range))
-            assert math.isfinite(w.min_clearance(n))
-    assert np.all(np.isfinite(w.state_vector()))
+            assert math.isfinite(wf.fact(w, "clearance", n))
+    s = w.states()
+    assert np.all(np.isfinite(s.poses)) and np.all(np.isfinite(s.velocities))
+    assert all(np.all(np.isfinite(ob.position)) for ob in w.obstacles)
 
 
 @pytest.mark.parametrize("name", PACKAGED)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import world_facts as wf
 
 from formation_marl.configio import from_mapping
 from formation_marl.sim.config import ScenarioConfig, SensorConfig
@@ -33,7 +34,7 @@ def test_ray_angles_full_circle_and_partial_fov():
 
 def test_no_hit_reads_max_range_and_own_hull_is_skipped():
     w = World(make(), np.random.default_rng(0))
-    scan = w.scan("follower_0")
+    scan = wf.scan(w, "follower_0")
     assert scan.dtype == np.float64 and scan.shape == (32,)
     np.testing.assert_array_equal(scan, 1.5)  # rays start inside the own hull: not hit
 
@@ -49,7 +50,7 @@ def test_circle_at_known_distance_gives_analytic_range(k):
     c = (ROBOT[0] + D * math.cos(th), ROBOT[1] + D * math.sin(th))
     w = World(make(obstacles=[{"shape": "circle", "position": list(c), "radius": r}]),
               np.random.default_rng(0))
-    scan = w.scan("follower_0")
+    scan = wf.scan(w, "follower_0")
     assert scan[k] == pytest.approx(D - r, abs=1e-9)
     for j in range(32):
         delta = angles[j] - alpha
@@ -65,7 +66,7 @@ def test_box_and_wall_ranges():
               obstacles=[{"shape": "box", "position": [1.0, 1.0], "size": [0.4, 0.4]}],
               arena={"bounds": [-5.0, 2.2, -5.0, 5.0], "walls": True})
     w = World(sc, np.random.default_rng(0))
-    scan = w.scan("follower_0")
+    scan = wf.scan(w, "follower_0")
     angles = w.ray_angles
     ahead = int(np.argmin(np.abs(angles)))
     left = int(np.argmin(np.abs(angles - math.pi / 2)))
@@ -78,22 +79,22 @@ def test_other_robots_are_seen():
                          {"l": 1.2, "beta": 1.0, "initial_pose": [11.0, 10.0, 2.0]}])
     w = World(sc, np.random.default_rng(0))
     ahead = int(np.argmin(np.abs(w.ray_angles)))
-    assert w.scan("follower_0")[ahead] == pytest.approx(1.0 - 0.2, abs=1e-9)
+    assert wf.scan(w, "follower_0")[ahead] == pytest.approx(1.0 - 0.2, abs=1e-9)
     # follower_0 lies at world angle pi from follower_1, i.e. body angle pi - 2
     toward = int(np.argmin(np.abs(np.remainder(w.ray_angles - (math.pi - 2.0) + math.pi,
                                                2 * math.pi) - math.pi)))
-    assert w.scan("follower_1")[toward] == pytest.approx(0.8, abs=0.01)
+    assert wf.scan(w, "follower_1")[toward] == pytest.approx(0.8, abs=0.01)
 
 
 def test_noise_and_dropout_are_seeded():
     obst = [{"shape": "circle", "position": [10.8, 10.6], "radius": 0.4}]
     sc = make(obstacles=obst, sensor={"noise_std": 0.05, "dropout_prob": 0.2})
-    clean = World(make(obstacles=obst), np.random.default_rng(0)).scan("follower_0")
+    clean = wf.scan(World(make(obstacles=obst), np.random.default_rng(0)), "follower_0")
     hits = clean < 1.5
     assert hits.sum() >= 4
-    s1 = World(sc, np.random.default_rng(3)).scan("follower_0")
-    s2 = World(sc, np.random.default_rng(3)).scan("follower_0")
-    s3 = World(sc, np.random.default_rng(4)).scan("follower_0")
+    s1 = wf.scan(World(sc, np.random.default_rng(3)), "follower_0")
+    s2 = wf.scan(World(sc, np.random.default_rng(3)), "follower_0")
+    s3 = wf.scan(World(sc, np.random.default_rng(4)), "follower_0")
     np.testing.assert_array_equal(s1, s2)
     assert not np.array_equal(s1, s3)
     assert np.all((s1 >= 0.0) & (s1 <= 1.5))
@@ -105,14 +106,14 @@ def test_noise_statistics_and_dropout_rate():
     sc = make(sensor={"n_rays": 256, "noise_std": 0.02, "dropout_prob": 0.25, "max_range": 5.0},
               arena={"bounds": [7.0, 13.0, 7.0, 13.0], "walls": True})
     w = World(sc, np.random.default_rng(11))
-    clean = World(make(sensor={"n_rays": 256, "max_range": 5.0},
-                       arena={"bounds": [7.0, 13.0, 7.0, 13.0], "walls": True}),
-                  np.random.default_rng(0)).scan("follower_0")
+    clean = wf.scan(World(make(sensor={"n_rays": 256, "max_range": 5.0},
+                               arena={"bounds": [7.0, 13.0, 7.0, 13.0], "walls": True}),
+                          np.random.default_rng(0)), "follower_0")
     assert np.all(clean < 5.0)  # every ray hits a wall
     drops, errs = [], []
     for _ in range(20):
         w.step({})
-        s = w.scan("follower_0")
+        s = wf.scan(w, "follower_0")
         dropped = s == 5.0
         drops.append(dropped.mean())
         errs.append(s[~dropped] - clean[~dropped])
@@ -123,10 +124,10 @@ def test_noise_statistics_and_dropout_rate():
 def test_scan_is_cached_within_a_step():
     obst = [{"shape": "circle", "position": [10.8, 10.6], "radius": 0.4}]
     w = World(make(obstacles=obst, sensor={"noise_std": 0.05}), np.random.default_rng(0))
-    a = w.scan("follower_0")
+    a = wf.scan(w, "follower_0")
     a[:] = -1.0  # callers get a copy
-    b = w.scan("follower_0")
+    b = wf.scan(w, "follower_0")
     assert np.all(b >= 0.0)
-    np.testing.assert_array_equal(b, w.scan("follower_0"))
+    np.testing.assert_array_equal(b, wf.scan(w, "follower_0"))
     w.step({})
-    assert not np.array_equal(b, w.scan("follower_0"))
+    assert not np.array_equal(b, wf.scan(w, "follower_0"))

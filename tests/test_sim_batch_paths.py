@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import world_facts as wf
 
 from formation_marl.commands.bench import clutter_scenario
 from formation_marl.sim.world import World
@@ -23,16 +24,15 @@ def world() -> World:
 
 
 def test_cast_with_precomputed_rays_equals_cast_of_every_ray(world):
-    rf = world.range_finder
-    for name in world.names:
-        rb = world._robots[name]  # noqa: SLF001 - the robot's own ray filter
+    rf = world.sensing.range_finder
+    space = world.physics.space
+    for rb, ray_filter in zip(world.physics.robots, world.sensing.ray_filters, strict=True):
         x, y = rb.body.position
         a = rb.body.angle
-        rays = rf.candidate_rays(x, y, a, world._ray_circles_for(name, x, y),  # noqa: SLF001
+        rays = rf.candidate_rays(x, y, a, world.sensing.ray_circles(rb.index, x, y),
                                  world.scenario.arena.bounds)
-        full = rf.cast(world.space, x, y, a, rb.ray_filter)
-        np.testing.assert_array_equal(rf.cast(world.space, x, y, a, rb.ray_filter, rays=rays),
-                                      full)
+        full = rf.cast(space, x, y, a, ray_filter)
+        np.testing.assert_array_equal(rf.cast(space, x, y, a, ray_filter, rays=rays), full)
         # rays=[] casts nothing: every range is max_range
-        assert (rf.cast(world.space, x, y, a, rb.ray_filter, rays=[]) == rf.max_range).all()
-    assert any((world.scan(n) < rf.max_range).any() for n in world.followers)
+        assert (rf.cast(space, x, y, a, ray_filter, rays=[]) == rf.max_range).all()
+    assert any((wf.scan(world, n) < rf.max_range).any() for n in world.followers)

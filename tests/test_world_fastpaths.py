@@ -28,20 +28,20 @@ def ray_test_world() -> World:
 
 def test_ray_prefilter_gives_the_same_ranges_as_casting_every_ray():
     w = ray_test_world()
-    rf = w.range_finder
+    rf = w.sensing.range_finder
+    space = w.physics.space
     bounds = w.scenario.arena.bounds
     xmin, xmax, ymin, ymax = bounds
     rng = np.random.default_rng(7)
     n_hit = n_skipped = n_all = 0
-    for name in w.names:
-        rb = w._robots[name]  # noqa: SLF001 - own hull excluded through the robot's filter
+    for k, ray_filter in enumerate(w.sensing.ray_filters):  # own hull excluded by its filter
         for x, y, a in rng.uniform((xmin - 0.5, ymin - 0.5, -9.0), (xmax + 0.5, ymax + 0.5, 9.0),
                                    size=(150, 3)):
             x, y, a = float(x), float(y), float(a)
             # the world's own circles for this robot (grid cell, moving shapes, other robots)
-            circles = w._ray_circles_for(name, x, y)  # noqa: SLF001
-            full = rf.cast(w.space, x, y, a, rb.ray_filter)
-            fast = rf.cast(w.space, x, y, a, rb.ray_filter, circles=circles, bounds=bounds)
+            circles = w.sensing.ray_circles(k, x, y)
+            full = rf.cast(space, x, y, a, ray_filter)
+            fast = rf.cast(space, x, y, a, ray_filter, circles=circles, bounds=bounds)
             np.testing.assert_array_equal(fast, full)
             n_hit += int((full < rf.max_range).sum())
             rays = rf.candidate_rays(x, y, a, circles, bounds)
@@ -78,28 +78,22 @@ def test_ray_sectors_cover_grazing_rays_and_wraparound():
     assert rf.candidate_rays(0.0, 0.0, math.pi / 2, [], (-1.0, 5.0, -5.0, 5.0)) == [5, 6, 7]
 
 
-def test_batched_accessors_equal_the_per_robot_ones():
+def test_world_facts_are_batched_once_per_step_and_read_only():
+    """World.states / scans / readout: one row per robot (scans: per follower), computed once
+    per step (the noisy scans are not redrawn within a step), read-only."""
     w = ray_test_world()
-    w2 = ray_test_world()  # same seed and steps: identical state and random stream
-    scans = w.scans()
-    assert scans.shape == (len(w.followers), w.range_finder.n_rays)
-    for i, n in enumerate(w.followers):
-        np.testing.assert_array_equal(scans[i], w2.scan(n))
-    np.testing.assert_array_equal(w.poses(), np.array([w.pose(n) for n in w.names]))
-    np.testing.assert_array_equal(w.body_velocities(),
-                                  np.array([w.body_velocity(n) for n in w.names]))
-    np.testing.assert_array_equal(w.min_clearances(), [w.min_clearance(n) for n in w.followers])
-    poses, velocities = w.robot_states()
-    assert np.array(poses).tobytes() == w.poses().tobytes()
-    assert np.array(velocities).tobytes() == w.body_velocities().tobytes()
-    ro = w.follower_readout()
-    assert ro.comms == [w.comms_up(n) for n in w.followers]
-    assert [list(t) for t in ro.torque] == [w.applied_torque(n).tolist() for n in w.followers]
-    assert ro.clearance == [w.min_clearance(n) for n in w.followers]
-    assert ro.nearest == [w.nearest_obstacle(n) for n in w.followers]
-    assert ro.collided == [w.collisions_this_step(n) for n in w.followers]
-    assert ro.collisions == [w.collision_count(n) for n in w.followers]
-    assert any(ro.collided) and not all(ro.collided)  # both kinds of follower present
-    assert w.poses(["follower_1"]).shape == (1, 3)
+    R, F = len(w.names), len(w.followers)
+    states, scans, readout = w.states(), w.scans(), w.readout()
+    assert states.poses.shape == (R, 3) and states.velocities.shape == (R, 2)
+    assert scans.shape == (F, w.sensing.range_finder.n_rays)
+    assert all(len(field) == R for field in readout)
+    assert w.states() is states and w.scans() is scans and w.readout() is readout
+    for arr in (states.poses, states.velocities, scans):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0, 0] = 0.0
+    collided = readout.collided[1:]
+    assert any(collided) and not all(collided)  # both kinds of follower present
+    w.step({})
+    assert w.states() is not states and w.scans() is not scans and w.readout() is not readout
     with pytest.raises(KeyError, match="unknown robot"):
-        w.poses(["nobody"])
+        w.physics.robot_index("nobody")

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+import world_facts as wf
 
 from formation_marl.commands.bench import clutter_scenario
 from formation_marl.configio import from_mapping
@@ -79,18 +80,18 @@ def reference_scan(w: World, name: str) -> tuple[np.ndarray, np.ndarray]:
     intersections), and the kind hit by each ray (0 none, 1 circle obstacle, 2 polygon,
     3 wall, 4 robot)."""
     cfg = w.scenario
-    x, y, th = w.pose(name)
+    x, y, th = wf.pose(w, name)
     ang = th + np.asarray(w.ray_angles)
     u = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (n, 2)
     circles, _, polys, _ = shapes_at(cfg, w.t)
-    robots = np.array([(*w.pose(n)[:2], cfg.robot.body_radius) for n in w.names if n != name])
+    robots = np.array([(*wf.pose(w, n)[:2], cfg.robot.body_radius) for n in w.names if n != name])
     kinds = [(circles, 1), (robots.reshape(-1, 3), 4)]
     segs = [(v, np.roll(v, -1, axis=0), 2) for v in polys]
     if cfg.arena.walls:
         xmin, xmax, ymin, ymax = cfg.arena.bounds
         corners = np.array([(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)], float)
         segs.append((corners, np.roll(corners, -1, axis=0), 3))
-    r_max = w.range_finder.max_range
+    r_max = w.sensing.range_finder.max_range
     best = np.full(len(ang), np.inf)
     kind = np.zeros(len(ang), int)
 
@@ -208,11 +209,11 @@ def test_min_clearance_and_nearest_obstacle_equal_the_closed_form(make):
 
     def check(w):
         for n in w.followers:
-            p = w.pose(n)[:2]
+            p = wf.pose(w, n)[:2]
             clear, nearest, best = reference_clearance(cfg, w.t, p)
-            assert w.min_clearance(n) == pytest.approx(clear, abs=1e-9), (n, w.t)
-            assert w.nearest_obstacle(n) in nearest, (n, w.t)
-            nearest_ids.add(w.nearest_obstacle(n))
+            assert wf.fact(w, "clearance", n) == pytest.approx(clear, abs=1e-9), (n, w.t)
+            assert wf.fact(w, "nearest", n) in nearest, (n, w.t)
+            nearest_ids.add(wf.fact(w, "nearest", n))
             seen["obstacle" if best - cfg.robot.body_radius <= clear + 1e-12 else "wall"] += 1
             seen["negative"] += clear < 0
 
@@ -238,12 +239,12 @@ def test_clearance_far_from_every_obstacle_and_in_contact():
     for _ in range(60):
         w.step({"follower_0": (cfg.robot.tau_max, cfg.robot.tau_max)})
         for n in w.followers:
-            clear, nearest, _ = reference_clearance(cfg, w.t, w.pose(n)[:2])
-            assert w.min_clearance(n) == pytest.approx(clear, abs=1e-9)
-            assert w.nearest_obstacle(n) in nearest
-        n_overlap += w.min_clearance("follower_0") < 0
-    assert w.nearest_obstacle("follower_1") == 1
-    assert w.min_clearance("follower_1") == pytest.approx(math.hypot(37.0, 5.0) - 0.5 - 0.2)
+            clear, nearest, _ = reference_clearance(cfg, w.t, wf.pose(w, n)[:2])
+            assert wf.fact(w, "clearance", n) == pytest.approx(clear, abs=1e-9)
+            assert wf.fact(w, "nearest", n) in nearest
+        n_overlap += wf.fact(w, "clearance", "follower_0") < 0
+    assert wf.fact(w, "nearest", "follower_1") == 1
+    assert wf.fact(w, "clearance", "follower_1") == pytest.approx(math.hypot(37.0, 5.0) - 0.5 - 0.2)
     assert n_overlap > 10  # follower_0 was pressed into the box face
 
 
@@ -253,8 +254,8 @@ def test_no_obstacles_no_walls_gives_the_sentinel():
         "followers": [{"l": 1.2, "beta": -1.0, "initial_pose": [3.0, 3.0, 0.0]}]})
     w = World(sc, np.random.default_rng(0))
     w.step({})
-    assert w.min_clearance("follower_0") == NO_OBSTACLE_CLEARANCE
-    assert w.nearest_obstacle("follower_0") == -1
+    assert wf.fact(w, "clearance", "follower_0") == NO_OBSTACLE_CLEARANCE
+    assert wf.fact(w, "nearest", "follower_0") == -1
 
 
 # ---------------------------------------------------------------------- scans
@@ -272,7 +273,7 @@ def test_scans_equal_casting_every_ray_in_closed_form(make):
     def check(w):
         for n in w.followers:
             ref, kind = reference_scan(w, n)
-            np.testing.assert_allclose(w.scan(n), ref, rtol=0, atol=1e-9,
+            np.testing.assert_allclose(wf.scan(w, n), ref, rtol=0, atol=1e-9,
                                        err_msg=f"{n} at t = {w.t}")
             np.add.at(kinds, kind, 1)
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import world_facts as wf
 
 from formation_marl.configio import from_mapping
 from formation_marl.core.robot import PAPER_SIM_ROBOT, integrate_dynamics
@@ -48,10 +49,10 @@ def open_loop_errors(profile, substeps: int, steps: int = 150):
         w.step({"follower_0": tau})
         q, wv = integrate_dynamics(q, wv, tau, sc.control_dt, PAPER_SIM_ROBOT,
                                    max_substep=0.002)
-        pose = w.pose("follower_0")
+        pose = wf.pose(w, "follower_0")
         e_pos = max(e_pos, float(np.hypot(*(pose[:2] - q[:2]))))
         e_th = max(e_th, abs(math.remainder(pose[2] - q[2], 2 * math.pi)))
-        e_wv = max(e_wv, float(np.max(np.abs(w.wheel_velocity("follower_0") - wv))))
+        e_wv = max(e_wv, float(np.max(np.abs(wf.wheels(w, "follower_0") - wv))))
     return e_pos, e_th, e_wv, wv
 
 
@@ -76,7 +77,7 @@ def test_open_loop_error_is_first_order_in_substep():
 
 def test_rigid_body_matches_paper_parameters():
     w = world(make())
-    body = w._robots["follower_0"].body
+    body = w.physics.robots[wf.row(w, "follower_0")].body
     p = PAPER_SIM_ROBOT
     d_cog = p.m_c * p.d / p.m
     assert body.mass == pytest.approx(p.m)
@@ -84,7 +85,7 @@ def test_rigid_body_matches_paper_parameters():
     assert body.center_of_gravity.y == 0.0
     # parallel axis: inertia about M equals the paper's I
     assert body.moment + p.m * d_cog ** 2 == pytest.approx(p.I)
-    np.testing.assert_allclose(w.pose("follower_0"), FAR, atol=1e-12)
+    np.testing.assert_allclose(wf.pose(w, "follower_0"), FAR, atol=1e-12)
 
 
 def test_no_lateral_slip_while_turning():
@@ -92,17 +93,17 @@ def test_no_lateral_slip_while_turning():
     lateral slip speed stays below 1e-3 m/s during hard turning at up to 1 m/s."""
     sc = make(enforce_velocity_limits=False)
     w = world(sc)
-    prev = w.pose("follower_0")
+    prev = wf.pose(w, "follower_0")
     worst, fastest = 0.0, 0.0
     for k in range(250):
         t = k * sc.control_dt
         w.step({"follower_0": np.array([0.4 + 0.3 * np.sin(2 * t), -0.1 + 0.3 * np.cos(t)])})
-        pose = w.pose("follower_0")
+        pose = wf.pose(w, "follower_0")
         dp = pose[:2] - prev[:2]
         th_mid = prev[2] + 0.5 * math.remainder(pose[2] - prev[2], 2 * math.pi)
         slip = (-math.sin(th_mid) * dp[0] + math.cos(th_mid) * dp[1]) / sc.control_dt
         worst = max(worst, abs(slip))
-        fastest = max(fastest, abs(w.body_velocity("follower_0")[1]))
+        fastest = max(fastest, abs(wf.velocity(w, "follower_0")[1]))
         prev = pose
     assert fastest > 0.8  # turning hard (rad/s)
     assert worst < 1e-3
@@ -112,8 +113,8 @@ def test_zero_torque_keeps_robot_at_rest():
     w = world(make())
     for _ in range(50):
         w.step({})
-    np.testing.assert_allclose(w.pose("follower_0"), FAR, atol=1e-12)
-    np.testing.assert_allclose(w.body_velocity("follower_0"), 0.0, atol=1e-12)
+    np.testing.assert_allclose(wf.pose(w, "follower_0"), FAR, atol=1e-12)
+    np.testing.assert_allclose(wf.velocity(w, "follower_0"), 0.0, atol=1e-12)
 
 
 def test_torque_clipping_and_velocity_limits():
@@ -122,14 +123,14 @@ def test_torque_clipping_and_velocity_limits():
     w = world(sc)
     for _ in range(200):
         w.step({"follower_0": [50.0, 3.0]})
-        np.testing.assert_array_equal(w.applied_torque("follower_0"), [2.0, 2.0])
-        v, om = w.body_velocity("follower_0")
+        np.testing.assert_array_equal(np.array(wf.fact(w, "torque", "follower_0")), [2.0, 2.0])
+        v, om = wf.velocity(w, "follower_0")
         assert abs(v) <= 0.5 + 1e-9 and abs(om) <= 0.8 + 1e-9
-    assert w.body_velocity("follower_0")[0] == pytest.approx(0.5)
+    assert wf.velocity(w, "follower_0")[0] == pytest.approx(0.5)
     w.step({"follower_0": [2.0, -2.0]})
     for _ in range(100):
         w.step({"follower_0": [2.0, -2.0]})
-    assert w.body_velocity("follower_0")[1] == pytest.approx(0.8)
+    assert wf.velocity(w, "follower_0")[1] == pytest.approx(0.8)
 
 
 def test_bad_torque_inputs_rejected():
@@ -171,10 +172,17 @@ def test_rejected_torques_change_no_state():
                          {"l": 1.2, "beta": 1.0, "initial_pose": [12.0, 10.0, 0.0]}])
     w = world(sc)
     w.step({"follower_0": (0.1, 0.2), "follower_1": (0.3, 0.4)})
-    before = (w.applied_torque("follower_0").tolist(), w.follower_readout())
+
+    def now(w):  # recomputed from the parts, not the World's per-step facts
+        phys = w.physics
+        return ([rb.tau_f for rb in phys.robots], phys.states().poses.tolist(),
+                w.queries.contacts(), w.queries.clearances(), w.queries.comms())
+
+    before = (now(w), w.readout())
     with pytest.raises(ValueError, match="follower_1"):
         w.step({"follower_0": (0.5, -0.5), "follower_1": (float("nan"), 0.0)})
-    assert (w.applied_torque("follower_0").tolist(), w.follower_readout()) == before
+    assert (now(w), w.readout()) == before
+    assert wf.fact(w, "torque", "follower_0") == (0.1, 0.2)
     assert w.step_count == 1
 
 
@@ -187,10 +195,10 @@ def test_array_and_mapping_torques_step_identically():
         tau = rng.uniform(-2.0, 2.0, (2, 2))  # beyond tau_max sometimes: clipped alike
         a.step(tau)
         b.step({"follower_0": tau[0], "follower_1": tau[1]})
-        np.testing.assert_array_equal(a.poses(), b.poses())
-        np.testing.assert_array_equal(a.applied_torque("follower_1"),
-                                      b.applied_torque("follower_1"))
-    assert np.abs(a.applied_torque("follower_0")).max() <= sc.robot.tau_max
+        np.testing.assert_array_equal(a.states().poses, b.states().poses)
+        np.testing.assert_array_equal(np.array(wf.fact(a, "torque", "follower_1")),
+                                      np.array(wf.fact(b, "torque", "follower_1")))
+    assert np.abs(np.array(wf.fact(a, "torque", "follower_0"))).max() <= sc.robot.tau_max
 
 
 def test_disturbance_bounded_seeded_and_applied():
@@ -200,15 +208,15 @@ def test_disturbance_bounded_seeded_and_applied():
     for _ in range(100):
         for w in (a, b, c):
             w.step({})
-        da = a.disturbance_torque("follower_0")
+        da = np.array(wf.fact(a, "disturbance", "follower_0"))
         assert np.all(np.abs(da) <= 3.0)
-        np.testing.assert_array_equal(da, b.disturbance_torque("follower_0"))
+        np.testing.assert_array_equal(da, np.array(wf.fact(b, "disturbance", "follower_0")))
         seen.append(da)
-    assert not np.array_equal(a.disturbance_torque("follower_0"),
-                              c.disturbance_torque("follower_0"))
+    assert not np.array_equal(np.array(wf.fact(a, "disturbance", "follower_0")),
+                              np.array(wf.fact(c, "disturbance", "follower_0")))
     assert np.max(np.abs(seen)) > 2.0  # spans the allowed range
     # the disturbance moves a robot that gets no command
-    assert np.hypot(*(a.pose("follower_0")[:2] - np.array(FAR[:2]))) > 1e-4
+    assert np.hypot(*(wf.pose(a, "follower_0")[:2] - np.array(FAR[:2]))) > 1e-4
 
 
 # --------------------------------------------------------------------------- leader, obstacles
@@ -217,13 +225,13 @@ def test_leader_tracks_its_reference_exactly():
     w = world(sc)
     ref = Sinusoid()
     # initial heading = the reference's tangent (eq. (42): atan2(0.27, 0.38))
-    assert w.pose("leader")[2] == pytest.approx(math.atan2(1.5 * 0.18, 0.38))
+    assert wf.pose(w, "leader")[2] == pytest.approx(math.atan2(1.5 * 0.18, 0.38))
     for _ in range(300):
         w.step({})
-        np.testing.assert_allclose(w.pose("leader"), ref.pose(w.t), atol=1e-9)
-        np.testing.assert_allclose(w.leader_velocity(), ref.unicycle(w.t), atol=1e-12)
+        np.testing.assert_allclose(wf.pose(w, "leader"), ref.pose(w.t), atol=1e-9)
+        np.testing.assert_allclose(wf.velocity(w, "leader"), ref.unicycle(w.t), atol=1e-12)
     assert w.t == pytest.approx(6.0)
-    assert w.leader_reference() == ref
+    assert w.physics.leader_trajectory == ref
 
 
 def test_moving_obstacles_follow_their_trajectories():
@@ -243,7 +251,7 @@ def test_moving_obstacles_follow_their_trajectories():
         np.testing.assert_allclose(w.obstacles[0].position, lin.position(w.t), atol=1e-9)
         np.testing.assert_allclose(w.obstacles[0].velocity, [0.1, -0.1], atol=1e-12)
         np.testing.assert_allclose(w.obstacles[1].position, pw.position(w.t), atol=1e-9)
-        body = w._moving[0][1]
+        body = w.physics.obstacle_shapes[0].body
         np.testing.assert_allclose(tuple(body.position), lin.position(w.t), atol=1e-9)
     # piecewise: stopped at t = 1 s, reversed, 0.5 m/s^2 for 2 s (last segment continues)
     np.testing.assert_allclose(w.obstacles[1].velocity, [-1.0, 0.0], atol=1e-9)
@@ -262,19 +270,19 @@ def test_contact_with_wall_registers():
     sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [8.5, 0.0, 0.0]}],
               arena={"bounds": [-5.0, 9.5, -5.0, 5.0], "walls": True})
     w = world(sc)
-    assert w.min_clearance("follower_0") == pytest.approx(9.5 - 8.5 - 0.2)
-    assert w.collision_count("follower_0") == 0
+    assert wf.fact(w, "clearance", "follower_0") == pytest.approx(9.5 - 8.5 - 0.2)
+    assert sum(wf.fact(w, "contacts", "follower_0")) == 0
     hit_step = None
     for k in range(200):
         w.step({"follower_0": np.array([1.0, 1.0])})
-        if w.collisions_this_step("follower_0") and hit_step is None:
+        if wf.fact(w, "collided", "follower_0") and hit_step is None:
             hit_step = k
     assert hit_step is not None
-    assert w.collision_counts("follower_0")["wall"] >= 1
-    assert w.collision_counts("follower_0")["obstacle"] == 0
+    assert wf.contacts(w, "follower_0")["wall"] >= 1
+    assert wf.contacts(w, "follower_0")["obstacle"] == 0
     # pushed against the wall: the hull stops at the wall (within the collision slop)
-    assert w.pose("follower_0")[0] == pytest.approx(9.5 - 0.2, abs=0.02)
-    assert w.collisions_this_step("follower_0")  # still touching
+    assert wf.pose(w, "follower_0")[0] == pytest.approx(9.5 - 0.2, abs=0.02)
+    assert wf.fact(w, "collided", "follower_0")  # still touching
 
 
 @pytest.mark.parametrize("obstacle", [None, {"shape": "circle", "position": [1.0, 0.0],
@@ -294,10 +302,10 @@ def test_robot_pushing_into_a_wall_or_obstacle_comes_to_rest(obstacle):
     w = world(sc)
     for _ in range(400):
         w.step({"follower_0": np.array([3.0, 3.0])})
-    assert w.collisions_this_step("follower_0")
-    assert np.abs(w.body_velocity("follower_0")).max() < 1e-6
-    assert np.abs(w.wheel_velocity("follower_0")).max() < 1e-5
-    assert w.min_clearance("follower_0") >= -COLLISION_SLOP - 1e-6
+    assert wf.fact(w, "collided", "follower_0")
+    assert np.abs(wf.velocity(w, "follower_0")).max() < 1e-6
+    assert np.abs(wf.wheels(w, "follower_0")).max() < 1e-5
+    assert wf.fact(w, "clearance", "follower_0") >= -COLLISION_SLOP - 1e-6
 
 
 def test_contact_with_static_obstacle_and_clearance():
@@ -305,24 +313,25 @@ def test_contact_with_static_obstacle_and_clearance():
               obstacles=[{"shape": "circle", "position": [7.5, 0.0], "radius": 0.3},
                          {"shape": "box", "position": [6.0, 3.0], "size": [1.0, 1.0]}])
     w = world(sc)
-    assert w.min_clearance("follower_0") == pytest.approx(1.5 - 0.3 - 0.2)
-    assert w.nearest_obstacle("follower_0") == 0
+    assert wf.fact(w, "clearance", "follower_0") == pytest.approx(1.5 - 0.3 - 0.2)
+    assert wf.fact(w, "nearest", "follower_0") == 0
     drive(w, "follower_0", 150, tau=(0.5, 0.5))
-    assert w.collision_counts("follower_0")["obstacle"] >= 1
-    assert w.min_clearance("follower_0") == pytest.approx(0.0, abs=0.02)
-    assert w.collisions_this_step("follower_0")
+    assert wf.contacts(w, "follower_0")["obstacle"] >= 1
+    assert wf.fact(w, "clearance", "follower_0") == pytest.approx(0.0, abs=0.02)
+    assert wf.fact(w, "collided", "follower_0")
 
 
 def test_robot_robot_contact_counts_both():
     sc = make(followers=[{"l": 1.2, "beta": -1.0, "initial_pose": [5.0, 0.0, 0.0]},
                          {"l": 1.2, "beta": 1.0, "initial_pose": [6.5, 0.0, math.pi]}])
     w = world(sc)
-    assert w.robot_clearance("follower_0") == pytest.approx(1.5 - 0.4)
+    gap = np.hypot(*(wf.pose(w, "follower_0") - wf.pose(w, "follower_1"))[:2])
+    assert gap - 2 * sc.robot.body_radius == pytest.approx(1.5 - 0.4)  # hulls 1.1 m apart
     for _ in range(120):
         w.step({"follower_0": np.array([0.5, 0.5]), "follower_1": np.array([0.5, 0.5])})
-    assert w.collision_counts("follower_0")["robot"] >= 1
-    assert w.collision_counts("follower_1")["robot"] >= 1
-    assert w.collision_count("follower_0") == w.collision_counts("follower_0")["robot"]
+    assert wf.contacts(w, "follower_0")["robot"] >= 1
+    assert wf.contacts(w, "follower_1")["robot"] >= 1
+    assert sum(wf.fact(w, "contacts", "follower_0")) == wf.contacts(w, "follower_0")["robot"]
 
 
 def test_follower_hit_by_leader_counts():
@@ -333,14 +342,14 @@ def test_follower_hit_by_leader_counts():
     w = world(sc)
     for _ in range(150):
         w.step({})
-    assert w.collision_counts("follower_0")["robot"] >= 1
-    assert w.collision_counts("leader")["robot"] >= 1
+    assert wf.contacts(w, "follower_0")["robot"] >= 1
+    assert wf.contacts(w, "leader")["robot"] >= 1
 
 
 def test_no_obstacles_clearance_sentinel():
     w = world(make())
-    assert w.min_clearance("follower_0") == NO_OBSTACLE_CLEARANCE
-    assert w.nearest_obstacle("follower_0") == -1
+    assert wf.fact(w, "clearance", "follower_0") == NO_OBSTACLE_CLEARANCE
+    assert wf.fact(w, "nearest", "follower_0") == -1
 
 
 # --------------------------------------------------------------------------- comms, state
@@ -350,32 +359,31 @@ def test_comms_range_and_scheduled_loss():
               comms={"range_m": 5.0, "loss_start_s": 0.1, "loss_end_s": 0.2,
                      "loss_followers": ["follower_0"]})
     w = world(sc)
-    assert w.comms_up("leader")
-    assert w.comms_up("follower_0")
-    assert not w.comms_up("follower_1")  # 30 m away, range 5 m
+    assert wf.fact(w, "comms", "leader")
+    assert wf.fact(w, "comms", "follower_0")
+    assert not wf.fact(w, "comms", "follower_1")  # 30 m away, range 5 m
     ups = []
     for _ in range(15):
         w.step({})
-        ups.append(w.comms_up("follower_0"))
+        ups.append(wf.fact(w, "comms", "follower_0"))
     # t = 0.02 k: down for 0.1 <= t < 0.2, i.e. steps 5..9
     assert ups == [t < 0.1 - 1e-12 or t >= 0.2 - 1e-12 for t in 0.02 * np.arange(1, 16)]
 
 
-def test_state_vector_layout():
+def test_global_state_after_one_step():
+    """Time, the robots' states and the obstacles' (position, velocity, bounding radius)."""
     sc = make(obstacles=[{"shape": "circle", "radius": 0.2,
                           "motion": {"kind": "linear", "x0": 3.0, "y0": 0.0, "vx": -0.1}}])
     w = world(sc)
     w.step({"follower_0": [0.3, 0.1]})
-    sv = w.state_vector()
-    assert sv.shape == (w.state_size,) == (1 + 6 * 2 + 5,)
-    assert sv[0] == pytest.approx(0.02)
-    f = 1 + 6
-    pose = w.pose("follower_0")
-    np.testing.assert_allclose(sv[f:f + 4], [pose[0], pose[1], math.cos(pose[2]),
-                                             math.sin(pose[2])])
-    np.testing.assert_allclose(sv[f + 4:f + 6], w.body_velocity("follower_0"))
-    np.testing.assert_allclose(sv[-5:], [3.0 - 0.002, 0.0, -0.1, 0.0, 0.2])
-    assert np.all(np.isfinite(sv))
+    assert w.t == pytest.approx(0.02)
+    states = w.states()
+    assert states.poses.shape == (2, 3) and states.velocities.shape == (2, 2)
+    assert np.all(np.isfinite(states.poses)) and np.all(np.isfinite(states.velocities))
+    assert wf.velocity(w, "follower_0")[0] > 0.0  # both wheels pushed forward
+    (ob,) = w.obstacles
+    np.testing.assert_allclose([*ob.position, *ob.velocity, ob.bounding_radius],
+                               [3.0 - 0.002, 0.0, -0.1, 0.0, 0.2])
 
 
 # --------------------------------------------------------------------------- determinism
@@ -395,9 +403,11 @@ def test_same_seed_bit_identical_replay():
         states, scans = [], []
         for _ in range(200):
             w.step({n: act.uniform(-3, 3, 2) for n in w.followers})
-            states.append(w.state_vector())
-            scans.append(np.concatenate([w.scan(n) for n in w.followers]))
-        counts = [w.collision_count(n) for n in w.followers]
+            s = w.states()
+            states.append(np.concatenate([s.poses.ravel(), s.velocities.ravel(),
+                                          *(ob.position for ob in w.obstacles)]))
+            scans.append(np.concatenate([wf.scan(w, n) for n in w.followers]))
+        counts = [sum(wf.fact(w, "contacts", n)) for n in w.followers]
         return np.array(states), np.array(scans), counts
 
     s1, r1, c1 = run(5)
@@ -417,8 +427,8 @@ def test_moving_obstacle_pushes_a_resting_robot():
     w = world(sc)
     for _ in range(150):  # 3 s: the obstacle passes y = 0 at t = 3 s
         w.step({})
-    assert w.collision_counts("follower_0")["obstacle"] == 1
-    pose = w.pose("follower_0")
+    assert wf.contacts(w, "follower_0")["obstacle"] == 1
+    pose = wf.pose(w, "follower_0")
     assert np.hypot(pose[0] - 6.0, pose[1]) > 0.05 or abs(pose[2]) > 0.05  # shoved
 
 

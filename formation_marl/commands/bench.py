@@ -9,10 +9,10 @@ since its rejection sampler cannot place 200 obstacles on the followers' paths).
 * ``env``: ``formation_v0`` parallel ``step`` (actions checked, World stepped, observations,
   rewards and infos built);
 * ``world``: the same :class:`~formation_marl.sim.world.World` calls with no env around them
-  (``World.step`` + one ``scan`` per follower);
-* ``world+q``: ``world`` plus the World queries the env makes per step (``robot_states``,
-  ``follower_readout``: poses, velocities, comms, torques, clearance, contacts): the env's cost
-  minus its own adapter code;
+  (``World.step`` + ``World.scans``);
+* ``world+q``: ``world`` plus the World facts the env reads per step (``World.states``: poses,
+  velocities; ``World.readout``: comms, torques, clearance, contacts): the env's cost minus its
+  own adapter code;
 * ``pymunk``: the bare floor of issue #3, the same pymunk substeps (``space.step(h)`` x
   ``substeps``) and the same ray queries (``segment_query_first`` for every ray of every
   follower) through pymunk's API, with no Python physics around;
@@ -277,24 +277,23 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
 
     def world_step():
         world.step(ztau)
-        for n in names:
-            world.scan(n)
-
+        world.scans()
 
     qworld = World(cfg, np.random.default_rng(seed))
 
     def world_queries_step():
         qworld.step(ztau)
-        qworld.robot_states()
-        qworld.follower_readout()
-        qworld.scans(names)
+        qworld.states()
+        qworld.readout()
+        qworld.scans()
 
     floor_world = World(cfg, np.random.default_rng(seed))
-    space = floor_world.space
+    space = floor_world.physics.space
     h = cfg.control_dt / cfg.substeps
     substeps = cfg.substeps
-    bodies = [floor_world._robots[n].body for n in names]  # noqa: SLF001 - floor needs the bodies
-    filters = [pymunk.ShapeFilter(group=floor_world._robots[n].group) for n in names]  # noqa: SLF001
+    floor_followers = floor_world.physics.robots[1:]  # the floor needs the bodies
+    bodies = [rb.body for rb in floor_followers]
+    filters = [pymunk.ShapeFilter(group=rb.group) for rb in floor_followers]
     angles = np.asarray(floor_world.ray_angles, dtype=float)
     R = float(cfg.sensor.max_range)
 
@@ -312,16 +311,16 @@ def bench_cell(n_followers: int, n_obstacles: int, n_rays: int = 32, steps: int 
     from formation_marl.sim.fastcalls import CALLS
 
     min_world = World(cfg, np.random.default_rng(seed))
-    min_space = min_world.space
+    min_space = min_world.physics.space
     rays = []  # (caster, start, end) of every ray the prefilter keeps, followers at rest
-    rf = min_world.range_finder
-    for n in names:
-        rb = min_world._robots[n]  # noqa: SLF001 - the floor needs the bodies and filters
+    sensing = min_world.sensing
+    rf = sensing.range_finder
+    for rb in min_world.physics.robots[1:]:  # the floor needs the bodies and filters
         x, y = rb.body.position
         a = rb.body.angle
-        caster = CALLS.segment_caster(min_space, rb.ray_filter)
-        for i in rf.candidate_rays(x, y, a, min_world._ray_circles_for(n, x, y),  # noqa: SLF001
-                                   min_world._bounds):  # noqa: SLF001
+        caster = CALLS.segment_caster(min_space, sensing.ray_filters[rb.index])
+        for i in rf.candidate_rays(x, y, a, sensing.ray_circles(rb.index, x, y),
+                                   min_world.physics.bounds):
             rays.append((caster, (x, y), (x + R * math.cos(a + angles[i]),
                                           y + R * math.sin(a + angles[i]))))
 

@@ -1,8 +1,9 @@
 """Physics of the World: differential-drive robots of eq. (7) as pymunk rigid bodies.
 
-One :class:`World` is built per episode from a :class:`~formation_marl.sim.config.ScenarioConfig`
-and the env's ``numpy.random.Generator`` (a fresh ``pymunk.Space`` each time: cached contact
-impulses would otherwise break bit-exact replay).
+One :class:`Physics` is built per episode (inside a :class:`~formation_marl.sim.world.World`)
+from a :class:`~formation_marl.sim.config.ScenarioConfig` and the env's
+``numpy.random.Generator`` (a fresh ``pymunk.Space`` each time: cached contact impulses would
+otherwise break bit-exact replay).
 
 Physics model (``docs/scenarios.md`` has the derivation):
 
@@ -35,12 +36,9 @@ Physics model (``docs/scenarios.md`` has the derivation):
   initial heading is its reference's tangent (the paper lists ``(0, 0, 0)`` for eq. (42), whose
   tangent at t = 0 is 35 degrees). Kinematic bodies do not collide with static or other kinematic
   bodies in pymunk, so the scripted leader's contacts are only with followers.
-* **Contacts** robot-obstacle, robot-robot and robot-wall are detected by ``space.on_collision``
-  ``begin`` callbacks (``process_collision`` stays true); counts are per kind.
-* **Range finder** (Section 2.3): one ``segment_query_first`` (its C call,
-  ``sim/fastcalls.py``) per ray from M that the prefilter keeps (``RangeFinder.candidate_rays``;
-  the others provably miss and read ``max_range``), with a ``ShapeFilter`` group per robot so a
-  robot's rays skip its own hull; optional noise/dropout are drawn from the env's generator.
+* **Contacts** are resolved by pymunk's solver (``process_collision`` stays true); counting
+  them is :mod:`formation_marl.sim.queries`' job, the range finder is
+  :mod:`formation_marl.sim.sensors`'.
 """
 
 from __future__ import annotations
@@ -48,17 +46,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pymunk
 
 from formation_marl.core.angles import wrap_angle_scalar
-from formation_marl.core.robot import (
-    coupling_coefficient,
-    drive_forces,
-    spin_inertia_gain,
-    wheel_speeds,
-)
+from formation_marl.core.robot import coupling_coefficient, drive_forces, spin_inertia_gain
 from formation_marl.sim.config import FollowerConfig, ObstacleConfig, ScenarioConfig
 from formation_marl.sim.fastcalls import CALLS as _cp
 
@@ -116,34 +110,39 @@ class ObstacleState:
 _wrap = wrap_angle_scalar
 
 
-class _Robot:
-    """Internal per-robot bookkeeping."""
+class RobotStates(NamedTuple):
+    """The robots' state at the current time, rows in :attr:`Physics.names` order (leader
+    first): ``poses`` ``(R, 3)``: ``(x, y, theta)`` of the axle midpoint M (m, m, rad in
+    ``[-pi, pi)``); ``velocities`` ``(R, 2)``: ``(v, w)``, the forward speed of M (m/s) and the
+    yaw rate (rad/s); the leader's is its reference's unicycle ``(v, w)``. Both are views of
+    one fresh float64 array."""
 
-    def __init__(self, name: str, group: int, body: pymunk.Body, shape: pymunk.Shape,
-                 cfg: FollowerConfig | None):
+    poses: np.ndarray
+    velocities: np.ndarray
+
+
+class _Robot:
+    """Per-robot bookkeeping of the physics."""
+
+    def __init__(self, name: str, index: int, group: int, body: pymunk.Body,
+                 shape: pymunk.Shape, cfg: FollowerConfig | None):
         self.name = name
-        self.group = group
+        self.index = index  # row in Physics.names
+        self.group = group  # ShapeFilter group: a robot's rays skip its own hull
         self.body = body
-        self.h = _cp.body_handle(body)  # fast-call handle (the World keeps ``body`` alive)
+        self.h = _cp.body_handle(body)  # fast-call handle (Physics keeps ``body`` alive)
         self.shape = shape
         self.cfg = cfg
         self.is_leader = cfg is None
         #: velocity limits (m/s, rad/s) as Python floats (followers)
         self.vw_max = (0.0, 0.0) if cfg is None else (float(cfg.v_max), float(cfg.w_max))
-        self.n_contacts = 0  # contacts begun since reset, all kinds (= sum of counts)
-        self.near_d = math.inf  # distance (m) to the nearest obstacle at the last clearance
         self.tau_f = (0.0, 0.0)  # tau and tau_d (N m, right, left) as Python floats
         self.tau_d_f = (0.0, 0.0)
-        self.ray_filter = pymunk.ShapeFilter(group=group)
-        self.caster = None  # fastcalls segment caster with ray_filter, made by the World
-        self.counts = dict.fromkeys(COLLISION_KINDS, 0)
-        self.touching = 0
-        self.touched_this_step = False
         self.theta = 0.0  # continuous (unwrapped) heading for kinematic bodies
         self.u = (0.0, 0.0)  # tau - tau_d of the current step (N m)
-        # body state (x, y, angle, cos, sin, vx, vy, w) at the end of step ``snap_step``
+        #: body state now: (x, y, angle, cos angle, sin angle, vx, vy, w), COG velocity,
+        #: pymunk's unwrapped angle (set at build and at the end of every step)
         self.snap: tuple[float, ...] = ()
-        self.snap_step = -1
 
 
 class Physics:
@@ -153,10 +152,17 @@ class Physics:
 
     Attributes:
         scenario: the config this world was built from.
+        params: the robots' :class:`~formation_marl.core.robot.RobotParams`.
+        space: the ``pymunk.Space``.
         names: ``("leader", "follower_0", ...)``.
         followers: ``("follower_0", ...)``.
+        robots: per-robot records in :attr:`names` order (for the World's other parts).
         obstacles: tuple of :class:`ObstacleState` in config order (index = obstacle id).
-        state_size: length of :meth:`state_vector`.
+        obstacle_shapes: their pymunk shapes, same order.
+        moving_xy: centre ``(x, y)`` (m) of each moving obstacle now, in obstacle order.
+        bounds: the wall box ``(xmin, xmax, ymin, ymax)`` (m), ``None`` without walls.
+        radius: the robots' hull radius (m).
+        leader_trajectory: the leader's reference (:mod:`formation_marl.core.trajectories`).
     """
 
     def __init__(self, scenario: ScenarioConfig, rng: np.random.Generator):
@@ -169,7 +175,7 @@ class Physics:
         self._substeps = int(scenario.substeps)
         self._step_index = 0
         self._tau_max = float(scenario.robot.tau_max)
-        self._radius = float(scenario.robot.body_radius)
+        self.radius = float(scenario.robot.body_radius)
         # Rigid-body parameters: COG offset ahead of M and moment about the COG (eq. (7)).
         self._d_cog = p.mass_centre_offset
         self._mass = p.m
@@ -189,13 +195,12 @@ class Physics:
 
         self.names: tuple[str, ...] = ("leader",) + scenario.follower_names
         self.followers: tuple[str, ...] = scenario.follower_names
-        self._robots: dict[str, _Robot] = {}
-        self._shape_robot: dict[pymunk.Shape, _Robot] = {}
-        self._leader_traj = scenario.leader.trajectory.build()
-        self._leader_pos = self._leader_traj.position_xy
-        self._leader_vel = self._leader_traj.velocity_xy
-        self._leader_unicycle = self._leader_traj.unicycle
-        self._leader_uni: tuple[int, tuple[float, float]] = (-1, (0.0, 0.0))
+        self.robots: list[_Robot] = []
+        self.shape_robot: dict[pymunk.Shape, _Robot] = {}
+        self.leader_trajectory = scenario.leader.trajectory.build()
+        self._leader_pos = self.leader_trajectory.position_xy
+        self._leader_vel = self.leader_trajectory.velocity_xy
+        self._leader_unicycle = self.leader_trajectory.unicycle
         self._b, self._r = float(p.b), float(p.r)
         self._limits = bool(scenario.enforce_velocity_limits)
         self._disturbed = scenario.disturbance.max_torque > 0.0  # tau_d drawn every step
@@ -205,16 +210,20 @@ class Physics:
         self._build_leader()
         for i, f in enumerate(scenario.followers):
             self._build_follower(i, f)
-        self._follower_list = [self._robots[n] for n in self.followers]
-        self._leader = self._robots["leader"]
-        self.state_size = 1 + 6 * len(self.names) + 5 * len(self.obstacles)
+        self._follower_list = self.robots[1:]
+        self._leader = self.robots[0]
+        self._index = {rb.name: rb.index for rb in self.robots}
+        for rb in self.robots:
+            rb.snap = self._read_snapshot(rb)
+        #: the leader's reference (v, w) (m/s, rad/s) now
+        self.leader_vw: tuple[float, float] = self._leader_unicycle(0.0)
 
     def _build_walls(self) -> None:
         arena = self.scenario.arena
-        self._bounds = arena.bounds if arena.walls else None
-        if self._bounds is None:
+        self.bounds = arena.bounds if arena.walls else None
+        if self.bounds is None:
             return
-        xmin, xmax, ymin, ymax = self._bounds
+        xmin, xmax, ymin, ymax = self.bounds
         corners = [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)]
         for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
             seg = pymunk.Segment(self.space.static_body, a, b, 0.0)
@@ -225,10 +234,10 @@ class Physics:
 
     def _build_obstacles(self) -> None:
         states = []
-        self._obstacle_shapes: list[pymunk.Shape] = []
-        self._moving: list[tuple[ObstacleState, pymunk.Body, object]] = []
-        self._moving_fast: list[tuple[ObstacleState, pymunk.Body, object, object]] = []
-        self._moving_start: tuple[float, list] = (math.nan, [])  # (t, [pos(t)]) of each one
+        self.obstacle_shapes: list[pymunk.Shape] = []
+        # (state, body handle, position(t), velocity(t)) of each moving obstacle
+        self._moving: list[tuple[ObstacleState, object, object, object]] = []
+        self.moving_xy: list[tuple[float, float]] = []
         for i, oc in enumerate(self.scenario.obstacles):
             centre = oc.centre(0.0)
             local = oc.local_vertices()
@@ -253,11 +262,11 @@ class Physics:
                                angle=float(oc.angle), radius=oc.radius, size=oc.size,
                                local_vertices=local, bounding_radius=oc.bounding_radius())
             states.append(st)
-            self._obstacle_shapes.append(shape)
+            self.obstacle_shapes.append(shape)
             if oc.is_moving:
-                self._moving.append((st, body, traj))
-                self._moving_fast.append((st, _cp.body_handle(body), traj.position_xy,
-                                          traj.velocity_xy))
+                self._moving.append((st, _cp.body_handle(body), traj.position_xy,
+                                     traj.velocity_xy))
+                self.moving_xy.append(traj.position_xy(0.0))  # = centre(0.0)
         self.obstacles: tuple[ObstacleState, ...] = tuple(states)
 
     @staticmethod
@@ -274,26 +283,31 @@ class Physics:
         return pymunk.Poly(body, [tuple(map(float, v)) for v in verts])
 
     def _robot_shape(self, body: pymunk.Body, group: int) -> pymunk.Circle:
-        shape = pymunk.Circle(body, self._radius, (0.0, 0.0))
+        shape = pymunk.Circle(body, self.radius, (0.0, 0.0))
         shape.collision_type = ROBOT_CT
         shape.filter = pymunk.ShapeFilter(group=group, categories=CAT_ROBOT)
         shape.friction = _ROBOT_FRICTION
         return shape
 
+    def _add_robot(self, name: str, group: int, body: pymunk.Body,
+                   cfg: FollowerConfig | None) -> _Robot:
+        shape = self._robot_shape(body, group)
+        self.space.add(body, shape)
+        rb = _Robot(name, len(self.robots), group, body, shape, cfg)
+        self.robots.append(rb)
+        self.shape_robot[shape] = rb
+        return rb
+
     def _build_leader(self) -> None:
         body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        pose = self._leader_traj.pose(0.0)
+        pose = self.leader_trajectory.pose(0.0)
         body.position = (float(pose[0]), float(pose[1]))
         body.angle = float(pose[2])
-        vel = self._leader_traj.velocity(0.0)
+        vel = self.leader_trajectory.velocity(0.0)
         body.velocity = (float(vel[0]), float(vel[1]))
-        body.angular_velocity = self._leader_traj.unicycle(0.0)[1]
-        shape = self._robot_shape(body, group=1)
-        self.space.add(body, shape)
-        rb = _Robot("leader", 1, body, shape, None)
+        body.angular_velocity = self.leader_trajectory.unicycle(0.0)[1]
+        rb = self._add_robot("leader", 1, body, None)
         rb.theta = float(pose[2])
-        self._robots["leader"] = rb
-        self._shape_robot[shape] = rb
 
     def _build_follower(self, i: int, f: FollowerConfig) -> None:
         name = self.scenario.follower_names[i]
@@ -313,15 +327,10 @@ class Physics:
         body.center_of_gravity = (self._d_cog, 0.0)
         body.angle = th  # before position: pymunk rotates about the COG, not the origin M
         body.position = (x, y)
-        group = 2 + i
-        shape = self._robot_shape(body, group)
-        self.space.add(body, shape)
-        rb = _Robot(name, group, body, shape, f)
-        self._robots[name] = rb
-        self._shape_robot[shape] = rb
+        self._add_robot(name, 2 + i, body, f)
 
     def _free_at(self, x: float, y: float) -> bool:
-        hits = self.space.point_query((x, y), self._radius,
+        hits = self.space.point_query((x, y), self.radius,
                                       pymunk.ShapeFilter(mask=CAT_OBSTACLE | CAT_WALL
                                                          | CAT_ROBOT))
         return not hits
@@ -336,32 +345,42 @@ class Physics:
         """Control periods taken since reset."""
         return self._step_index
 
+    def robot_index(self, name: str) -> int:
+        """Row of robot ``name`` in :attr:`names` (``KeyError`` naming the robots)."""
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"unknown robot {name!r}; robots: {list(self.names)}") from None
+
+    def check_torques(self, torques: dict[str, np.ndarray] | np.ndarray
+                      ) -> list[tuple[float, float]]:
+        """Every follower's ``(right, left)`` torques (N m) in :attr:`followers` order as finite
+        Python floats (:meth:`step`'s argument rules), before any state changes."""
+        if isinstance(torques, np.ndarray):
+            return self._torque_rows(torques)
+        if type(torques) is dict or isinstance(torques, Mapping):
+            for name in torques:
+                if name not in self._index or name == "leader":
+                    raise KeyError(f"torques: unknown follower {name!r}; followers: "
+                                   f"{list(self.followers)}")
+            pair = self._torque_pair
+            return [pair(rb.name, torques.get(rb.name)) for rb in self._follower_list]
+        raise ValueError(f"torques: expected a mapping follower -> (right, left) N m or an "
+                         f"array of shape ({len(self._follower_list)}, 2), got "
+                         f"{type(torques).__name__}")
+
     def step(self, torques: dict[str, np.ndarray] | np.ndarray) -> None:
         """Advance one control period ``control_dt`` with zero-order-hold wheel torques.
 
         ``torques`` maps follower names to ``(tau_right, tau_left)`` (N m), or is an array of
         shape ``(n_followers, 2)`` in :attr:`followers` order; values are clipped to
-        ``[-tau_max, tau_max]``; a follower missing from a mapping gets zero torque. Runs
-        ``substeps`` pymunk steps: kinematic leader/obstacles placed on their trajectories,
-        wheel forces of eq. (7), no-slip projection, velocity limits. Disturbances ``tau_d``
-        are drawn once per call.
+        ``[-tau_max, tau_max]``; a follower missing from a mapping gets zero torque. Every
+        follower's torques are checked before any state changes. Runs ``substeps`` pymunk
+        steps: kinematic leader/obstacles placed on their trajectories, wheel forces of
+        eq. (7), no-slip projection, velocity limits. Disturbances ``tau_d`` are drawn once
+        per call.
         """
-        # validate every follower's torques before changing any state
-        if isinstance(torques, np.ndarray):
-            rows = self._torque_rows(torques)
-        elif type(torques) is dict or isinstance(torques, Mapping):
-            for name in torques:
-                if name not in self._robots or name == "leader":
-                    raise KeyError(f"torques: unknown follower {name!r}; followers: "
-                                   f"{list(self.followers)}")
-            pair = self._torque_pair
-            rows = []
-            for rb in self._follower_list:
-                rows.append(pair(rb.name, torques.get(rb.name)))
-        else:
-            raise ValueError(f"torques: expected a mapping follower -> (right, left) N m or an "
-                             f"array of shape ({len(self._follower_list)}, 2), got "
-                             f"{type(torques).__name__}")
+        rows = self.check_torques(torques)
         if self._disturbed:
             self._draw_disturbances()  # (no draw depends on the torques)
         tm = self._tau_max
@@ -372,30 +391,23 @@ class Physics:
             rb.tau_f = (t_r, t_l) = (min(max(t_r, -tm), tm), min(max(t_l, -tm), tm))
             d_r, d_l = rb.tau_d_f
             rb.u = (t_r - d_r, t_l - d_l)
-            rb.touched_this_step = rb.touching > 0
-        self._leader.touched_this_step = self._leader.touching > 0
 
-        step_index = self._step_index
-        t0 = step_index * self._dt  # self.t
-        # (angle, cos, sin, vx, vy, w) of each follower: the end-of-step snapshot of the last
-        # step (the World owns its bodies: nothing moves them between steps; these are the
-        # values the last no-slip projection set), read from pymunk only before the first step
-        states = []
-        for rb in robots:
-            states.append(rb.snap[2:] if rb.snap_step == step_index else self._read_state(rb))
+        t0 = self._step_index * self._dt  # self.t
         # kinematic bodies: on their trajectories at t0, chord velocity to t0 + dt; pymunk
         # carries them through the substeps (module doc)
         self._place_kinematic(t0, self._dt)
-        states = self._run_substeps(states)
-        self._step_index = step_index = step_index + 1
-        t1 = step_index * self._dt  # self.t
-        starts = []
-        for st, _body, pos, vel in self._moving_fast:
+        # (angle, cos, sin, vx, vy, w) of each follower: the values the last no-slip
+        # projection set (nothing moves the bodies between steps)
+        states = self._run_substeps([rb.snap[2:] for rb in robots])
+        self._step_index += 1
+        t1 = self.t
+        moving_xy = []
+        for st, _body, pos, vel in self._moving:
             p, v = st.position, st.velocity  # updated in place (ObstacleState is shared)
             p[0], p[1] = xy = pos(t1)
             v[0], v[1] = vel(t1)
-            starts.append(xy)
-        self._moving_start = (t1, starts)  # pos(t1): where the next step's placement starts
+            moving_xy.append(xy)
+        self.moving_xy = moving_xy
         isfinite = math.isfinite
         for rb, (a, c, s, vx, vy, w) in zip(robots, states, strict=False):
             x, y = _get_position(rb.h)
@@ -403,7 +415,8 @@ class Physics:
             if not isfinite(x * 0.0 + y * 0.0 + a * 0.0 + vx * 0.0 + vy * 0.0 + w * 0.0):
                 raise FloatingPointError(f"{rb.name}: non-finite state at t = {t1:.3f} s")
             rb.snap = (x, y, a, c, s, vx, vy, w)
-            rb.snap_step = step_index
+        self._leader.snap = self._read_snapshot(self._leader)
+        self.leader_vw = self._leader_unicycle(t1)
 
     @staticmethod
     def _torque_pair(name: str, tau) -> tuple[float, float]:
@@ -461,9 +474,9 @@ class Physics:
             rb.tau_d_f = (d[0], d[1])
 
     def _place_kinematic(self, tk: float, h: float) -> None:
-        """Put the leader and moving obstacles on their trajectories at ``tk`` with the chord
-        velocity (and, for the leader, turn rate) that brings them to their ``tk + h`` pose
-        (``h``: one control period, run as ``substeps`` pymunk steps)."""
+        """Put the leader and moving obstacles on their trajectories at ``tk`` (now) with the
+        chord velocity (and, for the leader, turn rate) that brings them to their ``tk + h``
+        pose (``h``: one control period, run as ``substeps`` pymunk steps)."""
         lead = self._leader
         pos = self._leader_pos
         p0x, p0y = pos(tk)
@@ -472,7 +485,7 @@ class Physics:
         if vx * vx + vy * vy > 1e-18:
             th1 = math.atan2(vy, vx)
         else:
-            th1 = float(self._leader_traj.pose(tk + h)[2])
+            th1 = float(self.leader_trajectory.pose(tk + h)[2])
         body = lead.h
         _set_position(body, (p0x, p0y))
         _set_angle(body, lead.theta)
@@ -480,20 +493,22 @@ class Physics:
         dth = (th1 - lead.theta + math.pi) % (2.0 * math.pi) - math.pi
         _set_angular_velocity(body, dth / h)
         lead.theta += dth
-        t_start, starts = self._moving_start
-        for i, (_st, body, opos, _) in enumerate(self._moving_fast):
-            q0x, q0y = starts[i] if t_start == tk else opos(tk)
+        for (_st, body, opos, _), (q0x, q0y) in zip(self._moving, self.moving_xy,
+                                                    strict=False):
             q1x, q1y = opos(tk + h)
             # the angle is never changed (w = 0, kinematic bodies ignore contacts)
             _set_position(body, (q0x, q0y))
             _set_velocity(body, ((q1x - q0x) / h, (q1y - q0y) / h))
 
-    def _read_state(self, rb: _Robot) -> tuple[float, float, float, float, float, float]:
-        """``(angle, cos angle, sin angle, vx, vy, w)`` of a body from pymunk (COG velocity)."""
+    @staticmethod
+    def _read_snapshot(rb: _Robot) -> tuple[float, ...]:
+        """``(x, y, angle, cos angle, sin angle, vx, vy, w)`` of a body from pymunk (COG
+        velocity)."""
         h = rb.h
+        x, y = _get_position(h)
         a = _get_angle(h)
         vx, vy = _get_velocity(h)
-        return a, math.cos(a), math.sin(a), vx, vy, _get_angular_velocity(h)
+        return x, y, a, math.cos(a), math.sin(a), vx, vy, _get_angular_velocity(h)
 
     def _run_substeps(self, states: list[tuple[float, ...]]) -> list[tuple[float, ...]]:
         """The control period's ``substeps`` pymunk steps of ``h`` (module doc).
@@ -501,9 +516,9 @@ class Physics:
         Each substep: wheel forces ``F = (tau - tau_d - (Mbar - Mbar_rigid) dv/dt) / r`` on
         every follower from its state, ``space.step(h)``, then constraint (3): M's lateral
         velocity removed by an impulse at M (and the velocity limits). ``states[i]`` is
-        :meth:`_read_state` of follower ``i``'s body now; returns the same after the last
-        substep (velocities as the last projection set them). One method with the constants
-        hoisted: this loop is the World's hot path."""
+        ``(angle, cos, sin, vx, vy, w)`` of follower ``i``'s body now; returns the same after
+        the last substep (velocities as the last projection set them). One method with the
+        constants hoisted: this loop is the World's hot path."""
         robots = self._follower_list
         d, h = self._d_cog, self._h
         b, r = self._b, self._r
@@ -566,121 +581,20 @@ class Physics:
                 states.append((a, c, s, vx, vy, w))
         return states
 
-    def _snapshot(self, rb: _Robot) -> tuple[float, ...]:
-        """``(x, y, angle, cos, sin, vx, vy, w)`` of a robot's body now (COG velocity), cached
-        per step (the World owns its bodies: nothing else moves them between steps). Hot
-        paths read ``rb.snap if rb.snap_step == self._step_index else self._snapshot(rb)``
-        (the same value without a call when it is cached)."""
-        if rb.snap_step != self._step_index:
-            x, y = _get_position(rb.h)
-            rb.snap = (x, y, *self._read_state(rb))
-            rb.snap_step = self._step_index
-        return rb.snap
-
-    def _robot(self, name: str) -> _Robot:
-        try:
-            return self._robots[name]
-        except KeyError:
-            raise KeyError(f"unknown robot {name!r}; robots: {list(self.names)}") from None
-
-    def _forward_speed(self, snap: tuple[float, ...]) -> float:
-        """Forward speed of M (m/s) along the mid-substep heading (module doc, no-slip)."""
-        _, _, a, c, s, vx, vy, w = snap
-        d = self._d_cog
-        vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
-        am = a + 0.5 * w * self._h
-        return vmx * math.cos(am) + vmy * math.sin(am)
-
-    def pose(self, name: str) -> np.ndarray:
-        """``(x, y, theta)`` of robot ``name``'s axle midpoint M (m, m, rad in [-pi, pi))."""
-        x, y, a = self._snapshot(self._robot(name))[:3]
-        return np.array([x, y, _wrap(a)])
-
-    def body_velocity(self, name: str) -> np.ndarray:
-        """``(v, w)``: forward speed of M (m/s) and yaw rate (rad/s)."""
-        rb = self._robot(name)
-        if rb.is_leader:
-            return np.array(self.leader_velocity())
-        snap = self._snapshot(rb)
-        return np.array([self._forward_speed(snap), snap[7]])
-
-    def poses(self, names=None) -> np.ndarray:
-        """:meth:`pose` of every robot in ``names`` (default :attr:`names`): ``(len, 3)``."""
-        robot = self._robot
-        out = []
-        for name in self.names if names is None else names:
-            x, y, a = self._snapshot(robot(name))[:3]
-            out.append((x, y, _wrap(a)))
-        return np.array(out, dtype=float).reshape(-1, 3)
-
-    def body_velocities(self, names=None) -> np.ndarray:
-        """:meth:`body_velocity` of every robot in ``names`` (default :attr:`names`):
-        ``(len, 2)`` (m/s, rad/s)."""
-        robot = self._robot
-        out = []
-        for name in self.names if names is None else names:
-            rb = robot(name)
+    def states(self) -> RobotStates:
+        """:class:`RobotStates` of every robot now (fresh arrays)."""
+        d, h, wrap = self._d_cog, self._h, _wrap
+        cos, sin = math.cos, math.sin
+        rows = []
+        for rb in self.robots:
+            x, y, a, c, s, vx, vy, w = rb.snap
             if rb.is_leader:
-                out.append(self.leader_velocity())
+                v, w = self.leader_vw
             else:
-                snap = self._snapshot(rb)
-                out.append((self._forward_speed(snap), snap[7]))
-        return np.array(out, dtype=float).reshape(-1, 2)
-
-    def robot_states(self) -> tuple[list[tuple[float, float, float]], list[tuple[float, float]]]:
-        """``(poses, velocities)`` of every robot in :attr:`names` order as Python floats:
-        row ``k`` of each equals :meth:`pose` and :meth:`body_velocity` of ``names[k]`` (one
-        call instead of two per robot)."""
-        snapshot, wrap, forward = self._snapshot, _wrap, self._forward_speed
-        step = self._step_index
-        poses, velocities = [], []
-        for rb in self._ray_robot_list:
-            snap = rb.snap if rb.snap_step == step else snapshot(rb)
-            poses.append((snap[0], snap[1], wrap(snap[2])))
-            velocities.append(self.leader_velocity() if rb.is_leader
-                              else (forward(snap), snap[7]))
-        return poses, velocities
-
-    def wheel_velocity(self, name: str) -> np.ndarray:
-        """``(right, left)`` wheel angular speeds (rad/s), eq. (2)."""
-        v, w = self.body_velocity(name)
-        return wheel_speeds(v, w, self.params)
-
-    def applied_torque(self, name: str) -> np.ndarray:
-        """Wheel torques (right, left) applied during the last step, after clipping (N m)."""
-        return np.array(self._robot(name).tau_f)
-
-    def disturbance_torque(self, name: str) -> np.ndarray:
-        """Disturbance ``tau_d`` (right, left) of eq. (7) held during the last step (N m)."""
-        return np.array(self._robot(name).tau_d_f)
-
-    def leader_reference(self):
-        """The leader's reference trajectory object (:mod:`formation_marl.core.trajectories`)."""
-        return self._leader_traj
-
-    def leader_velocity(self) -> tuple[float, float]:
-        """Leader's reference ``(v, w)`` (m/s, rad/s) at the current time."""
-        step, vw = self._leader_uni
-        if step != self._step_index:
-            vw = self._leader_unicycle(self.t)
-            self._leader_uni = (self._step_index, vw)
-        return vw
-
-    def state_vector(self) -> np.ndarray:
-        """Global state (fixed length :attr:`state_size`) for centralised critics:
-        ``[t]``, then per robot in :attr:`names` order ``(x, y, cos theta, sin theta, v, w)``,
-        then per obstacle ``(x, y, vx, vy, bounding_radius)``."""
-        out = np.empty(self.state_size)
-        out[0] = self.t
-        k = 1
-        for name in self.names:
-            body = self._robots[name].body
-            v, w = self.body_velocity(name)
-            out[k:k + 6] = (body.position.x, body.position.y, math.cos(body.angle),
-                            math.sin(body.angle), v, w)
-            k += 6
-        for st in self.obstacles:
-            out[k:k + 5] = (st.position[0], st.position[1], st.velocity[0], st.velocity[1],
-                            st.bounding_radius)
-            k += 5
-        return out
+                # forward speed of M along the mid-substep heading (module doc, no-slip)
+                vmx, vmy = vx + d * w * s, vy - d * w * c  # v_M = v_cog + w x (M - COG)
+                am = a + 0.5 * w * h
+                v = vmx * cos(am) + vmy * sin(am)
+            rows.append((x, y, wrap(a), v, w))
+        A = np.array(rows)
+        return RobotStates(A[:, :3], A[:, 3:])

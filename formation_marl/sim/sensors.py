@@ -23,16 +23,13 @@ from __future__ import annotations
 import math
 from bisect import bisect_left, bisect_right
 from collections.abc import Iterable
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pymunk
 
-from formation_marl.sim.config import ScenarioConfig, SensorConfig
+from formation_marl.sim.config import SensorConfig
 from formation_marl.sim.fastcalls import CALLS
-
-if TYPE_CHECKING:
-    from formation_marl.sim.physics import _Robot
+from formation_marl.sim.physics import Physics
 
 #: Safety margin (m) of the ray prefilter: a ray is cast if it passes within a bounding circle
 #: grown by this much (or this close to a wall), so rounding can never skip a real hit.
@@ -98,11 +95,16 @@ class RangeFinder:
                               caster or CALLS.segment_caster(space, shape_filter))
 
     def cast_rays(self, x: float, y: float, heading: float, rays: Iterable[int],
-                  caster) -> np.ndarray:
+                  caster, out: np.ndarray | None = None) -> np.ndarray:
         """:meth:`cast` of the rays ``rays`` only (the others read ``max_range``) with the
-        :mod:`~formation_marl.sim.fastcalls` ``segment_caster`` ``caster``."""
+        :mod:`~formation_marl.sim.fastcalls` ``segment_caster`` ``caster``; into ``out``
+        (``(n_rays,)`` float64) when given."""
         R = self.max_range
-        ranges = np.full(self._n, R)
+        if out is None:
+            ranges = np.full(self._n, R)
+        else:
+            ranges = out
+            ranges.fill(R)
         if not rays:
             return ranges
         c, s = math.cos(heading), math.sin(heading)
@@ -218,29 +220,31 @@ class RangeFinder:
 
 
 class Sensing:
-    """The range finders of a :class:`~formation_marl.sim.physics.Physics` world's robots,
-    with the ray prefilter (a grid of static-obstacle bounding circles, the moving obstacles'
-    and robots' circles of the current step) and the step's scans.
+    """The range finders of a :class:`~formation_marl.sim.physics.Physics` world's followers,
+    with the ray prefilter: a grid of static-obstacle bounding circles (built lazily) and the
+    moving obstacles' and robots' circles at the time of the scan.
 
-    A part of :class:`~formation_marl.sim.world.World`: it reads the physics' robots, bodies,
-    step index and Generator (for noise).
+    Reads the physics' space, robots (positions, shape groups), obstacles and Generator (for
+    noise). Attributes: ``range_finder`` (the shared :class:`RangeFinder`), ``ray_angles``
+    (its body-frame angles, rad, ascending), ``ray_filters`` (each robot's ``ShapeFilter``,
+    :attr:`Physics.names` order: its rays skip its own hull).
     """
 
-    def _init_sensing(self, scenario: ScenarioConfig) -> None:
-        self.range_finder = RangeFinder(scenario.sensor)
+    def __init__(self, physics: Physics):
+        self.physics = physics
+        self.range_finder = RangeFinder(physics.scenario.sensor)
         self.ray_angles = self.range_finder.angles
-        self._scan_cache: dict[str, tuple[int, np.ndarray]] = {}
-        for rb in self._robots.values():
-            rb.caster = CALLS.segment_caster(self.space, rb.ray_filter)
+        self.ray_filters = [pymunk.ShapeFilter(group=rb.group) for rb in physics.robots]
+        self._casters = [CALLS.segment_caster(physics.space, f) for f in self.ray_filters]
         self._build_ray_circles()
 
     def _build_ray_circles(self) -> None:
-        """Bounding circles ``(cx, cy, rho)`` (m) of every shape a ray can hit but the walls
-        (the range finder's prefilter input, :meth:`_ray_circles_for`): static obstacles in a
-        grid of cells built lazily, moving obstacles and robot hulls at their current
-        positions."""
+        """Bounding circles ``(cx, cy, rho)`` (m) of every shape a ray can hit but the walls:
+        static obstacles (for the grid cells, :meth:`_static_ray_circles`) and the radii of
+        the moving obstacles (their centres move)."""
+        phys = self.physics
         static, moving = [], []
-        for st, shape in zip(self.obstacles, self._obstacle_shapes, strict=True):
+        for st, shape in zip(phys.obstacles, phys.obstacle_shapes, strict=True):
             # body-frame geometry: static shapes live in the world frame (body at the origin)
             centre = (0.0, 0.0) if st.moving else (float(st.position[0]), float(st.position[1]))
             if isinstance(shape, pymunk.Circle):
@@ -251,21 +255,16 @@ class Sensing:
                           for v in shape.get_vertices()) + shape.radius
             rho = max(rho, st.bounding_radius)
             if st.moving:
-                moving.append((st, rho))
+                moving.append(rho)
             else:
                 static.append((float(st.position[0]), float(st.position[1]), rho))
         self._ray_static = np.array(static, dtype=float).reshape(-1, 3)
         reach2 = self.range_finder.reach2
-        self._ray_moving = [(st, rho, reach2(rho)) for st, rho in moving]
-        self._ray_robot_reach2 = reach2(self._radius)
+        self._ray_moving = [(rho, reach2(rho)) for rho in moving]  # (rho, reach2)
+        self._ray_robot = (phys.radius, reach2(phys.radius))
         #: side (m) of the static-obstacle grid cells of the ray prefilter
         self._ray_cell_m = max(self.range_finder.max_range, 0.25)
         self._ray_grid: dict[tuple[int, int], list[tuple[float, ...]]] = {}
-        self._ray_dyn: list[tuple[float, ...]] = []  # moving obstacles, then robots
-        self._ray_dyn_step = -1
-        self._ray_dyn_near: list[list[int]] | None = None
-        self._ray_robot_list = [self._robots[name] for name in self.names]
-        self._name_index = {name: k for k, name in enumerate(self.names)}
 
     def _static_ray_circles(self, i: int, j: int) -> list[tuple[float, ...]]:
         """Static obstacles' bounding circles that a ray cast from anywhere in grid cell
@@ -285,55 +284,32 @@ class Sensing:
             self._ray_grid[(i, j)] = cell
         return cell
 
-    def _ray_circles_for(self, name: str, x: float, y: float) -> list[tuple[float, ...]]:
+    def _dynamic_circles(self) -> list[tuple[float, float, float, float]]:
+        """``(cx, cy, rho, reach2)`` of the moving obstacles, then of every robot's hull
+        (:attr:`Physics.names` order), at their positions now."""
+        dyn = [(x, y, rho, reach2)
+               for (x, y), (rho, reach2) in zip(self.physics.moving_xy, self._ray_moving,
+                                                strict=False)]
+        r, r2 = self._ray_robot
+        dyn += [(*rb.snap[:2], r, r2) for rb in self.physics.robots]
+        return dyn
+
+    def ray_circles(self, robot: int, x: float, y: float) -> list[tuple[float, ...]]:
         """Bounding circles ``(cx, cy, rho, reach2)`` (``RangeFinder.candidate_rays``) that the
-        rays of robot ``name`` at ``(x, y)`` may hit: the static obstacles near its grid cell,
-        every moving obstacle and every other robot's hull (never its own), at their positions
-        now."""
-        if self._ray_dyn_step != self._step_index:
-            self._refresh_dynamic_circles()
+        rays of robot row ``robot`` from ``(x, y)`` may hit now: the static obstacles near
+        its grid cell, every moving obstacle and every other robot's hull (never its own)."""
         g = self._ray_cell_m
-        k = len(self._ray_moving) + self._name_index[name]
-        dyn = self._ray_dyn
+        k = len(self._ray_moving) + robot
+        dyn = self._dynamic_circles()
         return self._static_ray_circles(math.floor(x / g), math.floor(y / g)) + dyn[:k] \
             + dyn[k + 1:]
 
-    def _scan_circles(self, rb: _Robot, x: float, y: float) -> list[tuple[float, ...]]:
-        """:meth:`_ray_circles_for` robot ``rb`` at its own position ``(x, y)`` now, with the
-        moving obstacles and robots already reduced to those within ray reach when the step's
-        batch test ran (:meth:`_refresh_dynamic_circles`); the candidate rays are the same."""
-        if self._ray_dyn_step != self._step_index:
-            self._refresh_dynamic_circles()
-        near = self._ray_dyn_near
-        if near is None:
-            return self._ray_circles_for(rb.name, x, y)
-        g = self._ray_cell_m
-        dyn = self._ray_dyn
-        return self._static_ray_circles(math.floor(x / g), math.floor(y / g)) + \
-            [dyn[j] for j in near[self._name_index[rb.name]]]
-
-    def _refresh_dynamic_circles(self) -> None:
-        """This step's moving-obstacle and robot circles (:attr:`_ray_dyn`) and, when there
-        are many (robots x circles >= :data:`_NEAR_BATCH_MIN`), for every robot the indices
-        of those whose centre is within ray reach of it (one numpy test, a superset of the
-        exact ``d2 < reach2`` test of ``RangeFinder.candidate_rays``; own hull excluded)."""
-        t_start, starts = self._moving_start
-        if t_start == self.t:  # the positions World.step just wrote (the same floats)
-            dyn = [(x, y, rho, reach2)
-                   for (x, y), (_st, rho, reach2) in zip(starts, self._ray_moving, strict=False)]
-        else:
-            dyn = [(float(st.position[0]), float(st.position[1]), rho, reach2)
-                   for st, rho, reach2 in self._ray_moving]
-        r, r2 = self._radius, self._ray_robot_reach2
-        snapshot, step = self._snapshot, self._step_index
-        dyn += [(*(rb.snap if rb.snap_step == step else snapshot(rb))[:2], r, r2)
-                for rb in self._ray_robot_list]
-        self._ray_dyn = dyn
-        self._ray_dyn_step = self._step_index
-        n_rob, n_mov = len(self._ray_robot_list), len(self._ray_moving)
-        if n_rob * len(dyn) < _NEAR_BATCH_MIN:
-            self._ray_dyn_near = None
-            return
+    def _near_lists(self, dyn: list[tuple[float, ...]]) -> list[list[int]]:
+        """For every robot, the indices into ``dyn`` (:meth:`_dynamic_circles`) of the
+        circles whose centre is within ray reach of it, own hull excluded: one numpy test, a
+        superset of the exact ``d2 < reach2`` test of ``RangeFinder.candidate_rays``."""
+        n_mov = len(self._ray_moving)
+        n_rob = len(dyn) - n_mov
         D = np.array(dyn)
         dx = D[None, :, 0] - D[n_mov:, None, 0]
         dy = D[None, :, 1] - D[n_mov:, None, 1]
@@ -344,37 +320,33 @@ class Sensing:
         rows, cols = np.nonzero(near)
         for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
             lists[i].append(j)
-        self._ray_dyn_near = lists
+        return lists
 
-    def scans(self, names=None) -> np.ndarray:
-        """:meth:`scan` of every robot in ``names`` (default :attr:`followers`), in that order
-        (the same noise draws as calling :meth:`scan` one by one): ``(len, n_rays)``."""
-        names = self.followers if names is None else names
-        out = np.empty((len(names), self.range_finder.n_rays))
-        for i, name in enumerate(names):
-            out[i] = self._scan_ref(name)
-        return out
-
-    def scan(self, name: str) -> np.ndarray:
-        """Range-finder reading of robot ``name``: ``(n_rays,)`` float64 in ``[0, max_range]``
-        (``max_range`` = no hit), rays from M at body angles :attr:`ray_angles`.
-
-        Cached per step, so repeated calls in one step return the same (noisy) scan."""
-        return self._scan_ref(name).copy()
-
-    def _scan_ref(self, name: str) -> np.ndarray:
-        """The cached scan array itself (callers must not modify it)."""
-        step = self._step_index
-        cached = self._scan_cache.get(name)
-        if cached is not None and cached[0] == step:
-            return cached[1]
-        rb = self._robots.get(name) or self._robot(name)
-        x, y, a = (rb.snap if rb.snap_step == step else self._snapshot(rb))[:3]
+    def scans(self) -> np.ndarray:
+        """Range-finder readings of every follower now: a fresh ``(n_followers, n_rays)``
+        float64 array in ``[0, max_range]`` (``max_range`` = no hit), rows in
+        :attr:`Physics.followers` order, rays from M at body angles :attr:`ray_angles`.
+        Noise and dropout are drawn per follower, in that order."""
+        phys = self.physics
         rf = self.range_finder
-        # RangeFinder.scan with the prefiltered rays and the robot's own caster
-        ranges = rf.cast_rays(x, y, a, rf.candidate_rays(x, y, a, self._scan_circles(rb, x, y),
-                                                         self._bounds), rb.caster)
-        if rf.noisy:
-            rf.corrupt(ranges, self.rng)
-        self._scan_cache[name] = (step, ranges)
-        return ranges
+        followers = phys.robots[1:]
+        out = np.empty((len(followers), rf.n_rays))
+        dyn = self._dynamic_circles()
+        n_mov = len(self._ray_moving)
+        # many robots x circles: reduce the dynamic circles per robot by one numpy test
+        near = self._near_lists(dyn) if len(phys.robots) * len(dyn) >= _NEAR_BATCH_MIN \
+            else None
+        g, bounds, casters = self._ray_cell_m, phys.bounds, self._casters
+        for i, rb in enumerate(followers):
+            x, y, a = rb.snap[:3]
+            k = rb.index
+            static = self._static_ray_circles(math.floor(x / g), math.floor(y / g))
+            if near is None:
+                circles = static + dyn[:n_mov + k] + dyn[n_mov + k + 1:]
+            else:
+                circles = static + [dyn[j] for j in near[k]]
+            ranges = rf.cast_rays(x, y, a, rf.candidate_rays(x, y, a, circles, bounds),
+                                  casters[k], out=out[i])
+            if rf.noisy:
+                rf.corrupt(ranges, phys.rng)
+        return out
