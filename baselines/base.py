@@ -103,18 +103,23 @@ def available_policies() -> list[str]:
 def make_policy(name: str, env: Any, agents: Sequence[str]) -> Policy:
     """Build the policy called ``name`` for ``agents`` of ``env`` (a formation_v0 env).
 
-    ``name`` may also be ``ppo:PATH`` to load a trained SB3 model.
+    ``name`` may also be ``ppo:PATH`` to load a trained SB3 model, or ``rllib:PATH`` for a
+    policy trained with Ray RLlib (a run directory, its ``policy.pt`` or a checkpoint).
     """
     _load_builtin()
     if name.startswith("ppo:"):
         from formation_marl.baselines.ppo_policy import PPOPolicy
 
         return PPOPolicy.load(name[4:], agents=agents)
+    if name.startswith("rllib:"):
+        from formation_marl.baselines.rllib_policy import RLlibPolicy
+
+        return RLlibPolicy.load(name[6:], agents=agents)
     try:
         factory = _REGISTRY[name]
     except KeyError:
         raise ValueError(f"policy: unknown name {name!r}; allowed: "
-                         f"{sorted(_REGISTRY) + ['ppo:PATH']}") from None
+                         f"{sorted(_REGISTRY) + ['ppo:PATH', 'rllib:PATH']}") from None
     return factory(env, list(agents))
 
 

@@ -15,7 +15,23 @@ from typing import Any, Literal
 from formation_marl import configio
 from formation_marl.configio import ConfigError, bounds
 
-__all__ = ["TrainConfig", "default_config_path", "load_train_config", "with_overrides"]
+__all__ = ["RLlibConfig", "TrainConfig", "default_config_path", "load_train_config",
+           "with_overrides"]
+
+
+@dataclass(frozen=True)
+class RLlibConfig:
+    """Settings read only by the Ray RLlib backend (``formation-marl train --backend rllib``,
+    :mod:`formation_marl.train.rllib_backend`); the SB3 path ignores them.
+
+    The env copies are ``max(num_env_runners, 1) * envs_per_runner``; they replace the SB3
+    path's ``n_envs`` / ``n_workers``. The PPO hyperparameters above apply to both backends.
+    """
+
+    # Ray actors sampling in parallel (one process each, anywhere on the cluster);
+    # 0 = sample in the driver process
+    num_env_runners: int = field(default=2, metadata=bounds(0, 1024))
+    envs_per_runner: int = field(default=2, metadata=bounds(1, 256))  # env copies per runner
 
 
 @dataclass(frozen=True)
@@ -58,6 +74,7 @@ class TrainConfig:
     tensorboard: bool = True
     eval_episodes: int = field(default=5, metadata=bounds(0, 10_000))  # deterministic, after train
     verbose: int = field(default=0, metadata=bounds(0, 2))
+    rllib: RLlibConfig = field(default_factory=RLlibConfig)  # --backend rllib only
 
     def __post_init__(self) -> None:
         if not self.scenario:

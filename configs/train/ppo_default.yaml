@@ -27,3 +27,6 @@ checkpoint_every: 50000   # agent steps; 0 disables
 tensorboard: true
 eval_episodes: 5
 verbose: 0
+rllib:                    # train --backend rllib only (Ray RLlib; pip install ".[distributed]")
+  num_env_runners: 2      # sampling actors (processes, anywhere on the cluster); 0 = in the driver
+  envs_per_runner: 2      # env copies per runner; copies = max(num_env_runners, 1) * this

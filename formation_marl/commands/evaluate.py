@@ -21,7 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scenario name (see list_scenarios()) or a scenario YAML file")
     parser.add_argument("--policy", default="expert", metavar="NAME",
                         help="policy for every follower not named in --policy-for "
-                             "(default: expert); 'ppo:PATH' loads a trained model")
+                             "(default: expert); 'ppo:PATH' loads a trained SB3 model, "
+                             "'rllib:PATH' an RLlib run, policy.pt or checkpoint")
     parser.add_argument("--policy-for", action="append", default=[], metavar="AGENT=NAME",
                         help="policy of one follower, e.g. follower_1=apfm (repeatable)")
     parser.add_argument("--episodes", type=int, default=1, metavar="N",
@@ -54,16 +55,23 @@ def parse_policy_for(items: list[str]) -> dict[str, str]:
     return out
 
 
+#: policy-spec prefixes that load a trained model, with an example path
+MODEL_PREFIXES = {"ppo:": "ppo:runs/x/model.zip", "rllib:": "rllib:runs/x"}
+
+
 def check_policy_names(names, allowed: list[str], option: str = "--policy") -> None:
-    """Raise ValueError naming the allowed policies for any unknown name (``ppo:PATH`` ok)."""
+    """Raise ValueError naming the allowed policies for any unknown name (``ppo:PATH`` and
+    ``rllib:PATH`` ok)."""
     for name in names:
-        if name.startswith("ppo:"):
-            if len(name) == 4:
-                raise ValueError(f"{option}: 'ppo:' needs a model path, e.g. ppo:runs/x/model.zip")
+        prefix = next((p for p in MODEL_PREFIXES if name.startswith(p)), None)
+        if prefix is not None:
+            if len(name) == len(prefix):
+                raise ValueError(f"{option}: {prefix!r} needs a model path, e.g. "
+                                 f"{MODEL_PREFIXES[prefix]}")
             continue
         if name not in allowed:
             raise ValueError(f"{option}: unknown policy {name!r}; allowed: "
-                             f"{sorted(allowed) + ['ppo:PATH']}")
+                             f"{sorted(allowed) + [p + 'PATH' for p in MODEL_PREFIXES]}")
 
 
 def run(args: argparse.Namespace) -> int:

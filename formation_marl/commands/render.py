@@ -21,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=200, help="env steps to roll out")
     parser.add_argument("--policy", default="zero",
                         help="policy name from formation_marl.baselines (zero, random, expert, "
-                             "..., or ppo:PATH)")
+                             "..., ppo:PATH or rllib:PATH)")
     parser.add_argument("--seed", type=int, default=0, help="reset / policy seed")
     parser.add_argument("--out", default="formation.gif",
                         help="output: .gif, .png (last frame) or a directory of PNG frames")
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     if args.fps is not None and not (math.isfinite(args.fps) and 0.0 < args.fps <= 1000.0):
         raise ValueError(f"--fps: {args.fps} must be a number in (0, 1000]")
     names = available_policies()
-    if args.policy not in names and not args.policy.startswith("ppo:"):
+    if args.policy not in names and not args.policy.startswith(("ppo:", "rllib:")):
         raise ValueError(f"--policy: {args.policy!r} is not one of {names}")
     out = Path(args.out)
     if out.suffix.lower() in (".gif", ".png") and not out.parent.exists():
