@@ -145,6 +145,21 @@ def test_config_errors_name_the_field():
         rb.algorithm_config(_tiny(batch_size=200), toy_fn, n_agents=3)
 
 
+def test_fields_added_for_the_sb3_path_are_refused_unless_default():
+    """A TrainConfig field this backend does not read must keep its default (never ignored)."""
+    import dataclasses
+
+    @dataclasses.dataclass(frozen=True)
+    class Extended(TrainConfig):
+        normalize_observations: bool = False
+
+    rb._check(Extended(), 3)
+    rb._check(Extended(n_envs=8, n_workers=2), 3)        # the SB3 layout: rllib.* replaces it
+    with pytest.raises(ConfigError, match="normalize_observations: True is not supported by "
+                                          "--backend rllib"):
+        rb._check(Extended(normalize_observations=True), 3)
+
+
 def test_cli_refuses_options_of_the_other_backend(capsys):
     from formation_marl.cli import main
 
@@ -154,6 +169,19 @@ def test_cli_refuses_options_of_the_other_backend(capsys):
     assert "--num-env-runners: applies to --backend rllib" in capsys.readouterr().err
     assert main(["train", "--backend", "rllib", "--num-env-runners", "-1"]) == 2
     assert "rllib.num_env_runners" in capsys.readouterr().err
+
+
+def test_unreachable_cluster_address_fails_fast(tmp_path, capsys):
+    import socket
+
+    from formation_marl.cli import main
+
+    with socket.socket() as sock:      # a port nobody listens on
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    assert main(["train", "--backend", "rllib", "--max-cycles", "5", "--address",
+                 f"127.0.0.1:{port}", "--out", str(tmp_path / "run")]) == 2
+    assert f"--address: nothing answers at '127.0.0.1:{port}'" in capsys.readouterr().err
 
 
 def test_resume_needs_an_rllib_checkpoint(tmp_path):
@@ -230,6 +258,20 @@ def _metrics(run: Path) -> list[dict[str, str]]:
                 for row in csv.DictReader(f)]
 
 
+def _other_hash_seed() -> str:
+    """A PYTHONHASHSEED under which a set of the agent names iterates in the other order than
+    in this process (so the two drivers of the repeat disagree about string-set order)."""
+    names = "{'follower_0', 'follower_1'}"
+    mine = list({"follower_0", "follower_1"})
+    for seed in range(50):
+        order = subprocess.run([sys.executable, "-c", f"print(list({names}))"], text=True,
+                               capture_output=True, env={**os.environ, "PYTHONHASHSEED": str(seed)}
+                               ).stdout.strip()
+        if order != str(mine):
+            return str(seed)
+    raise AssertionError("no hash seed reorders the set")  # pragma: no cover
+
+
 def _train_cli(config: Path, out: Path, home: Path, hash_seed: str, *extra: str):
     env = {**os.environ, "HOME": str(home), "PYTHONHASHSEED": hash_seed}
     env.pop("RAY_AUTH_TOKEN", None)
@@ -275,7 +317,7 @@ def test_two_runners_train_repeatably_and_evaluate_like_any_policy(
     home = tmp_path / "home"
     home.mkdir()
     run_a, run_b = tmp_path / "run_a", tmp_path / "run_b"
-    proc = _train_cli(config, run_a, home, "0")
+    proc = _train_cli(config, run_a, home, _other_hash_seed())
     assert "saved policy to" in proc.stdout and "rllib:" in proc.stdout
     rb.train(cfg, run_b)
 
@@ -332,3 +374,25 @@ def test_two_runners_train_repeatably_and_evaluate_like_any_policy(
     policies, ray_imported = json.loads(out.stdout.strip().splitlines()[-1])
     assert policies == {"follower_0": "expert", "follower_1": f"rllib:{run_a / 'checkpoint'}"}
     assert ray_imported is False
+
+
+def test_bench_table_ratios_and_projection(capsys):
+    """The benchmark's arithmetic on made-up rounds (the timing itself runs in
+    ``python -m formation_marl.train.rllib_bench``, never in a unit test)."""
+    from formation_marl.train.rllib_bench import print_table
+
+    # (agent steps, seconds, sampling s, learner s, CPU s) per round
+    report = {"config": {"scenario": "paper_static", "copies": 4, "followers": 2, "n_steps": 8,
+                         "batch_size": 16, "n_epochs": 1, "net_arch": [8],
+                         "agent_steps_per_iteration": 64},
+              "rounds": 2,
+              "results": {"sb3": [[64, 1.0, 0.5, 0.5, 0.032], [64, 2.0, 1.0, 1.0, 0.032]],
+                          "rllib r=1": [[64, 2.0, 1.5, 0.5, None], [64, 2.0, 1.5, 0.5, None]]}}
+    print_table(report)
+    lines = capsys.readouterr().out.splitlines()
+    sb3 = lines[2].split()
+    assert sb3[:3] == ["sb3", "48", "[32-64]"] and sb3[-2] == "500"  # 64/2, 64/1; CPU ms / 1k
+    rllib = lines[3]
+    assert "0.75 [0.50-1.00]" in rllib and rllib.rstrip().endswith("-")  # 32/64, 32/32; no CPU
+    # learner 0.5 s + 1.5 s / r: r=2 -> 64 / 1.25
+    assert "r=2: 51" in lines[4] and "caps it at 128" in lines[4]

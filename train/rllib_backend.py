@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import functools
 import json
 import logging
@@ -67,6 +68,7 @@ import math
 import os
 import secrets
 import shutil
+import socket
 import tempfile
 import time
 import warnings
@@ -207,8 +209,26 @@ def n_copies(config: TrainConfig) -> int:
     return max(config.rllib.num_env_runners, 1) * config.rllib.envs_per_runner
 
 
+#: TrainConfig fields this backend reads; ``n_envs`` / ``n_workers`` are the SB3 path's layout
+#: (``rllib.*`` replaces them). Any other field (added for the SB3 path) must keep its default.
+RLLIB_FIELDS = frozenset({
+    "scenario", "max_cycles", "resample_world", "total_timesteps", "seed", "n_steps",
+    "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda", "clip_range", "ent_coef",
+    "vf_coef", "max_grad_norm", "target_kl", "net_arch", "activation", "log_std_init", "device",
+    "torch_threads", "checkpoint_every", "tensorboard", "eval_episodes", "verbose", "rllib"})
+SB3_LAYOUT_FIELDS = frozenset({"n_envs", "n_workers"})
+
+
 def _check(config: TrainConfig, n_agents: int) -> None:
     configio.validate(config)
+    default = type(config)()
+    for f in dataclasses.fields(config):
+        if f.name in RLLIB_FIELDS or f.name in SB3_LAYOUT_FIELDS:
+            continue
+        if getattr(config, f.name) != getattr(default, f.name):
+            raise ConfigError(f"{f.name}: {getattr(config, f.name)!r} is not supported by "
+                              f"--backend rllib (it reads only {sorted(RLLIB_FIELDS)}); set it "
+                              f"to {getattr(default, f.name)!r} or train with --backend sb3")
     if config.target_kl is not None:
         raise ConfigError(f"target_kl: {config.target_kl} is SB3's early stop, which RLlib has "
                           "no counterpart for; set target_kl: null for --backend rllib")
@@ -367,9 +387,13 @@ def _short_path(path: Path) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def ray_session(out: Path, config: TrainConfig, address: str | None = None
-                ) -> Iterator[dict[str, Any]]:
+def ray_session(out: Path, config: TrainConfig, address: str | None = None, *,
+                num_cpus: int | None = None) -> Iterator[dict[str, Any]]:
     """Connect to ``address`` or start a local Ray whose every file lives under ``out/ray``.
+
+    A local Ray gets ``num_cpus`` logical CPUs (default: the cores, at least one per runner of
+    ``config``) and runs its workers at niceness 0 (Ray's default 15 starves the runners
+    behind any other busy process).
 
     An already initialised Ray (``ray.init`` by the caller) is used as it is and left running
     (its workers keep the caller's environment; torch threads are still pinned per runner).
@@ -393,6 +417,7 @@ def ray_session(out: Path, config: TrainConfig, address: str | None = None
             yield _with_resources(info, ray)
             return
         if address is not None:
+            _check_reachable(address)
             try:
                 with _environ(RAY_USAGE_STATS_ENABLED="0", RAY_BACKEND_LOG_LEVEL=backend):
                     ray.init(address=address, runtime_env=runtime_env, log_to_driver=not quiet,
@@ -407,15 +432,29 @@ def ray_session(out: Path, config: TrainConfig, address: str | None = None
             short = stack.enter_context(_short_path(temp))
             token = None if (os.environ.get("RAY_AUTH_TOKEN")
                              or os.environ.get("RAY_AUTH_TOKEN_PATH")) else _local_token()
-            num_cpus = max(os.cpu_count() or 1, config.rllib.num_env_runners)
+            if num_cpus is None:
+                num_cpus = max(os.cpu_count() or 1, config.rllib.num_env_runners)
             with _environ(RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_TOKEN=token,
-                          RAY_BACKEND_LOG_LEVEL=backend):
+                          RAY_BACKEND_LOG_LEVEL=backend, RAY_worker_niceness="0"):
                 ray.init(num_cpus=num_cpus, include_dashboard=False, _temp_dir=str(short),
                          runtime_env=runtime_env, log_to_driver=not quiet, logging_level=level)
             info.update(address="local", temp_dir=str(temp),
                         temp_dir_symlink=None if short == temp else str(short))
         stack.callback(ray.shutdown)
         yield _with_resources(info, ray)
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast on a ``HOST:PORT`` nobody listens on (Ray itself retries for minutes)."""
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return  # "auto", "ray://..." and the like: left to Ray
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise ValueError(f"--address: nothing answers at {address!r} ({exc.strerror or exc}); "
+                         "start the head with ray start --head --port=PORT and pass the "
+                         "address it prints") from None
 
 
 def _with_resources(info: dict[str, Any], ray) -> dict[str, Any]:
