@@ -1,8 +1,14 @@
 # PPO with one MLP policy shared by every follower (formation_marl.train.ppo).
 # Step counts are agent steps (one VecEnv step = n_envs * n_followers agent steps).
+# These are the TrainConfig defaults; configs/train/ppo_clutter.yaml is the set-up that
+# learns the procedural task (docs/training.md).
 scenario: paper_static
 max_cycles: null          # env default episode length
 resample_world: false     # true with random_clutter: a new seeded world every episode
+world_pool: 0             # with resample_world: N cached training worlds (0 = fresh each time)
+world_seed_base: 1000000  # first generator seed of the training pool (>= 10^6)
+env_overrides: {}         # the task: scenario overrides / generator parameters
+train_env_overrides: {}   # training only (jitter, termination, reward weights)
 n_envs: 4
 n_workers: 1              # env worker processes (<= n_envs); 1 = in-process; same results
 total_timesteps: 200000
@@ -21,9 +27,37 @@ target_kl: null
 net_arch: [64, 64]
 activation: tanh
 log_std_init: 0.0
+use_sde: false
+squash_output: false
+sde_sample_freq: -1
+normalize_observations: false
+normalize_rewards: false
+clip_observations: 10.0
+clip_rewards: 10.0
+alive_bonus: 0.0
+termination_penalty: 0.0
+clearance_margin: 0.0
+clearance_penalty: 0.0
 device: cpu
 torch_threads: 1          # single thread: bit-reproducible on CPU
 checkpoint_every: 50000   # agent steps; 0 disables
 tensorboard: true
 eval_episodes: 5
 verbose: 0
+progress_bar: true
+validation:
+  every: 0                # agent steps between validations (0 = at the end only)
+  episodes: 0             # 0 = no validation
+  seed: 5000              # validation worlds 5000 .. 5000 + episodes - 1
+  max_cycles: null
+imitation:
+  enabled: false
+  expert: expert
+  demo_episodes: 16
+  dagger_rounds: 0
+  dagger_episodes: 8
+  epochs: 30
+  batch_size: 256
+  learning_rate: 0.001
+  log_std: -1.6
+  critic_epochs: 10

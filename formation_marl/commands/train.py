@@ -1,8 +1,9 @@
 """``formation-marl train``: PPO with one policy shared by every follower.
 
-Loads a :class:`~formation_marl.train.config.TrainConfig` (default: the packaged
-``ppo_default.yaml``), applies the command-line overrides, trains with
-:func:`formation_marl.train.ppo.train` and prints the saved model's path.
+Loads a :class:`~formation_marl.train.config.TrainConfig` (a packaged config by name, e.g.
+``--config ppo_clutter``, a YAML file, or the packaged ``ppo_default.yaml``), applies the
+command-line overrides, trains with :func:`formation_marl.train.ppo.train` and prints the
+saved model's path. Step counts are AGENT steps (one per follower per env step).
 """
 
 from __future__ import annotations
@@ -12,38 +13,54 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the ``train`` options."""
-    parser.add_argument("--config", metavar="FILE", default=None,
-                        help="training config YAML (default: packaged ppo_default.yaml)")
+    parser.add_argument("--config", metavar="NAME|FILE", default=None,
+                        help="training config: a packaged name (ppo_default, ppo_clutter, "
+                             "ppo_clutter_bc, ...) or a YAML file (default: ppo_default)")
     parser.add_argument("--scenario", default=None,
                         help="scenario name or YAML path (overrides the config)")
     parser.add_argument("--timesteps", type=int, default=None, metavar="N",
-                        help="total agent steps (overrides total_timesteps)")
+                        help="TOTAL agent steps of the run (overrides total_timesteps); with "
+                             "--resume the checkpoint's steps count towards it")
+    parser.add_argument("--additional-timesteps", type=int, default=None, metavar="N",
+                        help="with --resume: train N agent steps beyond the checkpoint's "
+                             "count (instead of up to --timesteps)")
     parser.add_argument("--seed", type=int, default=None, help="random seed")
     parser.add_argument("--n-envs", type=int, default=None, metavar="N",
                         help="number of env copies (each gives one slot per follower)")
     parser.add_argument("--n-workers", type=int, default=None, metavar="N",
                         help="worker processes stepping the env copies (1 = in-process; "
-                             "results are identical for any value, see docs/benchmarks.md "
-                             "for when it pays)")
+                             "results are identical for any value; on 2 shared cores it does "
+                             "not pay, see docs/training.md)")
     parser.add_argument("--max-cycles", type=int, default=None, metavar="N",
                         help="env steps per episode (overrides the scenario's)")
     parser.add_argument("--out", metavar="DIR", default="runs/ppo",
                         help="run directory for model, checkpoints, config and logs "
                              "(default: runs/ppo)")
     parser.add_argument("--resume", metavar="ZIP", default=None,
-                        help="continue training from this SB3 checkpoint zip")
+                        help="continue training from this model / checkpoint zip")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar / progress lines")
 
 
 def run(args: argparse.Namespace) -> int:
     """Train and print the final model path."""
     from formation_marl.train.config import load_train_config, with_overrides
 
+    if args.additional_timesteps is not None:
+        if args.resume is None:
+            raise ValueError("--additional-timesteps: needs --resume (a model to continue); "
+                             "for a new run use --timesteps")
+        if args.timesteps is not None:
+            raise ValueError("--additional-timesteps: give either --timesteps (total) or "
+                             "--additional-timesteps (beyond the checkpoint), not both")
     config = load_train_config(args.config)
     config = with_overrides(config, scenario=args.scenario, total_timesteps=args.timesteps,
                             seed=args.seed, n_envs=args.n_envs, n_workers=args.n_workers,
-                            max_cycles=args.max_cycles)
+                            max_cycles=args.max_cycles,
+                            progress_bar=False if args.no_progress else None)
     from formation_marl.train.ppo import train
 
-    model_path = train(config, args.out, resume=args.resume)
+    model_path = train(config, args.out, resume=args.resume,
+                       additional_timesteps=args.additional_timesteps)
     print(f"saved model to {model_path}")
     return 0

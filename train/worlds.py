@@ -1,0 +1,154 @@
+"""Procedural worlds named by seed: a training pool and held-out evaluation worlds.
+
+:class:`GeneratedWorlds` is a PettingZoo ``ParallelEnv`` over a generator scenario (e.g.
+``random_clutter``) that plays every episode in a world chosen at ``reset``:
+
+* ``pool=None`` (evaluation): ``reset(seed=s)`` plays generator world ``s`` (the world of
+  ``load_scenario(scenario, seed=s)``), and the env itself also resets with seed ``s`` (start
+  jitter, sensor noise). Seeds thus *name* worlds, so evaluation, validation and training seed
+  ranges are disjoint sets of worlds by construction.
+* ``pool=N`` (training): ``reset(seed=s)`` draws, from ``numpy.random.default_rng(s)``, a world
+  ``seed_base + k`` with ``k`` uniform in ``[0, N)`` and a fresh env seed. A world is generated
+  once and its env kept (the generator costs ~0.1-0.2 s per world, as much as a few hundred env
+  steps; with early termination that would dominate training), while the start jitter and
+  any sensor noise stay new every episode.
+
+Spaces, agents and observation layout are those of ``formation_v0`` for the scenario (they do
+not depend on the world; a world that changed them raises ``RuntimeError``). ``scenario``,
+``world``, ``agent_spec`` and every other attribute follow the current world's env
+(``unwrapped``). Layer: a training/evaluation helper above the env; it only uses the env's
+public constructor and the scenario catalogue.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pettingzoo import ParallelEnv
+
+__all__ = ["GeneratedWorlds", "WORLD_SEED_MAX"]
+
+#: Generator / env seeds stay below this (int32 range, accepted everywhere).
+WORLD_SEED_MAX = 2**31 - 1
+
+
+class GeneratedWorlds(ParallelEnv):
+    """Episodes on generator worlds named by seed (module docstring).
+
+    :param scenario: a generator scenario name or YAML path (``"random_clutter"``).
+    :param pool: ``None`` -- the world of ``reset(seed=s)`` is generator seed ``s``; an int
+        ``N >= 1`` -- each reset draws one of the ``N`` worlds ``seed_base .. seed_base+N-1``.
+    :param seed_base: first generator seed of the pool (training worlds; keep it disjoint
+        from validation / evaluation seeds).
+    :param max_cycles: episode length (default: the world's ``max_cycles``).
+    :param overrides: generator parameters (e.g. ``difficulty=0.7``) and scenario overrides
+        (e.g. ``seed_jitter=0.1``, ``terminate_on_collision=True``) as ``load_scenario`` takes
+        them; checked once here.
+    """
+
+    metadata = {"name": "formation_v0_generated_worlds", "render_modes": [],
+                "is_parallelizable": True}
+
+    def __init__(self, scenario: str | Path = "random_clutter", *, pool: int | None = None,
+                 seed_base: int = 0, max_cycles: int | None = None,
+                 overrides: Mapping[str, Any] | None = None):
+        from formation_marl.sim.scenarios import scenario_sampler
+
+        if pool is not None and (isinstance(pool, bool) or not isinstance(pool, int)
+                                 or pool < 1):
+            raise ValueError(f"pool: {pool!r} must be None or an integer >= 1")
+        if isinstance(seed_base, bool) or not isinstance(seed_base, int) or not (
+                0 <= seed_base and seed_base + (pool or 1) <= WORLD_SEED_MAX):
+            raise ValueError(f"seed_base: {seed_base!r} must be an integer with 0 <= seed_base "
+                             f"and seed_base + pool <= {WORLD_SEED_MAX}")
+        self._overrides = dict(overrides or {})
+        self._sampler = scenario_sampler(scenario, **self._overrides)
+        if self._sampler is None:
+            raise ValueError(f"scenario: {str(scenario)!r} is a fixed world, not a generator "
+                             "(e.g. 'random_clutter'); GeneratedWorlds needs a generator")
+        self.scenario_name = str(scenario)
+        self.pool, self.seed_base, self._max_cycles = pool, int(seed_base), max_cycles
+        self._envs: dict[int, Any] = {}
+        self._env = self._world_env(self.seed_base)  # spaces and agents from the first world
+        self.possible_agents = list(self._env.possible_agents)
+        self._spaces = ({a: self._env.observation_space(a) for a in self.possible_agents},
+                        {a: self._env.action_space(a) for a in self.possible_agents})
+        self.world_seed: int | None = None
+        self.render_mode = None
+
+    def _world_env(self, world_seed: int):
+        env = self._envs.get(world_seed)
+        if env is None:
+            from formation_marl.envs import formation_v0
+
+            kwargs = {} if self._max_cycles is None else {"max_cycles": self._max_cycles}
+            env = formation_v0.parallel_env(scenario=self._sampler(world_seed), **kwargs)
+            if self._envs:
+                first = next(iter(self._envs.values()))
+                same = list(env.possible_agents) == list(first.possible_agents) and all(
+                    env.observation_space(a) == first.observation_space(a)
+                    for a in env.possible_agents)
+                if not same:
+                    raise RuntimeError(f"GeneratedWorlds: world {world_seed} changes the agents "
+                                       "or the observation space")
+            if self.pool is not None or not self._envs:
+                self._envs[world_seed] = env  # evaluation worlds are not kept
+        return env
+
+    # ------------------------------------------------------------------ PettingZoo API
+    @property
+    def agents(self) -> list[str]:
+        return self._env.agents
+
+    @property
+    def unwrapped(self):
+        return self._env
+
+    def observation_space(self, agent: str):
+        return self._spaces[0][agent]
+
+    def action_space(self, agent: str):
+        return self._spaces[1][agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                                 or not 0 <= seed < WORLD_SEED_MAX):
+            raise ValueError(f"seed: {seed!r} must be an integer in [0, {WORLD_SEED_MAX})")
+        if self.pool is None:
+            if seed is None:
+                raise ValueError("seed: GeneratedWorlds(pool=None) plays world <seed>; "
+                                 "reset needs an explicit seed")
+            world, env_seed = int(seed), int(seed)
+        else:
+            rng = np.random.default_rng(seed)
+            world = self.seed_base + int(rng.integers(self.pool))
+            env_seed = int(rng.integers(WORLD_SEED_MAX))
+        self._env = self._world_env(world)
+        self.world_seed = world
+        return self._env.reset(seed=env_seed, options=options)
+
+    def step(self, actions):
+        return self._env.step(actions)
+
+    def state(self):
+        return self._env.state()
+
+    def render(self):
+        return self._env.render()
+
+    def close(self) -> None:
+        for env in self._envs.values():
+            env.close()
+        self._env.close()
+
+    def __getattr__(self, name: str):
+        # scenario, world, agent_spec, obs_slices, max_cycles, dt ... of the current world
+        if name.startswith("__") or name in ("_env", "_envs"):
+            raise AttributeError(name)
+        return getattr(self._env, name)
+
+    def __str__(self) -> str:
+        return f"GeneratedWorlds({self.scenario_name}, pool={self.pool})"
