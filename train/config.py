@@ -118,6 +118,8 @@ class TrainConfig:
     # and -clearance_penalty * max(0, 1 - clearance / clearance_margin) (hull clearance, m)
     clearance_margin: float = field(default=0.0, metadata=bounds(0.0, None))
     clearance_penalty: float = field(default=0.0, metadata=bounds(0.0, None))
+    # training episodes terminate when a follower's |distance error| exceeds this (m; 0 = off)
+    max_distance_error: float = field(default=0.0, metadata=bounds(0.0, None))
     device: Literal["cpu", "cuda", "auto"] = "cpu"
     torch_threads: int = field(default=1, metadata=bounds(1, 256))     # 1 for bit-reproducibility
     # bookkeeping

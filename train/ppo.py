@@ -67,20 +67,26 @@ EnvFn = Callable[[], Any]
 # ---------------------------------------------------------------------------- env factories
 def _formation_env(scenario: str, max_cycles: int | None, resample_world: bool,
                    world_pool: int = 0, world_seed_base: int = 0,
-                   overrides: tuple[tuple[str, Any], ...] = ()):
+                   overrides: tuple[tuple[str, Any], ...] = (), max_distance_error: float = 0.0):
     kw = dict(overrides)
     if world_pool:
         from formation_marl.train.worlds import GeneratedWorlds
 
-        return GeneratedWorlds(scenario, pool=world_pool, seed_base=world_seed_base,
-                               max_cycles=max_cycles, overrides=kw)
-    from formation_marl.envs import formation_v0
+        env = GeneratedWorlds(scenario, pool=world_pool, seed_base=world_seed_base,
+                              max_cycles=max_cycles, overrides=kw)
+    else:
+        from formation_marl.envs import formation_v0
 
-    if max_cycles is not None:
-        kw["max_cycles"] = max_cycles
-    if resample_world:
-        kw["resample_world"] = True
-    return formation_v0.parallel_env(scenario=scenario, **kw)
+        if max_cycles is not None:
+            kw["max_cycles"] = max_cycles
+        if resample_world:
+            kw["resample_world"] = True
+        env = formation_v0.parallel_env(scenario=scenario, **kw)
+    if max_distance_error > 0.0:
+        from formation_marl.train.wrappers import FormationLostTermination
+
+        env = FormationLostTermination(env, max_distance_error)
+    return env
 
 
 def _validation_env(scenario: str, max_cycles: int | None,
@@ -113,7 +119,8 @@ def make_env_fn(config: TrainConfig) -> EnvFn:
     """
     return functools.partial(_formation_env, config.scenario, config.max_cycles,
                              config.resample_world, config.world_pool, config.world_seed_base,
-                             _frozen({**config.env_overrides, **config.train_env_overrides}))
+                             _frozen({**config.env_overrides, **config.train_env_overrides}),
+                             config.max_distance_error)
 
 
 def make_validation_env_fn(config: TrainConfig) -> EnvFn:

@@ -8,10 +8,16 @@
   jitter, sensor noise). Seeds thus *name* worlds, so evaluation, validation and training seed
   ranges are disjoint sets of worlds by construction.
 * ``pool=N`` (training): ``reset(seed=s)`` draws, from ``numpy.random.default_rng(s)``, a world
-  ``seed_base + k`` with ``k`` uniform in ``[0, N)`` and a fresh env seed. A world is generated
-  once and its env kept (the generator costs ~0.1-0.2 s per world, as much as a few hundred env
-  steps; with early termination that would dominate training), while the start jitter and
-  any sensor noise stay new every episode.
+  ``seed_base + k`` with ``k`` uniform in ``[0, N)`` and a fresh env seed, so the start jitter
+  and any sensor noise stay new every episode.
+
+Worlds are generated once per process: the generator costs ~0.1-0.2 s per world and building
+a ``formation_v0`` env on it ~0.02-0.04 s, together as much as a few hundred env steps (with
+early termination that would dominate training). Built envs are kept in a process-wide idle
+list per world (:data:`_IDLE`): an instance switching worlds hands its env back and takes an
+idle one of the new world, so several env copies in one process share the built worlds
+instead of building every world once per copy. A reset rebuilds the env's World from its
+config, so a reused env carries nothing over from its previous episode.
 
 Spaces, agents and observation layout are those of ``formation_v0`` for the scenario (they do
 not depend on the world; a world that changed them raises ``RuntimeError``). ``scenario``,
@@ -33,6 +39,18 @@ __all__ = ["GeneratedWorlds", "WORLD_SEED_MAX"]
 
 #: Generator / env seeds stay below this (int32 range, accepted everywhere).
 WORLD_SEED_MAX = 2**31 - 1
+
+#: Idle built envs per (scenario, overrides, max_cycles, world seed), shared by every
+#: :class:`GeneratedWorlds` of this process (module docstring); at most :data:`IDLE_WORLDS`
+#: worlds are kept (the oldest is dropped first).
+_IDLE: dict[tuple, list[Any]] = {}
+IDLE_WORLDS = 2048
+
+
+def _give_back(key: tuple, env: Any) -> None:
+    _IDLE.setdefault(key, []).append(env)
+    while len(_IDLE) > IDLE_WORLDS:
+        del _IDLE[next(iter(_IDLE))]
 
 
 class GeneratedWorlds(ParallelEnv):
@@ -65,37 +83,41 @@ class GeneratedWorlds(ParallelEnv):
             raise ValueError(f"seed_base: {seed_base!r} must be an integer with 0 <= seed_base "
                              f"and seed_base + pool <= {WORLD_SEED_MAX}")
         self._overrides = dict(overrides or {})
+        self._key = (str(scenario), repr(sorted(self._overrides.items())), max_cycles)
         self._sampler = scenario_sampler(scenario, **self._overrides)
         if self._sampler is None:
             raise ValueError(f"scenario: {str(scenario)!r} is a fixed world, not a generator "
                              "(e.g. 'random_clutter'); GeneratedWorlds needs a generator")
         self.scenario_name = str(scenario)
         self.pool, self.seed_base, self._max_cycles = pool, int(seed_base), max_cycles
-        self._envs: dict[int, Any] = {}
-        self._env = self._world_env(self.seed_base)  # spaces and agents from the first world
+        self.world_seed: int | None = self.seed_base
+        self._env = None
+        self._env = self._take(self.seed_base)  # spaces and agents from the first world
         self.possible_agents = list(self._env.possible_agents)
         self._spaces = ({a: self._env.observation_space(a) for a in self.possible_agents},
                         {a: self._env.action_space(a) for a in self.possible_agents})
-        self.world_seed: int | None = None
+        self.built: list[int] = []  # worlds this instance had to build (not found idle)
         self.render_mode = None
 
-    def _world_env(self, world_seed: int):
-        env = self._envs.get(world_seed)
-        if env is None:
-            from formation_marl.envs import formation_v0
+    def _take(self, world_seed: int):
+        """An idle env of ``world_seed`` (built if there is none); the current one goes idle."""
+        if self._env is not None:
+            _give_back((*self._key, self.world_seed), self._env)
+            self._env = None
+        idle = _IDLE.get((*self._key, world_seed))
+        if idle:
+            return idle.pop()
+        from formation_marl.envs import formation_v0
 
-            kwargs = {} if self._max_cycles is None else {"max_cycles": self._max_cycles}
-            env = formation_v0.parallel_env(scenario=self._sampler(world_seed), **kwargs)
-            if self._envs:
-                first = next(iter(self._envs.values()))
-                same = list(env.possible_agents) == list(first.possible_agents) and all(
-                    env.observation_space(a) == first.observation_space(a)
-                    for a in env.possible_agents)
-                if not same:
-                    raise RuntimeError(f"GeneratedWorlds: world {world_seed} changes the agents "
-                                       "or the observation space")
-            if self.pool is not None or not self._envs:
-                self._envs[world_seed] = env  # evaluation worlds are not kept
+        kwargs = {} if self._max_cycles is None else {"max_cycles": self._max_cycles}
+        env = formation_v0.parallel_env(scenario=self._sampler(world_seed), **kwargs)
+        spaces = getattr(self, "_spaces", None)
+        if spaces is not None:
+            if list(env.possible_agents) != self.possible_agents or any(
+                    env.observation_space(a) != spaces[0][a] for a in env.possible_agents):
+                raise RuntimeError(f"GeneratedWorlds: world {world_seed} changes the agents or "
+                                   "the observation space")
+            self.built.append(world_seed)
         return env
 
     # ------------------------------------------------------------------ PettingZoo API
@@ -126,8 +148,9 @@ class GeneratedWorlds(ParallelEnv):
             rng = np.random.default_rng(seed)
             world = self.seed_base + int(rng.integers(self.pool))
             env_seed = int(rng.integers(WORLD_SEED_MAX))
-        self._env = self._world_env(world)
-        self.world_seed = world
+        if world != self.world_seed:
+            self._env = self._take(world)
+            self.world_seed = world
         return self._env.reset(seed=env_seed, options=options)
 
     def step(self, actions):
@@ -140,15 +163,20 @@ class GeneratedWorlds(ParallelEnv):
         return self._env.render()
 
     def close(self) -> None:
-        for env in self._envs.values():
-            env.close()
-        self._env.close()
+        """Close the current world's env and hand it back to the idle list."""
+        if self._env is not None:
+            self._env.close()
+            _give_back((*self._key, self.world_seed), self._env)
+            self._env = None
 
     def __getattr__(self, name: str):
         # scenario, world, agent_spec, obs_slices, max_cycles, dt ... of the current world
-        if name.startswith("__") or name in ("_env", "_envs"):
+        if name.startswith("__") or name in ("_env", "_spaces"):
             raise AttributeError(name)
-        return getattr(self._env, name)
+        env = self.__dict__.get("_env")
+        if env is None:
+            raise AttributeError(f"GeneratedWorlds: {name!r} (closed, or not built yet)")
+        return getattr(env, name)
 
     def __str__(self) -> str:
         return f"GeneratedWorlds({self.scenario_name}, pool={self.pool})"

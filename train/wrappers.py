@@ -29,7 +29,52 @@ from __future__ import annotations
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-__all__ = ["TrainingReward", "VecEpisodeMetrics", "VecRewardShaping"]
+__all__ = ["FormationLostTermination", "TrainingReward", "VecEpisodeMetrics",
+           "VecRewardShaping"]
+
+
+class FormationLostTermination:
+    """PettingZoo parallel-env wrapper (training only): the episode TERMINATES for every
+    follower on the step any follower's ``|distance_error|`` exceeds ``max_distance_error``
+    (m), with ``info["formation_lost"] = True``. Early in training this restarts the
+    followers near their formation instead of letting them collect thousands of steps far
+    from it; with a positive ``alive_bonus`` (:class:`TrainingReward`) it is also a penalty.
+    Every other attribute is the wrapped env's."""
+
+    def __init__(self, env, max_distance_error: float):
+        if not (np.isfinite(max_distance_error) and max_distance_error > 0.0):
+            raise ValueError(f"max_distance_error: {max_distance_error!r} must be > 0 (m)")
+        self.env = env
+        self.max_distance_error = float(max_distance_error)
+        self._ended = False
+
+    @property
+    def agents(self) -> list[str]:
+        return [] if self._ended else self.env.agents
+
+    @property
+    def unwrapped(self):
+        return getattr(self.env, "unwrapped", self.env)
+
+    def reset(self, seed=None, options=None):
+        self._ended = False
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, actions):
+        obs, rewards, terms, truncs, infos = self.env.step(actions)
+        if self.env.agents and any(
+                abs(infos.get(a, {}).get("distance_error", 0.0)) > self.max_distance_error
+                for a in terms):
+            self._ended = True
+            terms = dict.fromkeys(terms, True)
+            for a in infos:
+                infos[a]["formation_lost"] = True
+        return obs, rewards, terms, truncs, infos
+
+    def __getattr__(self, name: str):
+        if name.startswith("__") or name == "env":
+            raise AttributeError(name)
+        return getattr(self.env, name)
 
 
 class VecEpisodeMetrics(VecEnvWrapper):

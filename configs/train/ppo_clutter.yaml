@@ -11,6 +11,10 @@ env_overrides: {}                 # the task = random_clutter.yaml's defaults
 train_env_overrides:              # training only
   seed_jitter: 0.1                # m, start-pose jitter
   seed_jitter_theta: 0.15         # rad
+  terminate_on_collision: true
+max_distance_error: 1.5           # training episodes also end when a follower is 1.5 m off
+alive_bonus: 2.0                  # so that ending early costs the rest of the episode
+termination_penalty: 50.0
 n_envs: 16
 n_workers: 1
 total_timesteps: 2000000

@@ -38,6 +38,7 @@ alive_bonus: 0.0
 termination_penalty: 0.0
 clearance_margin: 0.0
 clearance_penalty: 0.0
+max_distance_error: 0.0  # training episodes end when a follower is this far off (m)
 device: cpu
 torch_threads: 1          # single thread: bit-reproducible on CPU
 checkpoint_every: 50000   # agent steps; 0 disables

@@ -1,0 +1,60 @@
+# BC+PPO on the procedural task (docs/training.md, "PPO"): ppo_clutter.yaml plus an
+# imitation warm start (expert demonstrations, behaviour cloning, DAgger), then PPO.
+# Demonstration and DAgger steps count towards the budget (run.json env_agent_steps).
+#   formation-marl train --config ppo_clutter_bc --seed 0 --out runs/bc_clutter_s0
+# Copied from ppo_clutter.yaml, the PPO from scratch config:
+# random_clutter, 2 followers, wedge, difficulty 0.5, 6 static + 2 moving obstacles, 40 s
+# episodes; trained on cached generator worlds >= 10^6, validated on worlds 5000-5015,
+# evaluated (leaderboard) on 0-999.
+#   formation-marl train --config ppo_clutter --seed 0 --out runs/ppo_clutter_s0
+scenario: random_clutter
+resample_world: true
+world_pool: 400
+world_seed_base: 1000000
+env_overrides: {}                 # the task = random_clutter.yaml's defaults
+train_env_overrides:              # training only
+  seed_jitter: 0.1                # m, start-pose jitter
+  seed_jitter_theta: 0.15         # rad
+  terminate_on_collision: true
+max_distance_error: 1.5           # training episodes also end when a follower is 1.5 m off
+alive_bonus: 2.0                  # so that ending early costs the rest of the episode
+termination_penalty: 50.0
+n_envs: 16
+n_workers: 1
+total_timesteps: 300000
+seed: 0
+n_steps: 256
+batch_size: 1024
+n_epochs: 5
+learning_rate: 0.0003
+gamma: 0.995                      # 200-step (4 s) horizon at dt = 0.02 s
+gae_lambda: 0.95
+clip_range: 0.2
+ent_coef: 0.0
+vf_coef: 0.5
+max_grad_norm: 0.5
+net_arch: [64, 64]
+activation: tanh
+log_std_init: -1.0                # std 0.37 of a [-1, 1] torque
+normalize_observations: true
+normalize_rewards: true
+clearance_margin: 0.3
+clearance_penalty: 1.0
+checkpoint_every: 500000
+tensorboard: true
+eval_episodes: 0
+validation:
+  every: 500000
+  episodes: 8
+  seed: 5000
+imitation:
+  enabled: true
+  expert: expert
+  demo_episodes: 8
+  dagger_rounds: 2
+  dagger_episodes: 4
+  epochs: 30
+  batch_size: 256
+  learning_rate: 0.001
+  log_std: -1.6
+  critic_epochs: 10
