@@ -257,14 +257,15 @@ def test_progress_prints_live_metrics_without_a_terminal():
 
     prog.model = Model()
     prog.locals = {"infos": [{"episode": {"r": -5.0}, "formation": {
-        "collided": True, "distance_rms": 0.5}}, {}], "dones": [True, False]}
+        "collided": True, "distance_rms": 0.5, "steps": 7}}, {}], "dones": [True, False]}
     prog._on_training_start()
     prog._on_step()
     text = stream.getvalue()
     assert "40/100 steps" in text and "return -5" in text and "coll 100%" in text
     assert "rms 0.50m" in text
     assert prog.metrics() == {"episode_return": -5.0, "collision_rate": 1.0,
-                              "distance_rms": 0.5}
+                              "distance_rms": 0.5, "formation_lost_rate": 0.0,
+                              "episode_length": 7.0}
 
 
 @needs_formation

@@ -48,6 +48,8 @@ class TrainingProgress(BaseCallback):
         self.returns: deque = deque(maxlen=window)
         self.collided: deque = deque(maxlen=window)
         self.rms: deque = deque(maxlen=window)
+        self.lost: deque = deque(maxlen=window)
+        self.lengths: deque = deque(maxlen=window)
         self.episodes = 0
         self.bar = None
         self.extra: dict[str, str] = {}  # e.g. the last validation, shown in the postfix
@@ -69,7 +71,8 @@ class TrainingProgress(BaseCallback):
     def metrics(self) -> dict[str, float | None]:
         """Rolling means over the last ``window`` follower episodes."""
         return {"episode_return": _mean(self.returns), "collision_rate": _mean(self.collided),
-                "distance_rms": _mean(self.rms)}
+                "distance_rms": _mean(self.rms), "formation_lost_rate": _mean(self.lost),
+                "episode_length": _mean(self.lengths)}
 
     def _text(self) -> str:
         m = self.metrics()
@@ -78,6 +81,9 @@ class TrainingProgress(BaseCallback):
             parts.append(f"return {m['episode_return']:.0f}")
             parts.append(f"coll {100 * m['collision_rate']:.0f}%")
             parts.append(f"rms {m['distance_rms']:.2f}m")
+            parts.append(f"len {m['episode_length']:.0f}")
+            if m["formation_lost_rate"]:
+                parts.append(f"lost {100 * m['formation_lost_rate']:.0f}%")
         parts += [f"{k} {v}" for k, v in self.extra.items()]
         return ", ".join(parts)
 
@@ -91,6 +97,8 @@ class TrainingProgress(BaseCallback):
             if f is not None:
                 self.collided.append(float(f["collided"]))
                 self.rms.append(float(f["distance_rms"]))
+                self.lost.append(float(f.get("formation_lost", False)))
+                self.lengths.append(float(f["steps"]))
                 self.episodes += 1
         n = self.training_env.num_envs
         if self.bar is not None:
@@ -112,6 +120,7 @@ class TrainingProgress(BaseCallback):
         if m["collision_rate"] is not None:
             self.logger.record("rollout/collision_rate", m["collision_rate"])
             self.logger.record("rollout/distance_rms", m["distance_rms"])
+            self.logger.record("rollout/formation_lost_rate", m["formation_lost_rate"])
 
     def _on_training_end(self) -> None:
         if self.bar is not None:

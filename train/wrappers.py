@@ -9,10 +9,11 @@ Stack built by :func:`formation_marl.train.ppo.make_training_env`, innermost fir
     VecNormalize                                observation and return scaling (optional)
 
 * :class:`VecEpisodeMetrics` adds, on the step a slot's episode ends, ``info["formation"] =
-  {"collided": bool, "collisions": int, "distance_rms": float, "steps": int}`` for that
-  follower, from the env's per-step infos (``collision``, ``distance_error``). The team-level
-  collision-free rate of an evaluation is computed from these per follower (a team episode is
-  collision-free iff none of its followers collided).
+  {"collided": bool, "collisions": int, "distance_rms": float, "steps": int,
+  "formation_lost": bool}`` for that follower (``formation_lost``: ended by
+  :class:`FormationLostTermination`), from the env's per-step infos (``collision``,
+  ``distance_error``). The team-level collision-free rate of an evaluation is computed from
+  these per follower (a team episode is collision-free iff none of its followers collided).
 * :class:`VecRewardShaping` adds ``alive_bonus`` to every step's reward, subtracts
   ``termination_penalty`` on the last step of an episode that TERMINATED (an env termination,
   e.g. ``terminate_on_collision``; not a time-limit truncation; with a cost-only reward such
@@ -106,7 +107,8 @@ class VecEpisodeMetrics(VecEnvWrapper):
                 n = max(int(steps[i]), 1)
                 info["formation"] = {"collided": bool(hits[i] > 0), "collisions": int(hits[i]),
                                      "distance_rms": float(np.sqrt(sq[i] / n)),
-                                     "steps": int(steps[i])}
+                                     "steps": int(steps[i]),
+                                     "formation_lost": bool(info.get("formation_lost", False))}
                 sq[i], steps[i], hits[i] = 0.0, 0, 0
         return obs, rewards, dones, infos
 
