@@ -36,7 +36,7 @@ import numpy as np
 from formation_marl.baselines.base import BasePolicy
 
 __all__ = ["META_MEMBER", "PPOPolicy", "read_model_metadata", "resolve_model_path",
-           "save_model", "shipped_models"]
+           "save_model", "shipped_models", "slim_model"]
 
 #: Zip member holding normalisation and training record (see the module docstring).
 META_MEMBER = "formation_marl.json"
@@ -107,6 +107,36 @@ def save_model(model: Any, path: str | Path, vecnormalize: Any = None,
     with zipfile.ZipFile(path, "a", compression=zipfile.ZIP_DEFLATED) as zf:
         zf.writestr(META_MEMBER, text)
     return path
+
+
+def slim_model(src: str | Path, dst: str | Path, **record: Any) -> Path:
+    """Copy model zip ``src`` to ``dst`` without the optimizer's moment estimates (an Adam
+    state with no per-parameter entries; about half the file), adding ``record`` to the
+    training record. The copy loads with ``PPO.load`` and evaluates identically; fine-tuning
+    it restarts Adam's moments. Used for the models shipped in the package."""
+    import io
+
+    import torch
+    from stable_baselines3 import PPO
+
+    model = PPO.load(src, device="cpu")
+    fresh = type(model.policy.optimizer)(model.policy.parameters(),
+                                         **model.policy.optimizer.defaults)
+    buf = io.BytesIO()
+    torch.save(fresh.state_dict(), buf)
+    meta = read_model_metadata(src) or {"format": META_FORMAT, "observation_normalization":
+                                        None, "reward_normalization": None, "training": {}}
+    meta["training"] = {**meta.get("training", {}), **record}
+    dst = Path(dst)
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename == META_MEMBER:
+                continue
+            data = buf.getvalue() if item.filename == "policy.optimizer.pth" \
+                else zin.read(item.filename)
+            zout.writestr(item, data, compress_type=zipfile.ZIP_DEFLATED)
+        zout.writestr(META_MEMBER, json.dumps(meta, indent=1, allow_nan=False))
+    return dst
 
 
 class ObservationNormalizer:

@@ -323,3 +323,41 @@ def test_training_with_the_full_stack_is_reproducible(tmp_path):
     assert read_model_metadata(a) == {**read_model_metadata(b), "training": {
         **read_model_metadata(b)["training"],
         "wall_time_s": read_model_metadata(a)["training"]["wall_time_s"]}}
+
+
+# ---------------------------------------------------------------- shipped models
+@needs_formation
+def test_shipped_model_loads_by_name_with_its_training_record():
+    from formation_marl.baselines import make_policy
+    from formation_marl.baselines.ppo_policy import shipped_models
+    from formation_marl.envs import formation_v0
+
+    assert "clutter" in shipped_models()
+    env = formation_v0.parallel_env(scenario="random_clutter", max_cycles=20)
+    policy = make_policy("ppo:clutter", env, env.possible_agents)
+    training = policy.metadata["training"]
+    assert training["config"]["scenario"] == "random_clutter"
+    assert {"seed", "ppo_agent_steps", "env_agent_steps", "wall_time_s"} <= set(training)
+    assert policy.normalizer is not None and policy.path.stat().st_size < 150_000
+    obs, infos = env.reset(seed=3)
+    while env.agents:
+        actions = policy.act(obs, infos)
+        assert all(a.shape == (2,) and np.all(np.abs(a) <= 1) for a in actions.values())
+        obs, _, _, _, infos = env.step(actions)
+    with pytest.raises(FileNotFoundError, match="shipped model"):
+        make_policy("ppo:no_such_model", env, env.possible_agents)
+
+
+def test_slim_copy_acts_identically_and_is_smaller(tmp_path):
+    from formation_marl.baselines.ppo_policy import PPOPolicy, slim_model
+    from formation_marl.train.ppo import train
+
+    src = train(tiny(normalize_observations=True, net_arch=(64, 64)), tmp_path / "run",
+                env_fn=toy_fn)
+    dst = slim_model(src, tmp_path / "slim.zip", note="shipped")
+    assert dst.stat().st_size < 0.75 * src.stat().st_size
+    a, b = PPOPolicy.load(src), PPOPolicy.load(dst)
+    obs = np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32)
+    np.testing.assert_array_equal(a.predict(obs)[0], b.predict(obs)[0])
+    assert b.metadata["training"]["note"] == "shipped"
+    assert b.metadata["observation_normalization"] == a.metadata["observation_normalization"]

@@ -170,7 +170,7 @@ def _fit(policy: Any, params: list, loss_fn: Callable[[Any], Any], n: int, *, ep
             opt.zero_grad()
             loss.backward()
             opt.step()
-            total += float(loss) * len(idx)
+            total += float(loss.detach()) * len(idx)
         losses.append(total / n)
     policy.set_training_mode(False)
     return losses

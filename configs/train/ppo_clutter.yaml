@@ -12,12 +12,12 @@ train_env_overrides:              # training only
   seed_jitter: 0.1                # m, start-pose jitter
   seed_jitter_theta: 0.15         # rad
   terminate_on_collision: true
-max_distance_error: 1.5           # training episodes also end when a follower is 1.5 m off
+max_distance_error: 2.5           # training episodes also end when a follower is 2.5 m off
 alive_bonus: 2.0                  # so that ending early costs the rest of the episode
-termination_penalty: 50.0
+termination_penalty: 100.0
 n_envs: 16
 n_workers: 1
-total_timesteps: 2000000
+total_timesteps: 900000
 seed: 0
 n_steps: 256
 batch_size: 1024
@@ -31,15 +31,15 @@ vf_coef: 0.5
 max_grad_norm: 0.5
 net_arch: [64, 64]
 activation: tanh
-log_std_init: -1.0                # std 0.37 of a [-1, 1] torque
+log_std_init: -1.3                # std 0.27 of a [-1, 1] torque
 normalize_observations: true
 normalize_rewards: true
 clearance_margin: 0.3
 clearance_penalty: 1.0
-checkpoint_every: 500000
+checkpoint_every: 300000
 tensorboard: true
 eval_episodes: 0
 validation:
-  every: 500000
+  every: 300000
   episodes: 8
   seed: 5000
