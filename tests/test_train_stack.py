@@ -361,3 +361,36 @@ def test_slim_copy_acts_identically_and_is_smaller(tmp_path):
     np.testing.assert_array_equal(a.predict(obs)[0], b.predict(obs)[0])
     assert b.metadata["training"]["note"] == "shipped"
     assert b.metadata["observation_normalization"] == a.metadata["observation_normalization"]
+
+
+def test_linear_schedule_values_and_formation_limit_curriculum(tmp_path):
+    from formation_marl.train.callbacks import LinearSchedule
+
+    s = LinearSchedule("max_distance_error", 1.0, 5.0, 100)
+    assert [s.value_at(t) for t in (0, 50, 100, 400)] == [1.0, 3.0, 5.0, 5.0]
+    assert LinearSchedule("x", 1.0, 5.0, 0).value_at(0) == 5.0
+    with pytest.raises(ConfigError, match="max_distance_error_final"):
+        with_overrides(TrainConfig(), max_distance_error_final=3.0)
+
+
+@needs_formation
+def test_formation_limit_schedule_reaches_the_env_copies(tmp_path):
+    from formation_marl.train import ppo
+
+    cfg = tiny(scenario="paper_static", max_cycles=20, n_envs=2, n_steps=16, batch_size=32,
+               total_timesteps=128, max_distance_error=0.5, max_distance_error_final=2.5,
+               max_distance_error_ramp=64)
+    seen = []
+    real = ppo.make_training_env
+
+    def spy(config, env_fn=None):
+        venv, norm = real(config, env_fn)
+        seen.append(venv)
+        return venv, norm
+
+    ppo.make_training_env = spy
+    try:
+        ppo.train(cfg, tmp_path / "run")
+    finally:
+        ppo.make_training_env = real
+    assert seen[0].get_attr("max_distance_error") == [2.5] * seen[0].num_envs

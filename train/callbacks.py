@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["Checkpoints", "TrainingProgress", "Validation", "validation_score"]
+__all__ = ["Checkpoints", "LinearSchedule", "TrainingProgress", "Validation",
+           "validation_score"]
 
 
 def _mean(values) -> float | None:
@@ -265,3 +266,30 @@ class RolloutHistory(BaseCallback):
         m = self.progress.metrics()
         if m["episode_return"] is not None and m["collision_rate"] is not None:
             self.rows.append({"timesteps": int(self.model.num_timesteps), **m})
+
+
+class LinearSchedule(BaseCallback):
+    """Sets ``attribute`` of every env copy (``VecEnv.set_attr``) to a value moving linearly
+    from ``start`` to ``end`` over the first ``ramp`` agent steps, at every rollout start
+    (e.g. :class:`~formation_marl.train.wrappers.FormationLostTermination`'s
+    ``max_distance_error``). Deterministic: it depends on the step count only."""
+
+    def __init__(self, attribute: str, start: float, end: float, ramp: int):
+        super().__init__()
+        self.attribute, self.start, self.end, self.ramp = attribute, float(start), float(end), \
+            int(ramp)
+        self.value = self.start
+
+    def value_at(self, steps: int) -> float:
+        if self.ramp <= 0:
+            return self.end
+        frac = min(max(steps / self.ramp, 0.0), 1.0)
+        return self.start + frac * (self.end - self.start)
+
+    def _on_rollout_start(self) -> None:
+        self.value = self.value_at(int(self.model.num_timesteps))
+        self.training_env.set_attr(self.attribute, self.value)
+        self.logger.record(f"train/{self.attribute}", self.value)
+
+    def _on_step(self) -> bool:
+        return True

@@ -118,8 +118,13 @@ class TrainConfig:
     # and -clearance_penalty * max(0, 1 - clearance / clearance_margin) (hull clearance, m)
     clearance_margin: float = field(default=0.0, metadata=bounds(0.0, None))
     clearance_penalty: float = field(default=0.0, metadata=bounds(0.0, None))
-    # training episodes terminate when a follower's |distance error| exceeds this (m; 0 = off)
+    # training episodes terminate when a follower's |distance error| exceeds this (m; 0 = off);
+    # with max_distance_error_final > 0 the limit moves linearly to that value over the first
+    # max_distance_error_ramp agent steps (a curriculum: quick restarts while the policy cannot
+    # track yet, whole episodes and recovery later)
     max_distance_error: float = field(default=0.0, metadata=bounds(0.0, None))
+    max_distance_error_final: float = field(default=0.0, metadata=bounds(0.0, None))
+    max_distance_error_ramp: int = field(default=0, metadata=bounds(0, None))
     device: Literal["cpu", "cuda", "auto"] = "cpu"
     torch_threads: int = field(default=1, metadata=bounds(1, 256))     # 1 for bit-reproducibility
     # bookkeeping
@@ -143,6 +148,9 @@ class TrainConfig:
                               "pool of generator worlds)")
         if self.world_pool and self.world_seed_base + self.world_pool > 2**31 - 1:
             raise ConfigError(f"world_pool: world_seed_base + world_pool must be <= {2**31 - 1}")
+        if self.max_distance_error_final and not self.max_distance_error:
+            raise ConfigError("max_distance_error_final: needs max_distance_error > 0 (the "
+                              "starting limit)")
         for name in ("env_overrides", "train_env_overrides"):
             bad = sorted(str(k) for k in getattr(self, name) if not isinstance(k, str) or not k)
             if bad:

@@ -464,6 +464,10 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
             callbacks.append(validation)
         if config.checkpoint_every > 0:
             callbacks.append(cb.Checkpoints(config.checkpoint_every, out / "checkpoints", save))
+        if config.max_distance_error and config.max_distance_error_final:
+            callbacks.append(cb.LinearSchedule("max_distance_error", config.max_distance_error,
+                                               config.max_distance_error_final,
+                                               config.max_distance_error_ramp))
         learn_start = time.time()
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=CallbackList(callbacks),

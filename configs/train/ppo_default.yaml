@@ -39,6 +39,8 @@ termination_penalty: 0.0
 clearance_margin: 0.0
 clearance_penalty: 0.0
 max_distance_error: 0.0  # training episodes end when a follower is this far off (m)
+max_distance_error_final: 0.0  # > 0: the limit moves linearly to this value ...
+max_distance_error_ramp: 0     # ... over this many agent steps
 device: cpu
 torch_threads: 1          # single thread: bit-reproducible on CPU
 checkpoint_every: 50000   # agent steps; 0 disables
