@@ -394,6 +394,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
     torch.set_num_threads(config.torch_threads)
     started = time.time()
     load_start = _loadavg()
+    source = _commit()  # the code that runs, read before training
     venv, norm = make_training_env(config, env_fn)
     try:
         rollout = config.n_steps * venv.num_envs
@@ -439,11 +440,19 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
                           "train (use additional_timesteps / --additional-timesteps to train "
                           "beyond it)", stacklevel=2)
 
-        record: dict[str, Any] = {"seed": config.seed, "scenario": config.scenario}
+        demo_steps = int((previous or {}).get("training", {}).get(
+            "demonstration_agent_steps", 0))
+        if imitation is not None:
+            demo_steps += imitation["demo_agent_steps"] + imitation["dagger_agent_steps"]
+        record: dict[str, Any] = {"seed": config.seed, "scenario": config.scenario,
+                                  "algorithm": "PPO" if not demo_steps else "BC+PPO"}
 
         def save(path: Path) -> Path:
+            steps = int(model.num_timesteps)
             return save_model(model, path, norm, {
-                **record, "num_timesteps": int(model.num_timesteps),
+                **record, "num_timesteps": steps, "ppo_agent_steps": steps,
+                "demonstration_agent_steps": demo_steps,
+                "env_agent_steps": steps + demo_steps,
                 "wall_time_s": round(time.time() - started, 1),
                 "config": configio.to_dict(config)})
 
@@ -475,28 +484,17 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
                         progress_bar=False)
         learn_s = time.time() - learn_start
         trained = int(model.num_timesteps) - start_steps
-        demo_steps = 0 if imitation is None else (imitation["demo_agent_steps"]
-                                                   + imitation["dagger_agent_steps"])
-        prev_env = (previous or {}).get("training", {}).get("env_agent_steps")
-        record.update({
-            "ppo_agent_steps": int(model.num_timesteps),
-            "demonstration_agent_steps": demo_steps
-            + int((previous or {}).get("training", {}).get("demonstration_agent_steps", 0)),
-        })
-        record["env_agent_steps"] = (record["ppo_agent_steps"]
-                                     + record["demonstration_agent_steps"])
-        del prev_env
         model_path = out / "model.zip"
         save(model_path)
         wall = time.time() - started
         run: dict[str, Any] = {
-            "algorithm": "PPO" if imitation is None else "BC+PPO",
+            "algorithm": record["algorithm"],
             "policy": "MlpPolicy (shared by all followers)",
             "seed": config.seed, "scenario": config.scenario,
             "num_timesteps": int(model.num_timesteps), "start_timesteps": start_steps,
             "trained_timesteps": trained,
-            "demonstration_agent_steps": record["demonstration_agent_steps"],
-            "env_agent_steps": record["env_agent_steps"],
+            "demonstration_agent_steps": demo_steps,
+            "env_agent_steps": int(model.num_timesteps) + demo_steps,
             "resumed_from": None if resume is None else str(resume),
             "n_envs": config.n_envs, "n_workers": config.n_workers,
             "n_slots": venv.num_envs,
@@ -508,7 +506,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
             "fps": round(trained / learn_s, 1) if trained and learn_s > 0 else None,
             "loadavg_start": load_start, "loadavg_end": _loadavg(),
             "cpu_count": os.cpu_count(),
-            "versions": _versions(), **_commit(),
+            "versions": _versions(), **source,
             # what the model actually trained with (a resumed run keeps the checkpoint's)
             "model_hyperparameters": _model_hyperparameters(model),
             "imitation": imitation,

@@ -12,7 +12,9 @@ train_env_overrides:              # training only
   seed_jitter: 0.1                # m, start-pose jitter
   seed_jitter_theta: 0.15         # rad
   terminate_on_collision: true
-max_distance_error: 2.5           # training episodes also end when a follower is 2.5 m off
+max_distance_error: 1.5           # training episodes also end when a follower is 1.5 m off,
+max_distance_error_final: 8.0     # a limit relaxed linearly to 8 m (whole episodes, recovery)
+max_distance_error_ramp: 600000   # over the first 600k agent steps
 alive_bonus: 2.0                  # so that ending early costs the rest of the episode
 termination_penalty: 100.0
 n_envs: 16
@@ -31,7 +33,7 @@ vf_coef: 0.5
 max_grad_norm: 0.5
 net_arch: [64, 64]
 activation: tanh
-log_std_init: -1.3                # std 0.27 of a [-1, 1] torque
+log_std_init: -1.0                # std 0.37 of a [-1, 1] torque
 normalize_observations: true
 normalize_rewards: true
 clearance_margin: 0.3
