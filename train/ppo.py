@@ -46,6 +46,7 @@ import json
 import os
 import platform
 import subprocess
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -321,6 +322,12 @@ def _imitation(config: TrainConfig, model, norm, env_fn: EnvFn) -> dict[str, Any
 
     im = config.imitation
     t = time.time()
+
+    def say(text: str) -> None:
+        if config.progress_bar:
+            print(f"imitation: {text} ({time.time() - t:.0f} s)", file=sys.stderr, flush=True)
+
+    say(f"collecting {im.demo_episodes} {im.expert} episodes")
     demos = bc.collect_demonstrations(env_fn, _demo_seeds(config, im.demo_episodes, 0),
                                       im.expert, reward_fn=training_reward(config))
     demo_steps = demos.n_steps
@@ -329,6 +336,8 @@ def _imitation(config: TrainConfig, model, norm, env_fn: EnvFn) -> dict[str, Any
     record = bc.warm_start(model.policy, norm, demos, gamma=config.gamma, epochs=im.epochs,
                            critic_epochs=im.critic_epochs, batch_size=im.batch_size,
                            learning_rate=im.learning_rate, log_std=None, seed=config.seed)
+    say(f"{demos.n_steps} demonstration steps; behaviour cloning done, loss "
+        f"{record['bc_loss'][-1]:.4f}")
     rounds = []
     if im.dagger_rounds:
         seeds = [_demo_seeds(config, im.dagger_episodes, k + 1) for k in range(im.dagger_rounds)]
@@ -336,6 +345,7 @@ def _imitation(config: TrainConfig, model, norm, env_fn: EnvFn) -> dict[str, Any
                                   reward_fn=training_reward(config), epochs=im.epochs,
                                   batch_size=im.batch_size, learning_rate=im.learning_rate,
                                   seed=config.seed)
+        say(f"DAgger: {len(rounds)} rounds, {sum(r['steps'] for r in rounds)} steps")
     import torch
 
     if hasattr(model.policy, "log_std") and not config.use_sde:

@@ -1,6 +1,6 @@
 # PPO from scratch on the procedural task (docs/training.md, "PPO"):
 # random_clutter, 2 followers, wedge, difficulty 0.5, 6 static + 2 moving obstacles, 40 s
-# episodes; trained on cached generator worlds >= 10^6, validated on worlds 5000-5015,
+# episodes; trained on cached generator worlds >= 10^6, validated on worlds 5000-5007,
 # evaluated (leaderboard) on 0-999.
 #   formation-marl train --config ppo_clutter --seed 0 --out runs/ppo_clutter_s0
 scenario: random_clutter

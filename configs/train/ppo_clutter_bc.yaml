@@ -2,9 +2,11 @@
 # imitation warm start (expert demonstrations, behaviour cloning, DAgger), then PPO.
 # Demonstration and DAgger steps count towards the budget (run.json env_agent_steps).
 #   formation-marl train --config ppo_clutter_bc --seed 0 --out runs/bc_clutter_s0
-# Copied from ppo_clutter.yaml, the PPO from scratch config:
+# The rest as in ppo_clutter.yaml (PPO from scratch), except: no formation-limit curriculum
+# (the cloned policy already tracks: the relaxed 8 m limit from the start), fewer PPO steps.
+# From ppo_clutter.yaml:
 # random_clutter, 2 followers, wedge, difficulty 0.5, 6 static + 2 moving obstacles, 40 s
-# episodes; trained on cached generator worlds >= 10^6, validated on worlds 5000-5015,
+# episodes; trained on cached generator worlds >= 10^6, validated on worlds 5000-5007,
 # evaluated (leaderboard) on 0-999.
 #   formation-marl train --config ppo_clutter --seed 0 --out runs/ppo_clutter_s0
 scenario: random_clutter
@@ -16,9 +18,9 @@ train_env_overrides:              # training only
   seed_jitter: 0.1                # m, start-pose jitter
   seed_jitter_theta: 0.15         # rad
   terminate_on_collision: true
-max_distance_error: 1.5           # training episodes also end when a follower is 1.5 m off
+max_distance_error: 8.0           # training episodes also end when a follower is 8 m off
 alive_bonus: 2.0                  # so that ending early costs the rest of the episode
-termination_penalty: 50.0
+termination_penalty: 100.0
 n_envs: 16
 n_workers: 1
 total_timesteps: 300000
@@ -40,21 +42,21 @@ normalize_observations: true
 normalize_rewards: true
 clearance_margin: 0.3
 clearance_penalty: 1.0
-checkpoint_every: 500000
+checkpoint_every: 100000
 tensorboard: true
 eval_episodes: 0
 validation:
-  every: 500000
+  every: 100000
   episodes: 8
   seed: 5000
 imitation:
   enabled: true
   expert: expert
-  demo_episodes: 8
+  demo_episodes: 8                # x 2 followers x <= 2000 steps
   dagger_rounds: 2
   dagger_episodes: 4
   epochs: 30
   batch_size: 256
   learning_rate: 0.001
-  log_std: -1.6
+  log_std: -1.6                   # std 0.2 around the cloned actions
   critic_epochs: 10
