@@ -546,17 +546,35 @@ def evaluate(model, env_fn: EnvFn, episodes: int, seed: int = 0,
              normalizer=None) -> dict[str, Any]:
     """Run ``episodes`` deterministic episodes of the shared policy; episode returns.
 
-    Episode ``k`` resets with ``seed + k``. The return of an episode is the sum of the
-    followers' rewards averaged over followers (the team return per follower).
-    ``normalizer``: the run's VecNormalize (observations are normalised as in training).
+    One env; episode ``k`` resets with ``seed + k``; one batched ``model.predict`` per step for
+    every live agent. The return of an episode is the sum of the followers' rewards averaged
+    over followers (the team return per follower). ``normalizer``: the run's VecNormalize
+    (observations are normalised as in training). Validation uses
+    :func:`formation_marl.train.validation.run_episodes` (several worlds in lockstep).
     """
-    from formation_marl.train.validation import run_episodes
-
     if episodes < 1:
         raise ValueError(f"episodes: {episodes!r} must be >= 1")
-    eps = run_episodes(_policy_fn(model, normalizer), env_fn, range(seed, seed + episodes))
-    returns = [e["return"] for e in eps]
+    env = env_fn()
+    returns, lengths = [], []
+    try:
+        for k in range(episodes):
+            obs, _ = env.reset(seed=seed + k)
+            agents = list(obs)
+            total = dict.fromkeys(agents, 0.0)
+            steps = 0
+            while env.agents:
+                batch = np.stack([obs[a] for a in agents])
+                if normalizer is not None:
+                    batch = normalizer.normalize_obs(batch)
+                actions, _ = model.predict(batch, deterministic=True)
+                obs, rewards, _, _, _ = env.step(dict(zip(agents, actions, strict=True)))
+                for a in agents:
+                    total[a] += float(rewards.get(a, 0.0))
+                steps += 1
+            returns.append(float(np.mean(list(total.values()))))
+            lengths.append(steps)
+    finally:
+        env.close()
     return {"episodes": episodes, "seed": seed, "mean_return": float(np.mean(returns)),
             "std_return": float(np.std(returns)), "returns": returns,
-            "mean_length": float(np.mean([e["steps"] for e in eps])),
-            "collision_free": float(np.mean([not e["collided"] for e in eps]))}
+            "mean_length": float(np.mean(lengths))}
