@@ -196,3 +196,18 @@ def test_lyapunov_v1_needs_both_kinematic_adaptation_rates_positive(bad):
     assert lyapunov_v1(np.zeros(3), np.zeros(2), ROBOT, KinematicGains()) == 0.0
     with pytest.raises(ValueError, match=r"^lyapunov_v1: gamma1 and gamma2 must be > 0"):
         lyapunov_v1(np.zeros(3), np.zeros(2), ROBOT, KinematicGains(**bad))
+
+
+def test_tracking_controller_forwards_its_speed_and_torque_limits():
+    """A waypoint 2 m ahead and 1 rad off: the kinematic command saturates at the given
+    (v_max, w_max) (eq. (28) with exact estimates: v_c = (v +- b w) / r) and the torques at
+    tau_max."""
+    ctrl = AdaptiveTrackingController.from_params(ROBOT, 0.0)
+    tau = ctrl.step((0.0, 0.0, 0.0), (2.0, 1.0, 1.0), 0.0, 0.0, [0.0, 0.0], 0.0, 0.02,
+                    v_max=0.05, w_max=0.1, tau_max=0.3)
+    v_f, w_f = ctrl.kinematic.v_f, ctrl.kinematic.w_f
+    assert (v_f, w_f) == (0.05, 0.1)
+    b, r = ROBOT.b, ROBOT.r
+    np.testing.assert_allclose(ctrl.v_c, [(0.05 + b * 0.1) / r, (0.05 - b * 0.1) / r],
+                               rtol=1e-12)
+    assert np.abs(tau).max() <= 0.3 and np.abs(tau).max() == pytest.approx(0.3)
