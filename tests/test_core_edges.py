@@ -211,3 +211,11 @@ def test_tracking_controller_forwards_its_speed_and_torque_limits():
     np.testing.assert_allclose(ctrl.v_c, [(0.05 + b * 0.1) / r, (0.05 - b * 0.1) / r],
                                rtol=1e-12)
     assert np.abs(tau).max() <= 0.3 and np.abs(tau).max() == pytest.approx(0.3)
+
+
+def test_tracking_controller_passes_its_initial_estimates_on():
+    ctrl = AdaptiveTrackingController(a_hat0=(12.0, 1.5), P_hat0=(0.3, 0.2, 0.1),
+                                      c0_hat0=1.25, c1_hat0=0.0625)
+    assert (ctrl.torque.c0_hat, ctrl.torque.c1_hat) == (1.25, 0.0625)
+    np.testing.assert_array_equal(ctrl.kinematic.a_hat, [12.0, 1.5])
+    np.testing.assert_array_equal(ctrl.torque.P_hat, [0.3, 0.2, 0.1])
