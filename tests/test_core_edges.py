@@ -27,6 +27,7 @@ from formation_marl.core.controllers import (
     max_stable_control_period,
 )
 from formation_marl.core.robot import PAPER_SIM_ROBOT as ROBOT
+from formation_marl.core.robot import parameter_vector
 from formation_marl.core.sensing import Intersections
 from formation_marl.core.trajectories import paper_leader_reference
 
@@ -219,3 +220,11 @@ def test_tracking_controller_passes_its_initial_estimates_on():
     assert (ctrl.torque.c0_hat, ctrl.torque.c1_hat) == (1.25, 0.0625)
     np.testing.assert_array_equal(ctrl.kinematic.a_hat, [12.0, 1.5])
     np.testing.assert_array_equal(ctrl.torque.P_hat, [0.3, 0.2, 0.1])
+
+
+def test_tracking_controller_state_before_the_first_step_and_exact_default_estimates():
+    ctrl = AdaptiveTrackingController.from_params(ROBOT)  # default: no estimate error
+    np.testing.assert_array_equal(ctrl.kinematic.a_hat, [ROBOT.a1, ROBOT.a2])
+    np.testing.assert_array_equal(ctrl.torque.P_hat, parameter_vector(ROBOT))
+    for name, shape in (("E_q", (3,)), ("v_c", (2,)), ("dv_c", (2,))):
+        np.testing.assert_array_equal(getattr(ctrl, name), np.zeros(shape))
