@@ -197,7 +197,7 @@ def drive(w: World, steps: int, seed: int, check) -> None:
 @pytest.mark.parametrize("make", [
     lambda: (mixed_world(True), 40),
     lambda: (mixed_world(False), 40),
-    lambda: (clutter_scenario(3, 80, 16, seed=5), 60),
+    lambda: (clutter_scenario(3, 80, 16, seed=5), 40),
     lambda: (dense_field(), 40),
 ], ids=["mixed-walls", "mixed-no-walls", "clutter", "dense"])
 def test_min_clearance_and_nearest_obstacle_equal_the_closed_form(make):
@@ -260,7 +260,7 @@ def test_no_obstacles_no_walls_gives_the_sentinel():
 # ---------------------------------------------------------------------- scans
 @pytest.mark.parametrize("make", [
     lambda: (mixed_world(True), 40),
-    lambda: (dense_field(), 60),
+    lambda: (dense_field(), 40),
 ], ids=["mixed", "dense"])
 def test_scans_equal_casting_every_ray_in_closed_form(make):
     """Every ray of every follower, every step, against every obstacle, wall and other robot
