@@ -260,7 +260,8 @@ def _previous_survivors(dest: Path, sources: list[str]) -> list[str]:
         if (dest / s).read_bytes() != (ROOT / _repo_path(s)).read_bytes():
             raise SystemExit(f"--survivors: {s} changed since the last run (mutant numbers "
                              "would not match); run the target again in full")
-    return [m for m, r in results(dest).items() if r["status"] not in STATUS_KILLED]
+    return [m for m, r in results(dest).items()
+            if r["status"] not in STATUS_KILLED | {"not checked"}]
 
 
 def _repo_path(installed: str) -> str:
