@@ -31,8 +31,8 @@ def body(dx: float, dy: float, th: float) -> tuple[float, float]:
     return math.cos(th) * dx + math.sin(th) * dy, -math.sin(th) * dx + math.cos(th) * dy
 
 
-@pytest.fixture(scope="module")
-def episode():
+@pytest.fixture  # per test, not per module: mutation testing (scripts/mutation.py)
+def episode():  # maps tests to the code they run, and a cached episode runs none
     cfg = mixed_world(walls=True, followers=FOLLOWERS).with_overrides(
         **{"comms.range_m": 2.2, "sensor.n_rays": 24, "max_cycles": 40})
     env = parallel_env(scenario=cfg)

@@ -94,8 +94,8 @@ def contact(gap_before: float, gap_after: float) -> bool | None:
     return None
 
 
-@pytest.fixture(scope="module")
-def episode():
+@pytest.fixture  # per test, not per module: mutation testing (scripts/mutation.py)
+def episode():  # maps tests to the code they run, and a cached episode runs none
     env = parallel_env(scenario=world())
     return env, drive_in_and_back(env)
 
