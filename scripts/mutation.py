@@ -74,8 +74,8 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
     "metrics": (["formation_marl/evaluation/metrics.py"],
                 ["tests/test_metrics.py", "tests/test_metrics_aggregates.py",
                  "tests/test_metrics_edges.py"]),
-    # the env's task / observation / reward code (envs/ is being restructured: update the path)
-    "env": (["formation_marl/envs/formation_env.py"],
+    # the env's task: observations, rewards, episode end (envs/task.py since the restructure)
+    "env": (["formation_marl/envs/task.py"],
             ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_observations.py",
              "tests/test_env_behaviour.py", "tests/test_env_api.py", "tests/test_env_docs.py"]),
     # the expert's perception and decision code
