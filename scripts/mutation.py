@@ -74,8 +74,8 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
     "metrics": (["formation_marl/evaluation/metrics.py"],
                 ["tests/test_metrics.py", "tests/test_metrics_aggregates.py",
                  "tests/test_metrics_edges.py"]),
-    # the env's task / observation / reward code (envs/ is being restructured: update the path)
-    "env": (["formation_marl/envs/formation_env.py"],
+    # the env's task: observations, rewards, episode end (envs/task.py since the restructure)
+    "env": (["formation_marl/envs/task.py"],
             ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_observations.py",
              "tests/test_env_behaviour.py", "tests/test_env_api.py", "tests/test_env_docs.py"]),
     # the expert's perception and decision code
@@ -260,7 +260,8 @@ def _previous_survivors(dest: Path, sources: list[str]) -> list[str]:
         if (dest / s).read_bytes() != (ROOT / _repo_path(s)).read_bytes():
             raise SystemExit(f"--survivors: {s} changed since the last run (mutant numbers "
                              "would not match); run the target again in full")
-    return [m for m, r in results(dest).items() if r["status"] not in STATUS_KILLED]
+    return [m for m, r in results(dest).items()
+            if r["status"] not in STATUS_KILLED | {"not checked"}]
 
 
 def _repo_path(installed: str) -> str:
