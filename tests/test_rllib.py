@@ -151,13 +151,19 @@ def test_fields_added_for_the_sb3_path_are_refused_unless_default():
 
     @dataclasses.dataclass(frozen=True)
     class Extended(TrainConfig):
-        normalize_observations: bool = False
+        some_future_option: bool = False
 
     rb._check(Extended(), 3)
     rb._check(Extended(n_envs=8, n_workers=2), 3)        # the SB3 layout: rllib.* replaces it
-    with pytest.raises(ConfigError, match="normalize_observations: True is not supported by "
-                                          "--backend rllib"):
-        rb._check(Extended(normalize_observations=True), 3)
+    with pytest.raises(ConfigError, match="some_future_option: True is an SB3-path feature "
+                                          "that --backend rllib does not implement"):
+        rb._check(Extended(some_future_option=True), 3)
+    for field, value in (("normalize_observations", True), ("alive_bonus", 1.0),
+                         ("use_sde", True), ("validation", {"episodes": 2}),
+                         ("imitation", {"enabled": True})):
+        with pytest.raises(ConfigError, match=f"^{field}: "):
+            rb._check(with_overrides(TrainConfig(), **{field: value}), 3)
+    rb._check(with_overrides(TrainConfig(), clip_observations=5.0, max_distance_error=1.0), 3)
 
 
 def test_cli_refuses_options_of_the_other_backend(capsys):

@@ -69,6 +69,7 @@ import os
 import secrets
 import shutil
 import socket
+import sys
 import tempfile
 import time
 import warnings
@@ -209,26 +210,32 @@ def n_copies(config: TrainConfig) -> int:
     return max(config.rllib.num_env_runners, 1) * config.rllib.envs_per_runner
 
 
-#: TrainConfig fields this backend reads; ``n_envs`` / ``n_workers`` are the SB3 path's layout
-#: (``rllib.*`` replaces them). Any other field (added for the SB3 path) must keep its default.
+#: TrainConfig fields this backend reads (the task ones through ``ppo.make_env_fn``).
 RLLIB_FIELDS = frozenset({
-    "scenario", "max_cycles", "resample_world", "total_timesteps", "seed", "n_steps",
-    "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda", "clip_range", "ent_coef",
-    "vf_coef", "max_grad_norm", "target_kl", "net_arch", "activation", "log_std_init", "device",
-    "torch_threads", "checkpoint_every", "tensorboard", "eval_episodes", "verbose", "rllib"})
-SB3_LAYOUT_FIELDS = frozenset({"n_envs", "n_workers"})
+    "scenario", "max_cycles", "resample_world", "world_pool", "world_seed_base",
+    "env_overrides", "train_env_overrides", "max_distance_error", "total_timesteps", "seed",
+    "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda", "clip_range",
+    "ent_coef", "vf_coef", "max_grad_norm", "target_kl", "net_arch", "activation",
+    "log_std_init", "device", "torch_threads", "checkpoint_every", "tensorboard",
+    "eval_episodes", "verbose", "progress_bar", "rllib"})
+#: Not read here, and harmless: the SB3 path's layout (``rllib.*`` replaces it) and settings
+#: that only tune a feature this backend refuses unless it is off (the clips of the
+#: normalisation, gSDE's resampling period, the ramp of a distance limit that does not move).
+IGNORED_FIELDS = frozenset({"n_envs", "n_workers", "clip_observations", "clip_rewards",
+                            "sde_sample_freq", "max_distance_error_ramp"})
 
 
 def _check(config: TrainConfig, n_agents: int) -> None:
     configio.validate(config)
     default = type(config)()
     for f in dataclasses.fields(config):
-        if f.name in RLLIB_FIELDS or f.name in SB3_LAYOUT_FIELDS:
+        if f.name in RLLIB_FIELDS or f.name in IGNORED_FIELDS:
             continue
         if getattr(config, f.name) != getattr(default, f.name):
-            raise ConfigError(f"{f.name}: {getattr(config, f.name)!r} is not supported by "
-                              f"--backend rllib (it reads only {sorted(RLLIB_FIELDS)}); set it "
-                              f"to {getattr(default, f.name)!r} or train with --backend sb3")
+            raise ConfigError(f"{f.name}: {getattr(config, f.name)!r} is an SB3-path feature "
+                              f"that --backend rllib does not implement; set it to "
+                              f"{getattr(default, f.name)!r} or train with --backend sb3 "
+                              "(docs/training.md lists what the RLlib backend reads)")
     if config.target_kl is not None:
         raise ConfigError(f"target_kl: {config.target_kl} is SB3's early stop, which RLlib has "
                           "no counterpart for; set target_kl: null for --backend rllib")
@@ -523,9 +530,12 @@ def progress_row(result: Mapping[str, Any], previous_agent_steps: int) -> dict[s
 
 
 class _Progress:
-    def __init__(self, out: Path, config: TrainConfig, start_steps: int, tb_dir: Path | None):
-        from tqdm.auto import tqdm
+    """progress.csv, TensorBoard, and what the SB3 path shows: with ``progress_bar`` a bar on
+    a terminal, else a line on stderr every ``log_every_s``; ``verbose >= 1`` a line per
+    iteration on stdout."""
 
+    def __init__(self, out: Path, config: TrainConfig, start_steps: int, target: int,
+                 tb_dir: Path | None, log_every_s: float = 30.0):
         new = not (out / "progress.csv").is_file() or start_steps == 0
         self._file = (out / "progress.csv").open("w" if new else "a", newline="",
                                                  encoding="utf-8")
@@ -537,9 +547,16 @@ class _Progress:
             from torch.utils.tensorboard import SummaryWriter
 
             self._tb = SummaryWriter(str(tb_dir))
-        self._verbose = config.verbose
-        self._bar = tqdm(total=config.total_timesteps, initial=start_steps, unit="agent-step",
-                         desc="rllib ppo", disable=None if config.verbose == 0 else True)
+        self._verbose, self._show = config.verbose, config.progress_bar
+        self._target, self._every = target, log_every_s
+        self._t0 = self._last = time.time()
+        self._steps0 = start_steps
+        self._bar = None
+        if self._show and not self._verbose and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=target, initial=start_steps, unit="step", unit_scale=True,
+                             dynamic_ncols=True, desc="rllib ppo")
 
     def log(self, row: Mapping[str, Any]) -> None:
         self._csv.writerow({k: "" if row[k] is None else row[k] for k in _COLUMNS})
@@ -549,16 +566,23 @@ class _Progress:
                 if row[key] is not None:
                     self._tb.add_scalar(tag, row[key], row["agent_steps"])
             self._tb.flush()
-        self._bar.update(row["agent_steps"] - self._bar.n)
-        if row["ep_rew_mean"] is not None:
-            self._bar.set_postfix(ep_rew_mean=f"{row['ep_rew_mean']:.3g}")
+        ret = "" if row["ep_rew_mean"] is None else f", return {row['ep_rew_mean']:.0f}"
+        now, steps = time.time(), row["agent_steps"]
+        if self._bar is not None:
+            self._bar.update(steps - self._bar.n)
+            self._bar.set_postfix_str(ret[2:], refresh=False)
+        elif self._show and not self._verbose and now - self._last >= self._every:
+            self._last = now
+            rate = (steps - self._steps0) / max(now - self._t0, 1e-9)
+            print(f"rllib ppo {steps}/{self._target} steps ({100 * steps / self._target:.0f}%), "
+                  f"{rate:.0f} steps/s{ret}", file=sys.stderr, flush=True)
         if self._verbose:
-            print(f"iteration {row['iteration']}: {row['agent_steps']} agent steps, "
-                  f"ep_rew_mean {row['ep_rew_mean']}, {row['agent_steps_per_s']} agent-steps/s",
-                  flush=True)
+            print(f"iteration {row['iteration']}: {steps} agent steps{ret}, "
+                  f"{row['agent_steps_per_s']} agent-steps/s", flush=True)
 
     def close(self) -> None:
-        self._bar.close()
+        if self._bar is not None:
+            self._bar.close()
         self._file.close()
         if self._tb is not None:
             self._tb.close()
@@ -636,15 +660,18 @@ def _push_weights(algo) -> None:
 # Training
 # ----------------------------------------------------------------------------------------------
 def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = None, *,
-          address: str | None = None, env_fn: EnvFn | None = None) -> Path:
+          additional_timesteps: int | None = None, address: str | None = None,
+          env_fn: EnvFn | None = None) -> Path:
     """Train PPO with one RLModule shared by all followers on Ray RLlib; return ``policy.pt``.
 
     :param config: the training config (``config.rllib`` holds the runner layout).
     :param out_dir: run directory (created); layout in the module docstring.
     :param resume: an RLlib checkpoint directory written by this function; training continues
-        its agent-step count up to ``config.total_timesteps`` with ``config``'s settings (the
-        network must match the checkpoint's; runner counts may change), reseeded with
-        ``seed + agent steps`` as the SB3 path does.
+        its agent-step count up to ``config.total_timesteps`` in total with ``config``'s
+        settings (the network must match the checkpoint's; runner counts may change),
+        reseeded with ``seed + agent steps`` as the SB3 path does.
+    :param additional_timesteps: with ``resume``, train this many agent steps beyond the
+        checkpoint's count (instead of up to ``total_timesteps``).
     :param address: Ray cluster address (``ray start --head`` prints it); ``None`` starts a
         local Ray with every file under ``out_dir/ray``.
     :param env_fn: picklable factory of the PettingZoo parallel env (default: ``formation_v0``
@@ -653,25 +680,49 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
     _require_ray()
     import torch
 
-    from formation_marl.train.ppo import _tensorboard_dir, evaluate, make_env_fn
+    from formation_marl.train.ppo import (
+        _commit,
+        _loadavg,
+        _tensorboard_dir,
+        check_env_config,
+        evaluate,
+        make_env_fn,
+    )
 
+    if additional_timesteps is not None:
+        if resume is None:
+            raise ValueError("additional_timesteps: needs resume (a checkpoint to continue); "
+                             "without it use total_timesteps")
+        if isinstance(additional_timesteps, bool) or not isinstance(additional_timesteps, int) \
+                or additional_timesteps < 1:
+            raise ValueError(f"additional_timesteps: {additional_timesteps!r} must be an "
+                             "integer >= 1")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     start_steps = 0 if resume is None else _resume_steps(Path(resume))
     seed = config.seed if resume is None else (config.seed + start_steps) % _SEED_MAX
-    configio.dump_yaml(config, out / "config.yaml")
+    target = (start_steps + additional_timesteps if additional_timesteps is not None
+              else config.total_timesteps)
+    if env_fn is None:
+        check_env_config(config)
     env_fn = env_fn or make_env_fn(config)
     probe = env_fn()
     agents = list(probe.possible_agents)
     probe.close()
     _check(config, len(agents))
+    out.mkdir(parents=True, exist_ok=True)
+    configio.dump_yaml(config, out / "config.yaml")
     per_iteration = config.n_steps * n_copies(config) * len(agents)
-    left = config.total_timesteps - start_steps
+    left = target - start_steps
     if 0 < left < per_iteration:
         warnings.warn(f"total_timesteps: {left} agent steps left "
                       f"is less than one iteration (n_steps * copies * followers = "
                       f"{per_iteration}); RLlib trains whole iterations, so {per_iteration} "
                       "agent steps will run", stacklevel=2)
+    if left <= 0:
+        warnings.warn(f"total_timesteps: the checkpoint already holds {start_steps} agent "
+                      f"steps >= {target}; nothing to train (use additional_timesteps / "
+                      "--additional-timesteps to train beyond it)", stacklevel=2)
+    load_start, source = _loadavg(), _commit()
     threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
     started = time.time()
@@ -689,7 +740,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
                 elif config.log_std_init != 0.0:
                     _set_log_std(algo, config.log_std_init)
                 _push_weights(algo)
-                rows = _train_loop(algo, config, out, start_steps, tb_dir)
+                rows = _train_loop(algo, config, out, start_steps, target, tb_dir)
             finally:
                 algo.stop()
         steps = rows[-1]["agent_steps"] if rows else start_steps
@@ -697,6 +748,8 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
         shutil.copyfile(out / "checkpoint" / EXPORT_FILE, policy_path)
         run = _run_record(config, out, resume, session, agents, start_steps, steps, rows,
                           tb_dir, started, seed)
+        run.update(loadavg_start=load_start, loadavg_end=_loadavg(), cpu_count=os.cpu_count(),
+                   **source)
         if config.eval_episodes > 0:
             from formation_marl.baselines.rllib_policy import RLlibPolicy
 
@@ -717,14 +770,14 @@ def _restore(algo, path: Path) -> None:
                          f"config (the network must match): {type(exc).__name__}: {exc}") from None
 
 
-def _train_loop(algo, config: TrainConfig, out: Path, start_steps: int,
+def _train_loop(algo, config: TrainConfig, out: Path, start_steps: int, target: int,
                 tb_dir: Path | None) -> list[dict[str, Any]]:
-    """Iterate until ``total_timesteps`` agent steps; log, checkpoint; the final checkpoint."""
-    progress = _Progress(out, config, start_steps, tb_dir)
+    """Iterate until ``target`` agent steps; log, checkpoint; the final checkpoint."""
+    progress = _Progress(out, config, start_steps, target, tb_dir)
     steps, rows = start_steps, []
     next_ckpt = _next_multiple(steps, config.checkpoint_every)
     try:
-        while steps < config.total_timesteps:
+        while steps < target:
             row = progress_row(algo.train(), steps)
             steps = row["agent_steps"]
             rows.append(row)
