@@ -350,8 +350,10 @@ def test_two_runners_train_repeatably_and_evaluate_like_any_policy(
     link = run["ray"]["temp_dir_symlink"]
     assert link is None or not os.path.lexists(link)               # the short link is gone
 
-    resumed = tmp_path / "run_c"
-    rb.train(with_overrides(cfg, eval_episodes=0), resumed, resume=ckpt64)
+    resumed = tmp_path / "run_c"     # the driver samples now: runner counts may change
+    rb.train(with_overrides(cfg, eval_episodes=0, rllib={"num_env_runners": 0,
+                                                         "envs_per_runner": 2}),
+             resumed, resume=ckpt64)
     rc = json.loads((resumed / "run.json").read_text(encoding="utf-8"))
     assert (rc["start_timesteps"], rc["num_timesteps"], rc["rllib_seed"]) == (64, 128, 64)
     assert [row["agent_steps"] for row in _metrics(resumed)] == ["128"]

@@ -110,7 +110,10 @@ def _sb3_variant(config: TrainConfig, n_workers: int) -> _Variant:
         return rollout, seconds, timer.seconds, seconds - timer.seconds
 
     name = "sb3" if n_workers == 1 else f"sb3 w={n_workers}"
-    procs = getattr(venv.venv, "_procs", [])  # SubprocParallelVecEnv's workers
+    inner = venv  # down the wrappers to SubprocParallelVecEnv, whose workers we count
+    while inner is not None and not hasattr(inner, "_procs"):
+        inner = getattr(inner, "venv", None)
+    procs = getattr(inner, "_procs", [])
     return _Variant(name, step, venv.close, lambda: [p.pid for p in procs])
 
 
