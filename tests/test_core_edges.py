@@ -27,6 +27,7 @@ from formation_marl.core.controllers import (
     max_stable_control_period,
 )
 from formation_marl.core.robot import PAPER_SIM_ROBOT as ROBOT
+from formation_marl.core.robot import parameter_vector
 from formation_marl.core.sensing import Intersections
 from formation_marl.core.trajectories import paper_leader_reference
 
@@ -196,3 +197,34 @@ def test_lyapunov_v1_needs_both_kinematic_adaptation_rates_positive(bad):
     assert lyapunov_v1(np.zeros(3), np.zeros(2), ROBOT, KinematicGains()) == 0.0
     with pytest.raises(ValueError, match=r"^lyapunov_v1: gamma1 and gamma2 must be > 0"):
         lyapunov_v1(np.zeros(3), np.zeros(2), ROBOT, KinematicGains(**bad))
+
+
+def test_tracking_controller_forwards_its_speed_and_torque_limits():
+    """A waypoint 2 m ahead and 1 rad off: the kinematic command saturates at the given
+    (v_max, w_max) (eq. (28) with exact estimates: v_c = (v +- b w) / r) and the torques at
+    tau_max."""
+    ctrl = AdaptiveTrackingController.from_params(ROBOT, 0.0)
+    tau = ctrl.step((0.0, 0.0, 0.0), (2.0, 1.0, 1.0), 0.0, 0.0, [0.0, 0.0], 0.0, 0.02,
+                    v_max=0.05, w_max=0.1, tau_max=0.3)
+    v_f, w_f = ctrl.kinematic.v_f, ctrl.kinematic.w_f
+    assert (v_f, w_f) == (0.05, 0.1)
+    b, r = ROBOT.b, ROBOT.r
+    np.testing.assert_allclose(ctrl.v_c, [(0.05 + b * 0.1) / r, (0.05 - b * 0.1) / r],
+                               rtol=1e-12)
+    assert np.abs(tau).max() <= 0.3 and np.abs(tau).max() == pytest.approx(0.3)
+
+
+def test_tracking_controller_passes_its_initial_estimates_on():
+    ctrl = AdaptiveTrackingController(a_hat0=(12.0, 1.5), P_hat0=(0.3, 0.2, 0.1),
+                                      c0_hat0=1.25, c1_hat0=0.0625)
+    assert (ctrl.torque.c0_hat, ctrl.torque.c1_hat) == (1.25, 0.0625)
+    np.testing.assert_array_equal(ctrl.kinematic.a_hat, [12.0, 1.5])
+    np.testing.assert_array_equal(ctrl.torque.P_hat, [0.3, 0.2, 0.1])
+
+
+def test_tracking_controller_state_before_the_first_step_and_exact_default_estimates():
+    ctrl = AdaptiveTrackingController.from_params(ROBOT)  # default: no estimate error
+    np.testing.assert_array_equal(ctrl.kinematic.a_hat, [ROBOT.a1, ROBOT.a2])
+    np.testing.assert_array_equal(ctrl.torque.P_hat, parameter_vector(ROBOT))
+    for name, shape in (("E_q", (3,)), ("v_c", (2,)), ("dv_c", (2,))):
+        np.testing.assert_array_equal(getattr(ctrl, name), np.zeros(shape))
