@@ -133,16 +133,22 @@ def make_validation_env_fn(config: TrainConfig) -> EnvFn:
 
 
 def check_env_config(config: TrainConfig) -> None:
-    """Build the training and validation envs once: a bad scenario, override or generator
-    parameter raises :class:`ConfigError` / ``ValueError`` naming it, before any training."""
+    """The training boundary: build the training and validation envs once, so a bad scenario,
+    override or generator parameter raises :class:`ConfigError` / ``ValueError`` naming it,
+    before any training or run directory (the CLI and both backends rely on it)."""
     from formation_marl.sim.scenarios import scenario_sampler
 
+    # an unknown name or unreadable file: ConfigError naming it and the known scenarios
+    generator = scenario_sampler(config.scenario) is not None
     if (config.world_pool or config.validation.episodes) and config.resample_world \
-            and scenario_sampler(config.scenario) is None:
+            and not generator:
         raise ConfigError(f"resample_world: scenario {config.scenario!r} is a fixed world, "
                           "not a generator (e.g. random_clutter)")
-    for label, fn in (("env_overrides / train_env_overrides", make_env_fn(config)),
-                      ("env_overrides", make_validation_env_fn(config))):
+    train_label = ("env_overrides / train_env_overrides"
+                   if config.env_overrides or config.train_env_overrides else "scenario")
+    for label, fn in ((train_label, make_env_fn(config)),
+                      ("env_overrides" if config.env_overrides else "scenario",
+                       make_validation_env_fn(config))):
         try:
             fn().close()
         except (ConfigError, ValueError) as exc:

@@ -77,13 +77,12 @@ def check_policy_names(names, allowed: list[str], option: str = "--policy") -> N
 def run(args: argparse.Namespace) -> int:
     from formation_marl.baselines import available_policies
     from formation_marl.evaluation.runner import evaluate
+    from formation_marl.sim.config import check_count, check_max_cycles, check_seed
 
-    if args.episodes < 1:
-        raise ValueError(f"--episodes: {args.episodes} must be >= 1")
-    if args.seed < 0:
-        raise ValueError(f"--seed: {args.seed} must be >= 0")
-    if args.max_cycles is not None and args.max_cycles < 1:
-        raise ValueError(f"--max-cycles: {args.max_cycles} must be >= 1")
+    # the flags' names in the errors; evaluate() applies the same rules to its arguments
+    check_count(args.episodes, "--episodes")
+    check_seed(args.seed, "--seed", allow_none=False)
+    check_max_cycles(args.max_cycles, "--max-cycles")
     per_agent = parse_policy_for(args.policy_for)
     allowed = available_policies()
     check_policy_names([args.policy], allowed, "--policy")

@@ -121,13 +121,11 @@ def _save_frames(frames, out: Path, fps: float) -> str:
 def run(args: argparse.Namespace) -> int:
     from formation_marl.baselines import available_policies, make_policy
     from formation_marl.envs.formation_v0 import parallel_env
+    from formation_marl.sim.config import check_count, check_seed
 
-    if args.steps < 1:
-        raise ValueError(f"--steps: {args.steps} must be >= 1")
-    if args.every < 1:
-        raise ValueError(f"--every: {args.every} must be >= 1")
-    if args.seed < 0:
-        raise ValueError(f"--seed: {args.seed} must be >= 0")
+    check_count(args.steps, "--steps")
+    check_count(args.every, "--every")
+    check_seed(args.seed, "--seed", allow_none=False)
     if args.fps is not None and not (math.isfinite(args.fps) and 0.0 < args.fps <= 1000.0):
         raise ValueError(f"--fps: {args.fps} must be a number in (0, 1000]")
     names = available_policies()

@@ -103,13 +103,14 @@ def command_line(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from formation_marl.evaluation.reproduction import reproduce
+    from formation_marl.sim.config import check_count, check_max_cycles, check_seed
 
-    for name in ("episodes", "table_episodes", "max_cycles", "jobs"):
-        v = getattr(args, name)
-        if v is not None and v < 1:
-            raise ValueError(f"--{name.replace('_', '-')}: {v} must be >= 1")
-    if args.seed < 0:
-        raise ValueError(f"--seed: {args.seed} must be >= 0")
+    # the flags' names in the errors; reproduce() applies the same rules to its arguments
+    check_count(args.episodes, "--episodes")
+    check_count(args.table_episodes, "--table-episodes")
+    check_max_cycles(args.max_cycles, "--max-cycles")
+    check_count(args.jobs, "--jobs", allow_none=True)
+    check_seed(args.seed, "--seed", allow_none=False)
     command = command_line(args)
     report_dir = args.report_dir
     snapshot = None

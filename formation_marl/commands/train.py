@@ -96,7 +96,6 @@ def _check_resume(path: str) -> None:
 def run(args: argparse.Namespace) -> int:
     """Train and print the final model path."""
     from formation_marl import configio
-    from formation_marl.sim.scenarios import load_scenario
     from formation_marl.train.config import load_train_config, with_overrides
 
     rllib = {k: v for k, v in _backend_options(args).items() if v is not None}
@@ -115,8 +114,6 @@ def run(args: argparse.Namespace) -> int:
                             max_cycles=args.max_cycles,
                             progress_bar=False if args.no_progress else None,
                             rllib={**configio.to_dict(config.rllib), **rllib} if rllib else None)
-    # bad input fails here, before the run directory is written or a rollout is set up
-    load_scenario(config.scenario)
     if args.resume is not None and backend == "sb3":
         _check_resume(args.resume)
     out = Path(args.out)

@@ -1169,7 +1169,8 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     """
     from formation_marl.baselines import available_policies
     from formation_marl.configio import dump_yaml
-    from formation_marl.sim.scenarios import list_scenarios, load_scenario
+    from formation_marl.sim.config import check_count, check_max_cycles, check_seed
+    from formation_marl.sim.scenarios import list_scenarios, resolve_scenario
 
     t_start = time.perf_counter()
     git = git_state()
@@ -1188,15 +1189,11 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     badp = [p for p in policies if p not in allowed]
     if badp or not policies:
         raise ValueError(f"policies: unknown {badp or policies}; allowed: {allowed}")
-    for name, v, lo in (("episodes", episodes, 1), ("table_episodes", table_episodes, 1),
-                        ("seed", seed, 0)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-            raise ValueError(f"{name}: {v!r} must be an integer >= {lo}")
-    if max_cycles is not None and (isinstance(max_cycles, bool) or not isinstance(max_cycles, int)
-                                   or max_cycles < 1):
-        raise ValueError(f"max_cycles: {max_cycles!r} must be an integer >= 1 or None")
-    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
-        raise ValueError(f"jobs: {jobs!r} must be an integer >= 1 or None")
+    episodes = check_count(episodes, "episodes")
+    table_episodes = check_count(table_episodes, "table_episodes")
+    seed = check_seed(seed, "seed", allow_none=False)
+    max_cycles = check_max_cycles(max_cycles)
+    jobs = check_count(jobs, "jobs", allow_none=True)
     say = log if log is not None else (
         (lambda m: None) if quiet else (lambda m: print(m, file=sys.stderr)))
 
@@ -1207,9 +1204,7 @@ def reproduce(scenarios: Sequence[str] | None = None, *, policies: Sequence[str]
     cfgs = {}
     job_list: list[Job] = []
     for scen in scenarios:
-        cfg = load_scenario(scen)
-        if max_cycles is not None:
-            cfg = cfg.with_overrides(max_cycles=max_cycles)
+        cfg = resolve_scenario(scen, max_cycles=max_cycles)
         cfgs[scen] = cfg
         dump_yaml(cfg, out / "configs" / f"{scen}.yaml")
         n_ep = max(episodes, table_episodes) if scen == TABLE1_SCENARIO else episodes

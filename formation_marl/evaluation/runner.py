@@ -35,7 +35,7 @@ from formation_marl.evaluation.metrics import (
     episode_metrics,
     summarize,
 )
-from formation_marl.sim.config import check_max_cycles
+from formation_marl.sim.config import check_count, check_max_cycles, check_seed
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -183,7 +183,8 @@ def run_episode(env, team, seed: int | None, max_cycles: int | None = None,
             ``team.reset(seed)`` is called once before the first step; each policy only sees the
             observations / infos of its own agents.
         seed: env and policy seed of this episode.
-        max_cycles: stop after this many steps even if the env has not ended (None: env decides).
+        max_cycles: stop after this many steps even if the env has not ended (a cap on this
+            run, 0 plays none; None: the env decides).
         progress: optional tqdm-like object (``update(1)`` per step) or callable(step_index).
         policy_names: agent -> policy name stored in the record (metadata only).
         scenario_name: scenario name stored in the record (metadata only).
@@ -193,8 +194,7 @@ def run_episode(env, team, seed: int | None, max_cycles: int | None = None,
         ``diagnostics()[agent]["avoiding"]`` at every step it is used as the avoidance flag,
         otherwise the flag is ``min_clearance < r_p`` (``agent_spec(agent).r_p``).
     """
-    if max_cycles is not None and (not isinstance(max_cycles, int) or max_cycles < 0):
-        raise ValueError(f"max_cycles: {max_cycles!r} must be an integer >= 0 or None")
+    max_cycles = check_count(max_cycles, "max_cycles", minimum=0, allow_none=True)
     team = as_team(team)
     observations, infos = env.reset(seed=seed)
     agents = list(env.agents)
@@ -508,16 +508,21 @@ def build_team(env, assignment: Mapping[str, str],
     return Team({a: team[a] for a in assignment})
 
 
-def resolve_scenario(scenario) -> tuple[Any, str | None, str | None]:
-    """``(config, name, source)``: a name or YAML path is loaded with
-    ``formation_marl.sim.scenarios.resolve_scenario``; a config object is used as is."""
-    if isinstance(scenario, (str, Path)):
-        from formation_marl.sim.scenarios import resolve_scenario as load
+def resolve_scenario(scenario, max_cycles: int | None = None
+                     ) -> tuple[Any, str | None, str | None]:
+    """``(config, name, source)``: a name, YAML path or ``ScenarioConfig`` is resolved (with
+    ``max_cycles`` applied and checked) by ``formation_marl.sim.scenarios.resolve_scenario``;
+    another config object (a custom ``env_factory``'s) is used as is, ``max_cycles`` checked
+    by ``check_max_cycles``."""
+    from formation_marl.sim.config import ScenarioConfig
+    from formation_marl.sim.scenarios import resolve_scenario as resolve
 
-        cfg = load(str(scenario))
-        source = str(scenario)
+    source = str(scenario) if isinstance(scenario, (str, Path)) else None
+    if source is not None or isinstance(scenario, ScenarioConfig):
+        cfg = resolve(source if source is not None else scenario, max_cycles=max_cycles)
     else:
-        cfg, source = scenario, None
+        check_max_cycles(max_cycles)
+        cfg = scenario
     name = cfg.get("name") if isinstance(cfg, Mapping) else getattr(cfg, "name", None)
     if name is None and source is not None:
         name = Path(source).stem
@@ -604,10 +609,10 @@ class EvaluationResult:
 
 
 def _default_env_factory(cfg, max_cycles):
+    """formation_v0 on the resolved ``cfg`` (which already carries ``max_cycles``)."""
     from formation_marl.envs import formation_v0
 
-    kwargs = {} if max_cycles is None else {"max_cycles": max_cycles}
-    return formation_v0.parallel_env(scenario=cfg, **kwargs)
+    return formation_v0.parallel_env(scenario=cfg)
 
 
 def _make_progress(total: int | None, quiet: bool, desc: str):
@@ -647,12 +652,9 @@ def evaluate(scenario, policy_spec: str | Mapping[str, str], episodes: int = 1, 
         progress: report steps here instead of the own bar: a tqdm-like object (``update(1)``
             per step, not closed here) or a callable ``(step_in_episode)``.
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes: {episodes!r} must be an integer >= 1")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed: {seed!r} must be an integer >= 0")
-    max_cycles = check_max_cycles(max_cycles)
-    cfg, scen_name, source = resolve_scenario(scenario)
+    episodes = check_count(episodes, "episodes")
+    seed = check_seed(seed, "seed", allow_none=False)
+    cfg, scen_name, source = resolve_scenario(scenario, max_cycles)
     env = (env_factory or _default_env_factory)(cfg, max_cycles)
     try:
         agents = list(getattr(env, "possible_agents", None) or env.agents)

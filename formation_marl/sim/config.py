@@ -377,21 +377,33 @@ def _int_or_none(value: Any, minimum: int) -> bool:
                              and not isinstance(value, (bool, np.bool_)) and value >= minimum)
 
 
-def check_seed(seed: Any, where: str = "seed") -> int | None:
-    """``seed`` as an ``int`` (or ``None``): ``None`` or an integer >= 0, else a
-    :class:`ValueError` naming ``where``, the value and the allowed values."""
-    if not _int_or_none(seed, 0):
-        raise ValueError(f"{where}: {seed!r} is not allowed; expected None or an integer >= 0")
+def check_count(value: Any, where: str, minimum: int = 1, allow_none: bool = False) -> int | None:
+    """``value`` as an ``int``: an integer >= ``minimum`` (or ``None`` when ``allow_none``),
+    else a :class:`ValueError` naming ``where``, the value and the allowed values. The integer
+    rule of every entry point's counts (episodes, jobs, step caps)."""
+    if value is None and allow_none:
+        return None
+    if value is None or not _int_or_none(value, minimum):
+        allowed = f"an integer >= {minimum}" + (" or None" if allow_none else "")
+        raise ValueError(f"{where}: {value!r} must be {allowed}")
+    return int(value)
+
+
+def check_seed(seed: Any, where: str = "seed", allow_none: bool = True) -> int | None:
+    """``seed`` as an ``int`` (or ``None``): an integer >= 0, or ``None`` when
+    ``allow_none``, else a :class:`ValueError` naming ``where``, the value and the allowed
+    values."""
+    if (seed is None and not allow_none) or not _int_or_none(seed, 0):
+        allowed = "None or an integer >= 0" if allow_none else "an integer >= 0"
+        raise ValueError(f"{where}: {seed!r} is not allowed; expected {allowed}")
     return None if seed is None else int(seed)
 
 
 def check_max_cycles(value: Any, where: str = "max_cycles") -> int | None:
     """``value`` as an ``int`` (or ``None``): ``None`` or an integer >= 1 (episode steps), else
-    a :class:`ValueError` naming ``where``. The one rule every caller that takes a step limit
-    applies (``ScenarioConfig.max_cycles`` has the same bounds)."""
-    if not _int_or_none(value, 1):
-        raise ValueError(f"{where}: {value!r} must be an integer >= 1 or None")
-    return None if value is None else int(value)
+    a :class:`ValueError` naming ``where``. The one rule every caller that takes an episode
+    length applies (``ScenarioConfig.max_cycles`` has the same bounds)."""
+    return check_count(value, where, minimum=1, allow_none=True)
 
 
 def follower_name(i: int) -> str:
