@@ -132,7 +132,7 @@ class FormationTask:
         self.cfg = cfg
         robot_names = ("leader", *names)
         self.robot = spec_list[0].robot
-        # per follower: (leader row in robot_states, l, beta) of eq. (8) and
+        # per follower: (leader row in World.states, l, beta) of eq. (8) and
         # (l, r_p, body radius, 1 / (2 tau_max^2)) of the reward terms
         self._links = [(robot_names.index(s.leader), s.l, s.beta) for s in spec_list]
         self._reward_consts = [(s.l, s.r_p, s.body_radius, 1.0 / (2.0 * s.tau_max ** 2))
