@@ -383,7 +383,8 @@ def test_bench_workers_table(capsys):
     assert "2 workers" in lines[start + 1] and "speed-up" in lines[start + 1]
     row = lines[start + 3].split()
     assert row[:3] == ["2", "0", "3"] and float(row[3]) > 0 and float(row[4]) > 0
-    assert float(row[5]) == pytest.approx(float(row[4]) / float(row[3]), rel=0.02)
+    # the speed-up is printed to 2 decimals: +-0.005 of rounding (a loaded machine gives ~0.1)
+    assert float(row[5]) == pytest.approx(float(row[4]) / float(row[3]), rel=0.02, abs=0.006)
 
 
 def test_workers_start_from_a_directory_holding_a_shadowing_checkout(tmp_path):
