@@ -1,6 +1,7 @@
 """Formation geometry, eq. (8), waypoint model (21)-(23) and the leader graph."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -120,3 +121,117 @@ def test_link_rejects_bad_beta_and_leader():
         FormationLink("", 1.0, 0.0)
     link = from_mapping(FormationLink, {"leader": "leader", "l": 1.2, "beta": -1.0})
     assert link == FormationLink("leader", 1.2, -1.0)
+
+
+# --- edges found by mutation testing (docs/testing.md) ------------------------------------
+
+@pytest.mark.parametrize("bad", [(0.0, 0.0), 1.0, (0.0, None, 0.0), (0.0, math.inf, 0.0)],
+                         ids=["2-vector", "scalar", "None", "inf"])
+def test_bad_poses_raise_a_value_error_naming_the_argument(bad):
+    ok = (0.0, 0.0, 0.0)
+    calls = {
+        "leader_pose": [lambda: formation_waypoint(bad, 1.0, 0.0),
+                        lambda: formation_errors(bad, ok, 1.0, 0.0),
+                        lambda: waypoint_velocity(bad, 0.3, 0.1, 1.0, 0.0),
+                        lambda: waypoint_xy_velocity(bad, 0.3, 0.1, 1.0, 0.0)],
+        "follower_pose": [lambda: formation_errors(ok, bad, 1.0, 0.0)],
+    }
+    for name, fns in calls.items():
+        for fn in fns:
+            with pytest.raises(ValueError, match=rf"^{name}: expected finite \(x, y, theta\)"):
+                fn()
+
+
+def test_single_poses_give_python_floats_and_batches_give_arrays_of_the_batch_shape():
+    leaders = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, math.pi / 2], [-1.0, 0.5, -2.0],
+                        [3.0, -1.0, 3.0], [0.0, 1.0, 1.0], [2.0, 2.0, -0.5]])
+    followers = leaders[::-1] + 0.25
+    l, beta = 1.2, -math.pi / 3
+    # one pose: Python floats (not numpy scalars)
+    for value in (*formation_errors(leaders[1], followers[1], l, beta),
+                  *waypoint_velocity(leaders[1], 0.3, 0.1, l, beta)):
+        assert type(value) is float
+    for shape in [(6,), (2, 3)]:
+        L, F = leaders.reshape(*shape, 3), followers.reshape(*shape, 3)
+        wp = formation_waypoint(L, l, beta)
+        d, b = formation_errors(L, F, l, beta)
+        assert wp.shape == (*shape, 3) and d.shape == shape and b.shape == shape
+        for i in np.ndindex(shape):
+            # closed form of eq. (8), row by row
+            x, y, th = L[i]
+            np.testing.assert_allclose(
+                wp[i], [x - l * math.cos(beta + th), y - l * math.sin(beta + th),
+                        math.atan2(math.sin(th), math.cos(th))], atol=1e-12)
+            dx, dy = x - F[i][0], y - F[i][1]
+            assert d[i] == pytest.approx(math.hypot(dx, dy) - l, abs=1e-12)
+            e = math.atan2(dy, dx) - th - beta
+            assert b[i] == pytest.approx(math.atan2(math.sin(e), math.cos(e)), abs=1e-12)
+    # eqs. (21)-(23) elementwise: v_iw = v_L + l sin(beta) w_L, w_iw = w_L
+    betas = np.array([0.0, 0.5, 1.0, -1.0])
+    v, w = waypoint_velocity(leaders[:4], np.array([0.1, 0.2, 0.3, 0.4]), 0.5, l, betas)
+    np.testing.assert_allclose(v, [0.1 + 0.6 * math.sin(0.0), 0.2 + 0.6 * math.sin(0.5),
+                                   0.3 + 0.6 * math.sin(1.0), 0.4 + 0.6 * math.sin(-1.0)],
+                               atol=1e-12)
+    assert v.shape == (4,) and w == 0.5
+
+
+def test_formation_waypoints_follow_a_custom_root_name():
+    links = {"f1": FormationLink("boss", 1.0, 0.0), "f2": FormationLink("f1", 2.0, math.pi / 2)}
+    wps = formation_waypoints(links, {"boss": (1.0, 1.0, 0.0), "f1": (0.0, 1.0, 0.0)},
+                              root="boss")
+    np.testing.assert_allclose(wps["f1"], [0.0, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(wps["f2"], [0.0, -1.0, 0.0], atol=1e-12)  # 2 m to f1's right
+    assert resolve_formation(links, root="boss") == ["f1", "f2"]
+
+
+def test_resolve_error_messages_name_the_field_and_the_allowed_values():
+    with pytest.raises(ConfigError, match=r"^team: expected a mapping follower -> FormationLink"):
+        resolve_formation([("f1", FormationLink("leader", 1.0, 0.0))], where="team")
+    with pytest.raises(ConfigError, match=r"^formation\.f1: expected a FormationLink, got tuple$"):
+        resolve_formation({"f1": ("leader", 1.0, 0.0)})
+    with pytest.raises(ConfigError, match=re.escape(
+            "formation.f1.leader: unknown leader 'ghost'; allowed: ['f2', 'leader']")):
+        resolve_formation({"f1": FormationLink("ghost", 1.0, 0.0),
+                           "f2": FormationLink("leader", 1.0, 0.0)})
+    with pytest.raises(ConfigError, match=re.escape(
+            "formation.f1.leader: leader cycle f1 -> f2 -> f1 never reaches 'leader'")):
+        resolve_formation({"f1": FormationLink("f2", 1.0, 0.0),
+                           "f2": FormationLink("f1", 1.0, 0.0)})
+
+
+@pytest.mark.parametrize("beta", [-math.pi, math.pi])
+def test_bearing_bounds_are_inclusive(beta):
+    link = FormationLink("leader", 1.0, beta)
+    assert resolve_formation({"f1": link}) == ["f1"]
+    # both ends put the follower straight ahead of the leader
+    np.testing.assert_allclose(formation_waypoint((0.0, 0.0, 0.0), 1.0, beta)[:2], [1.0, 0.0],
+                               atol=1e-12)
+
+
+def _tampered(l=1.0, beta=0.0):
+    """A FormationLink whose fields were overwritten after its checks ran (frozen dataclasses
+    can still be altered with object.__setattr__): resolve_formation re-checks every link."""
+    link = FormationLink("leader", 1.0, 0.0)
+    object.__setattr__(link, "l", l)
+    object.__setattr__(link, "beta", beta)
+    return link
+
+
+@pytest.mark.parametrize("l", [0.0, -1.0, math.inf, math.nan, "1.0"])
+def test_resolve_rechecks_the_distance_of_each_link(l):
+    with pytest.raises(ConfigError, match=r"^formation\.f1\.l: .* outside the allowed range"):
+        resolve_formation({"f1": _tampered(l=l)})
+
+
+@pytest.mark.parametrize("beta", [4.0, -3.2, math.inf, math.nan])
+def test_resolve_rechecks_the_bearing_of_each_link(beta):
+    with pytest.raises(ConfigError, match=r"^formation\.f1\.beta: .* outside the allowed range"):
+        resolve_formation({"f1": _tampered(beta=beta)})
+
+
+@pytest.mark.parametrize("field, kwargs", [("l", {"l": True}), ("beta", {"beta": False}),
+                                           ("l", {"l": "1.0"}), ("beta", {"beta": None})])
+def test_link_rejects_booleans_and_non_numbers_naming_the_field(field, kwargs):
+    args = {"leader": "leader", "l": 1.0, "beta": 0.0, **kwargs}
+    with pytest.raises(ConfigError, match=rf"^{field}: expected a number, got "):
+        FormationLink(**args)
