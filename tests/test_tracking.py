@@ -154,3 +154,204 @@ def test_controllers_doc_divergence_table():
             else:
                 assert r.diverged and abs(r.t[-1] - float(cell.split()[0])) <= 0.051, \
                     (dt, dist, r.t[-1], cell)
+
+
+# --- edges found by mutation testing (docs/testing.md) ------------------------------------
+
+def _synthetic_result():
+    """21 samples 1 s apart; position error 5 k (E_q = (3k, 4k, theta)), heading error
+    (-1)^k k / 100, wheel-speed error (k, -k), torques with one -7 spike."""
+    from formation_marl.core.tracking import TrackingResult
+
+    n = 21
+    k = np.arange(n, dtype=float)
+    E_q = np.stack([3 * k, 4 * k, (-1.0) ** k * k / 100], axis=1)
+    tau = np.zeros((n, 2))
+    tau[4, 1] = -7.0
+    tau[7, 0] = 2.0
+    z2, z3, z1 = np.zeros((n, 2)), np.zeros((n, 3)), np.zeros(n)
+    return TrackingResult(t=k.copy(), q=z3, q_ref=z3, E_q=E_q, wheel_vel=z2, v_c=z2,
+                          E_c=np.stack([k, -k], axis=1), tau=tau, tau_d=z2, a_hat=z2, P_hat=z3,
+                          c0_hat=z1, c1_hat=z1, V1=z1, V2=z1, diverged=False, control_dt=1.0)
+
+
+def test_summary_of_a_synthetic_result_by_hand():
+    r = _synthetic_result()
+    np.testing.assert_array_equal(r.position_error(), 5.0 * np.arange(21))
+    last = range(10, 21)  # t >= 20 - 10: both ends included, 11 samples
+    s = r.summary()  # default: the last 10 s
+    assert s == {
+        "final_position_error_m": 100.0,
+        "final_heading_error_rad": 0.2,
+        "rms_position_error_last_m": pytest.approx(np.sqrt(np.mean([(5.0 * k) ** 2
+                                                                     for k in last]))),
+        "max_position_error_last_m": 100.0,
+        "rms_heading_error_last_rad": pytest.approx(np.sqrt(np.mean([(k / 100) ** 2
+                                                                      for k in last]))),
+        "rms_wheel_speed_error_last_rad_s": pytest.approx(np.sqrt(np.mean([2.0 * k ** 2
+                                                                            for k in last]))),
+        "max_abs_torque_nm": 7.0,
+        "duration_s": 20.0,
+    }
+    s3 = r.summary(last_s=3.0)  # samples 17..20
+    assert s3["rms_position_error_last_m"] == pytest.approx(
+        np.sqrt(np.mean([(5.0 * k) ** 2 for k in (17, 18, 19, 20)])))
+    assert s3["max_position_error_last_m"] == 100.0
+
+
+class _StubGenerator:
+    """``uniform(low, high, size)`` returns ``low + (high - low) u`` for the next prepared
+    ``u`` (shape ``size``; a Python float when ``size`` is None, like numpy)."""
+
+    def __init__(self, *us):
+        self.us = [np.asarray(u, dtype=float) for u in us]
+        self.calls = []
+
+    def uniform(self, low=0.0, high=1.0, size=None):
+        self.calls.append((low, high, size))
+        u = self.us.pop(0)
+        if size is None:
+            return float(low + (high - low) * u.flat[0])
+        return low + (high - low) * u.reshape(size)
+
+
+def test_smooth_disturbance_is_three_sinusoids_per_wheel_from_the_generator():
+    from formation_marl.core.tracking import _disturbance_source
+
+    u_f = [[0.0, 0.5, 1.0], [0.2, 0.4, 0.8]]      # -> 0.05, 0.275, 0.5 / 0.14, 0.23, 0.41 Hz
+    u_p = [[0.25, 0.5, 0.0], [0.75, 0.1, 0.9]]    # phases 2 pi u
+    u_w = [[0.0, 1.0, 0.0], [1.0, 1.0, 1.0]]      # weights 0.5 + 0.5 u: (0.5, 1, 0.5), (1, 1, 1)
+    rng = _StubGenerator(u_f, u_p, u_w)
+    d = _disturbance_source("smooth", 2.0, rng)
+    freq_hz = 0.05 + 0.45 * np.array(u_f)
+    phase = 2 * np.pi * np.array(u_p)
+    amps = np.array([[0.5, 1.0, 0.5], [1.0, 1.0, 1.0]])
+    amps = 2.0 * amps / amps.sum(axis=1, keepdims=True)   # (0.5, 1, 0.5) and (2/3,) * 3
+    for t in (0.0, 0.7, 3.1, 12.0):
+        want = [sum(amps[i, j] * np.sin(2 * np.pi * freq_hz[i, j] * t + phase[i, j])
+                    for j in range(3)) for i in range(2)]
+        np.testing.assert_allclose(d(0, t), want, atol=1e-12)
+    assert [c[:2] for c in rng.calls] == [(0.05, 0.5), (0.0, 2 * np.pi), (0.5, 1.0)]
+
+
+def test_uniform_disturbance_is_redrawn_every_control_period_within_the_bound():
+    from formation_marl.core.tracking import _disturbance_source
+
+    rng = _StubGenerator([0.0, 1.0], [0.25, 0.5])
+    d = _disturbance_source("uniform", 3.0, rng)
+    np.testing.assert_allclose(d(0, 0.0), [-3.0, 3.0])
+    np.testing.assert_allclose(d(1, 0.02), [-1.5, 0.0])
+    assert rng.calls == [(-3.0, 3.0, 2), (-3.0, 3.0, 2)]
+
+
+def test_recorded_series_are_the_loop_s_own_quantities():
+    """A short run (0.2 s, dt 0.02 s, non-default gains, limits and substep): each sample's
+    reference, error, estimates, Lyapunov values, torque and next state follow from the
+    recorded values by the definitions: eq. (24) by hand, the controller replayed step by
+    step from the recorded measurements, the dynamics advanced once per period."""
+    import math
+
+    from formation_marl.core.controllers import (
+        AdaptiveTrackingController,
+        KinematicGains,
+        lyapunov_v1,
+        lyapunov_v2,
+    )
+    from formation_marl.core.robot import integrate_dynamics, parameter_vector, yaw_rate
+    from formation_marl.core.trajectories import Sinusoid
+
+    P = PAPER_SIM_ROBOT
+    ref = Sinusoid(vx=0.3, amplitude=0.5, omega=0.4, heading=0.3)
+    kg = KinematicGains(K1=0.3, K2=0.5, K3=0.4, gamma1=0.5, gamma2=2.0)
+    tg = TorqueGains(K_d=(0.8, 0.6), Gamma=(0.02, 0.01, 0.03), gamma3=0.05, gamma4=0.02)
+    limits = {"v_max": 0.25, "w_max": 0.1, "tau_max": 0.6}  # each one binds in this run
+    r = simulate_tracking(P, initial_estimate_error=0.1, disturbance_max=2.0, duration_s=0.2,
+                          control_dt=0.02, seed=5, reference=ref, q0=(0.1, -0.2, 0.4),
+                          wheel_vel0=(1.0, 2.0), max_substep_s=0.02, kinematic_gains=kg,
+                          torque_gains=tg, **limits)
+    assert r.t.shape == (11,) and not r.diverged and r.control_dt == 0.02
+    np.testing.assert_array_equal(r.t, 0.02 * np.arange(11))
+    np.testing.assert_array_equal(r.q[0], [0.1, -0.2, 0.4])
+    np.testing.assert_array_equal(r.wheel_vel[0], [1.0, 2.0])
+    # the estimates used at t_0 are the true values scaled by (1.1, 0.9) and (1.1, 0.9, 1.1)
+    np.testing.assert_allclose(r.a_hat[0], [P.a1 * 1.1, P.a2 * 0.9], rtol=1e-15)
+    np.testing.assert_allclose(r.P_hat[0], parameter_vector(P) * [1.1, 0.9, 1.1], rtol=1e-15)
+    assert (r.c0_hat[0], r.c1_hat[0]) == (0.0, 0.0)
+    assert np.abs(r.tau_d).max() <= 2.0 and np.abs(r.tau_d).max() > 0.5
+    assert np.abs(r.tau).max() == pytest.approx(0.6)  # the torque limit is reached
+    a_true = np.array([P.a1, P.a2])
+    ctrl = AdaptiveTrackingController.from_params(P, 0.1, kinematic_gains=kg, torque_gains=tg)
+    for k in range(11):
+        np.testing.assert_allclose(r.q_ref[k], ref.pose(r.t[k]), atol=1e-15)
+        x, y, th = r.q[k]
+        xw, yw, thw = r.q_ref[k]
+        c, s = math.cos(th), math.sin(th)
+        e_th = math.atan2(math.sin(thw - th), math.cos(thw - th))
+        np.testing.assert_allclose(  # eq. (24)
+            r.E_q[k], [c * (xw - x) + s * (yw - y), -s * (xw - x) + c * (yw - y), e_th],
+            atol=1e-12)
+        np.testing.assert_array_equal(r.a_hat[k], ctrl.kinematic.a_hat)
+        np.testing.assert_array_equal(r.P_hat[k], ctrl.torque.P_hat)
+        assert (r.c0_hat[k], r.c1_hat[k]) == (ctrl.torque.c0_hat, ctrl.torque.c1_hat)
+        tau = ctrl.step(r.q[k], r.q_ref[k], *ref.unicycle(r.t[k]), r.wheel_vel[k],
+                        yaw_rate(r.wheel_vel[k], P), 0.02, **limits)
+        np.testing.assert_array_equal(r.tau[k], tau)
+        np.testing.assert_array_equal(r.v_c[k], ctrl.v_c)
+        np.testing.assert_allclose(r.E_c[k], r.wheel_vel[k] - r.v_c[k], atol=1e-12)
+        assert r.V1[k] == pytest.approx(lyapunov_v1(r.E_q[k], r.a_hat[k] - a_true, P, kg),
+                                        rel=1e-12)
+        assert r.V2[k] == pytest.approx(
+            lyapunov_v2(r.E_q[k], r.a_hat[k] - a_true, r.E_c[k], r.P_hat[k] - parameter_vector(P),
+                        r.c0_hat[k] - math.sqrt(2.0) * 2.0, r.c1_hat[k], P, kg, tg), rel=1e-12)
+        if k < 10:  # the true dynamics advanced with the recorded torque and disturbance
+            q1, wv1 = integrate_dynamics(r.q[k], r.wheel_vel[k], r.tau[k], 0.02, P, r.tau_d[k],
+                                         0.02)
+            np.testing.assert_array_equal(r.q[k + 1], q1)
+            np.testing.assert_array_equal(r.wheel_vel[k + 1], wv1)
+    # the estimates move (so the records are of the estimate used at each step, not one array)
+    assert not np.array_equal(r.P_hat[0], r.P_hat[-1]) and r.c0_hat[-1] > 0.0
+
+
+def test_sample_count_rounds_duration_over_dt():
+    # 0.3 / 0.1 = 2.9999999999999996 in floating point: still 3 periods, 4 samples
+    r = simulate_tracking(duration_s=0.3, control_dt=0.1, disturbance_max=0.0)
+    assert r.t.shape == (4,) and r.t[-1] == pytest.approx(0.3)
+    # one control period as long as the whole run is allowed: 2 samples
+    assert simulate_tracking(duration_s=0.05, control_dt=0.05).t.shape == (2,)
+    assert np.all(simulate_tracking(duration_s=0.1, disturbance_max=0.0).tau_d == 0.0)
+
+
+def test_lyapunov_series_are_nan_when_their_adaptation_is_off():
+    from formation_marl.core.controllers import KinematicGains
+
+    off_torque = simulate_tracking(duration_s=0.1, torque_gains=TorqueGains(Gamma=(0.01, 0.0,
+                                                                                   0.01)))
+    assert np.all(np.isfinite(off_torque.V1)) and np.all(np.isnan(off_torque.V2))
+    for kw in ({"gamma3": 0.0}, {"gamma4": 0.0}):
+        r = simulate_tracking(duration_s=0.1, torque_gains=TorqueGains(**kw))
+        assert np.all(np.isfinite(r.V1)) and np.all(np.isnan(r.V2)), kw
+    for kw in ({"gamma1": 0.0}, {"gamma2": 0.0}):
+        r = simulate_tracking(duration_s=0.1, kinematic_gains=KinematicGains(**{
+            "gamma1": 1.0, "gamma2": 1.0, **kw}))
+        assert np.all(np.isnan(r.V1)) and np.all(np.isnan(r.V2)), kw
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"duration_s": 0.0}, "duration_s: 0.0 must be a finite number > 0 s"),
+    ({"duration_s": float("inf")}, "duration_s: inf must be a finite number > 0 s"),
+    ({"control_dt": float("nan")}, "control_dt: nan must be a finite number > 0 s"),
+    ({"control_dt": -0.02}, "control_dt: -0.02 must be a finite number > 0 s"),
+    ({"disturbance_max": float("inf")}, "disturbance_max: inf must be a finite number >= 0 N m"),
+    ({"disturbance_max": float("nan")}, "disturbance_max: nan must be a finite number >= 0 N m"),
+    ({"control_dt": 0.5}, "control_dt: 0.5 s is longer than duration_s 0.4 s"),
+    ({"disturbance": "pink"}, "disturbance: 'pink' is not one of ['uniform', 'smooth']"),
+    ({"q0": (0.0, float("nan"), 0.0)}, "q0 / wheel_vel0: need 3 and 2 finite values, got"),
+    ({"wheel_vel0": (0.0, 0.0, 0.0)}, "q0 / wheel_vel0: need 3 and 2 finite values, got"),
+    ({"wheel_vel0": (0.0, float("inf"))}, "q0 / wheel_vel0: need 3 and 2 finite values, got"),
+])
+def test_bad_arguments_exact_messages(kw, message):
+    import re
+
+    args = {"duration_s": 0.4, **kw}
+    with pytest.raises(ValueError, match="^" + re.escape(message)):
+        simulate_tracking(**args)
