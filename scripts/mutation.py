@@ -8,6 +8,8 @@ Not part of CI (CPU-heavy: minutes to an hour per module on this 2-core machine)
     python scripts/mutation.py core                    # every core.* target, one after another
     python scripts/mutation.py --summary               # table of the last results
     python scripts/mutation.py --survivors metrics     # after adding tests: re-run survivors
+    python scripts/mutation.py --survivors --resume core.tracking  # ... and finish an
+                                                       # interrupted run's unchecked mutants
     python scripts/mutation.py env --only "*_read_world*"   # a partial pass (name globs)
     python scripts/mutation.py --source envs/formation_env.py \\
         --tests tests/test_rewards.py tests/test_env_behaviour.py --name env   # ad hoc target
@@ -191,10 +193,12 @@ def results(dest: Path) -> dict[str, dict]:
 
 
 def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
-               jobs: int, survivors_only: bool = False, only: list[str] | None = None) -> dict:
+               jobs: int, survivors_only: bool = False, only: list[str] | None = None,
+               resume: bool = False) -> dict:
     """Mutate ``sources`` against ``tests`` and write the report. ``survivors_only``: keep
     the previous staging folder and its results, refresh its tests and re-run only the
-    mutants not killed last time (after adding tests; the sources must be unchanged).
+    mutants not killed last time (after adding tests; the sources must be unchanged);
+    with ``resume`` also the mutants an interrupted run left "not checked".
     ``only``: mutant-name globs (e.g. ``*FormationEnv*_read_world*``): a partial first pass;
     the other mutants stay "not checked" and are left out of the counts."""
     sources = [installed_path(s) for s in sources]
@@ -209,7 +213,7 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
     dest = workdir / name
     rerun: list[str] = []
     if survivors_only:
-        rerun = _previous_survivors(dest, sources)
+        rerun = _previous_survivors(dest, sources, resume)
         if not rerun:
             print(f"== {name}: no survivors to re-run", flush=True)
             return json.loads((dest / "report.json").read_text(encoding="utf-8"))
@@ -253,15 +257,15 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
     return report
 
 
-def _previous_survivors(dest: Path, sources: list[str]) -> list[str]:
+def _previous_survivors(dest: Path, sources: list[str], resume: bool = False) -> list[str]:
     if not (dest / "mutants").is_dir():
         raise SystemExit(f"--survivors: no previous run in {dest}; run the target first")
     for s in sources:
         if (dest / s).read_bytes() != (ROOT / _repo_path(s)).read_bytes():
             raise SystemExit(f"--survivors: {s} changed since the last run (mutant numbers "
                              "would not match); run the target again in full")
-    return [m for m, r in results(dest).items()
-            if r["status"] not in STATUS_KILLED | {"not checked"}]
+    skip = STATUS_KILLED if resume else STATUS_KILLED | {"not checked"}
+    return [m for m, r in results(dest).items() if r["status"] not in skip]
 
 
 def _repo_path(installed: str) -> str:
@@ -336,7 +340,12 @@ def main(argv=None) -> int:
                     help="only the mutants whose names match (partial first pass)")
     ap.add_argument("--survivors", action="store_true",
                     help="re-run only the mutants the last run of each target did not kill")
+    ap.add_argument("--resume", action="store_true",
+                    help="with --survivors: also run the mutants an interrupted run left "
+                         "'not checked' (finish a partial run with the current tests)")
     a = ap.parse_args(argv)
+    if a.resume and not a.survivors:
+        ap.error("--resume needs --survivors")
     if a.list:
         for name, (src, tests) in TARGETS.items():
             print(f"{name}: {', '.join(src)}\n    tests: {' '.join(tests)}")
@@ -359,7 +368,7 @@ def main(argv=None) -> int:
     ensure_mutmut(a.install)
     for name, src, tests in jobs:
         run_target(name, src, tests, a.workdir, a.jobs, survivors_only=a.survivors,
-                   only=a.only)
+                   resume=a.resume, only=a.only)
     summary(a.workdir)
     return 0
 
