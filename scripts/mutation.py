@@ -173,7 +173,7 @@ for path in mm.walk_mutatable_files():
     for key, code in data.exit_code_by_key.items():
         status = mm.status_by_exit_code[code]
         out[key] = {"status": status}
-        if status not in KILLED:
+        if status not in KILLED and status != "not checked":
             out[key]["diff"] = mm.get_diff_for_mutant(key, path=path)
 json.dump(out, sys.stdout)
 """
@@ -222,7 +222,8 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
                         ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         _write_config(dest, sources, present)
         (dest / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)  # new tests: re-map
-        print(f"== {name}: re-running {len(rerun)} surviving mutants against {len(present)} "
+        what = "surviving or unchecked" if resume else "surviving"
+        print(f"== {name}: re-running {len(rerun)} {what} mutants against {len(present)} "
               f"test file(s) (staging {dest})", flush=True)
     else:
         dest = stage(name, sources, present, workdir)
