@@ -348,6 +348,8 @@ def test_lyapunov_series_are_nan_when_their_adaptation_is_off():
     ({"q0": (0.0, float("nan"), 0.0)}, "q0 / wheel_vel0: need 3 and 2 finite values, got"),
     ({"wheel_vel0": (0.0, 0.0, 0.0)}, "q0 / wheel_vel0: need 3 and 2 finite values, got"),
     ({"wheel_vel0": (0.0, float("inf"))}, "q0 / wheel_vel0: need 3 and 2 finite values, got"),
+    ({"q0": (0.0, None, 0.0)}, "q0 / wheel_vel0: need 3 and 2 finite values, got"),
+    ({"wheel_vel0": (None, 0.0)}, "q0 / wheel_vel0: need 3 and 2 finite values, got"),
 ])
 def test_bad_arguments_exact_messages(kw, message):
     import re
@@ -355,3 +357,18 @@ def test_bad_arguments_exact_messages(kw, message):
     args = {"duration_s": 0.4, **kw}
     with pytest.raises(ValueError, match="^" + re.escape(message)):
         simulate_tracking(**args)
+
+
+def test_defaults_are_the_documented_run():
+    """60 s, seed 0, 5 ms RK4 substeps, v_max = 1.1 m/s (section 5, follower 1)."""
+    # 1 s control periods (a bounded torque keeps the coarse loop finite): 61 samples to 60 s
+    r = simulate_tracking(control_dt=1.0, max_substep_s=0.05, disturbance_max=0.0, tau_max=0.1)
+    assert not r.diverged and r.t.shape == (61,) and r.t[-1] == 60.0
+    # 28 m behind the reference the speed command saturates, so v_max matters
+    q0 = (-20.0, -20.0, 0.6)
+    default = simulate_tracking(duration_s=0.2, q0=q0)
+    explicit = simulate_tracking(duration_s=0.2, q0=q0, seed=0, max_substep_s=0.005, v_max=1.1)
+    for name in ("q", "wheel_vel", "tau", "tau_d"):
+        np.testing.assert_array_equal(getattr(default, name), getattr(explicit, name))
+    for kw in ({"seed": 1}, {"max_substep_s": 0.02}, {"v_max": 2.1}):  # each one matters here
+        assert not np.array_equal(simulate_tracking(duration_s=0.2, q0=q0, **kw).q, default.q)
