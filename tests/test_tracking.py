@@ -269,7 +269,7 @@ def test_recorded_series_are_the_loop_s_own_quantities():
                           control_dt=0.02, seed=5, reference=ref, q0=(0.1, -0.2, 0.4),
                           wheel_vel0=(1.0, 2.0), max_substep_s=0.02, kinematic_gains=kg,
                           torque_gains=tg, **limits)
-    assert r.t.shape == (11,) and not r.diverged and r.control_dt == 0.02
+    assert r.t.shape == (11,) and r.diverged is False and r.control_dt == 0.02
     np.testing.assert_array_equal(r.t, 0.02 * np.arange(11))
     np.testing.assert_array_equal(r.q[0], [0.1, -0.2, 0.4])
     np.testing.assert_array_equal(r.wheel_vel[0], [1.0, 2.0])
@@ -363,7 +363,7 @@ def test_defaults_are_the_documented_run():
     """60 s, seed 0, 5 ms RK4 substeps, v_max = 1.1 m/s (section 5, follower 1)."""
     # 1 s control periods (a bounded torque keeps the coarse loop finite): 61 samples to 60 s
     r = simulate_tracking(control_dt=1.0, max_substep_s=0.05, disturbance_max=0.0, tau_max=0.1)
-    assert not r.diverged and r.t.shape == (61,) and r.t[-1] == 60.0
+    assert r.diverged is False and r.t.shape == (61,) and r.t[-1] == 60.0
     # 28 m behind the reference the speed command saturates, so v_max matters
     q0 = (-20.0, -20.0, 0.6)
     default = simulate_tracking(duration_s=0.2, q0=q0)
@@ -372,3 +372,22 @@ def test_defaults_are_the_documented_run():
         np.testing.assert_array_equal(getattr(default, name), getattr(explicit, name))
     for kw in ({"seed": 1}, {"max_substep_s": 0.02}, {"v_max": 2.1}):  # each one matters here
         assert not np.array_equal(simulate_tracking(duration_s=0.2, q0=q0, **kw).q, default.q)
+
+
+@pytest.mark.parametrize("kw", [{"control_dt": 1.0, "max_substep_s": 1.0},
+                                {"control_dt": 0.5, "max_substep_s": 0.5, "q0": (0.3, 0.2, 2.5)}])
+def test_divergence_stops_before_the_first_runaway_state(kw):
+    """The run stops at the first period whose end state has a wheel speed >= 1e4 rad/s (either
+    sign) or is not finite; that state is not recorded, every recorded one is finite."""
+    from formation_marl.core.robot import integrate_dynamics
+    from formation_marl.core.tracking import DIVERGENCE_WHEEL_SPEED
+
+    r = simulate_tracking(disturbance_max=0.0, duration_s=60.0, **kw)
+    assert r.diverged is True and r.t[-1] < 60.0
+    for name in ("q", "wheel_vel", "tau", "E_q", "V1", "V2"):
+        assert np.all(np.isfinite(getattr(r, name))), name
+    assert np.abs(r.wheel_vel).max() < DIVERGENCE_WHEEL_SPEED
+    q1, wv1 = integrate_dynamics(r.q[-1], r.wheel_vel[-1], r.tau[-1], kw["control_dt"],
+                                 PAPER_SIM_ROBOT, r.tau_d[-1], kw["max_substep_s"])
+    assert not (np.all(np.isfinite(q1)) and np.all(np.isfinite(wv1))
+                and np.abs(wv1).max() < DIVERGENCE_WHEEL_SPEED)
