@@ -391,3 +391,9 @@ def test_divergence_stops_before_the_first_runaway_state(kw):
                                  PAPER_SIM_ROBOT, r.tau_d[-1], kw["max_substep_s"])
     assert not (np.all(np.isfinite(q1)) and np.all(np.isfinite(wv1))
                 and np.abs(wv1).max() < DIVERGENCE_WHEEL_SPEED)
+
+
+def test_any_positive_disturbance_bound_is_applied():
+    for d_max in (0.5, 1.0):
+        tau_d = simulate_tracking(duration_s=0.2, disturbance_max=d_max, seed=2).tau_d
+        assert np.abs(tau_d).max() <= d_max and np.abs(tau_d).max() > 0.5 * d_max
