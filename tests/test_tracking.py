@@ -397,3 +397,13 @@ def test_any_positive_disturbance_bound_is_applied():
     for d_max in (0.5, 1.0):
         tau_d = simulate_tracking(duration_s=0.2, disturbance_max=d_max, seed=2).tau_d
         assert np.abs(tau_d).max() <= d_max and np.abs(tau_d).max() > 0.5 * d_max
+
+
+def test_integer_arguments_give_float_series():
+    r = simulate_tracking(duration_s=3, control_dt=1, max_substep_s=0.05, disturbance_max=0,
+                          q0=(0, 0, 0), wheel_vel0=(0, 0), tau_max=1)
+    assert r.t.shape == (4,)
+    for name in ("t", "q", "q_ref", "E_q", "wheel_vel", "v_c", "E_c", "tau", "tau_d", "a_hat",
+                 "P_hat", "c0_hat", "c1_hat", "V1", "V2"):
+        assert getattr(r, name).dtype == np.float64, name
+    assert type(r.control_dt) is float
