@@ -407,3 +407,13 @@ def test_integer_arguments_give_float_series():
                  "P_hat", "c0_hat", "c1_hat", "V1", "V2"):
         assert getattr(r, name).dtype == np.float64, name
     assert type(r.control_dt) is float
+
+
+def test_disturbance_source_names_an_unknown_kind():
+    import re
+
+    from formation_marl.core.tracking import _disturbance_source
+
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "disturbance: 'pink' is not one of ['uniform', 'smooth']") + "$"):
+        _disturbance_source("pink", 1.0, np.random.default_rng(0))
