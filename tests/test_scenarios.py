@@ -225,6 +225,51 @@ def test_bad_configs_are_rejected_naming_the_field(patch, message):
         from_mapping(ScenarioConfig, base(**patch))
 
 
+_CIRCLE = {"shape": "circle", "radius": 0.3}
+
+
+@pytest.mark.parametrize("patch, message", [
+    # an obstacle on a follower's start pose / on the leader's start
+    ({"obstacles": [dict(_CIRCLE, position=[3, 3]), dict(_CIRCLE, position=[-1.4, 1.3],
+                                                       label="crate")]},
+     r"obstacles\[1\] \('crate'\): lies on the start pose of followers\[0\]\.initial_pose"),
+    ({"obstacles": [{"shape": "box", "position": [0.3, 0.0], "size": [0.4, 0.4]}]},
+     r"obstacles\[0\]: lies on the start pose of leader"),
+    # the start jitter counts: 0.45 m from the centre clears a 0.2 m hull, not hull + jitter
+    ({"obstacles": [dict(_CIRCLE, position=[-1.5, 1.95])], "seed_jitter": 0.2},
+     r"obstacles\[0\]: lies on the start pose of followers\[0\].*plus the start jitter"),
+    # a follower starting on the leader / on another follower
+    ({"followers": [{"l": 1.2, "beta": -1.0, "initial_pose": [0.1, 0.2, 0.0]}]},
+     r"followers\[0\]\.initial_pose: the robot starts on leader"),
+    ({"followers": [{"l": 1.2, "beta": -1.0, "initial_pose": [-1.5, 1.2, 0.0]},
+                    {"l": 1.2, "beta": 1.0, "initial_pose": [-1.2, 1.2, 0.0]}]},
+     r"followers\[1\]\.initial_pose: the robot starts on followers\[0\]\.initial_pose"),
+    # overlapping obstacles: circle-circle, circle-box, box-box (a cross: no corner inside)
+    ({"obstacles": [dict(_CIRCLE, position=[3, 3]), dict(_CIRCLE, position=[3.5, 3])]},
+     r"obstacles\[1\]: overlaps obstacles\[0\] at t = 0 \(by 0\.1 m\)"),
+    ({"obstacles": [{"shape": "box", "position": [3, 3], "size": [1.0, 0.2]},
+                    dict(_CIRCLE, position=[3.7, 3.0])]},
+     r"obstacles\[1\]: overlaps obstacles\[0\]"),
+    ({"obstacles": [{"shape": "box", "position": [3, 3], "size": [1.0, 0.2]},
+                    {"shape": "box", "position": [3, 3], "size": [0.2, 1.0]}]},
+     r"obstacles\[1\]: overlaps obstacles\[0\]"),
+    ({"obstacles": [dict(_CIRCLE, position=[3, 3]),
+                    dict(_CIRCLE, motion={"kind": "linear", "x0": 3.2, "y0": 3.0, "vx": 0.1})]},
+     r"obstacles\[1\]: overlaps obstacles\[0\] at t = 0"),
+])
+def test_impossible_worlds_are_rejected_naming_the_item(patch, message):
+    with pytest.raises(ConfigError, match=message):
+        from_mapping(ScenarioConfig, base(**patch))
+
+
+def test_touching_and_separate_items_are_accepted():
+    sc = from_mapping(ScenarioConfig, base(obstacles=[
+        dict(_CIRCLE, position=[3, 3]), dict(_CIRCLE, position=[3.6, 3]),       # touching
+        {"shape": "box", "position": [5, 3], "size": [1.0, 0.2], "angle": 0.3},
+        dict(_CIRCLE, position=[-1.5, 1.2 + 0.2 + 0.3 + 1e-6])]))               # grazes a hull
+    assert len(sc.obstacles) == 4
+
+
 def test_custom_robot_params():
     sc = from_mapping(ScenarioConfig, base(robot={"preset": "custom", "params": {
         "b": 0.1, "d": 0.05, "r": 0.05, "m_c": 2.0, "m_w": 0.5, "I_c": 0.1, "I_w": 0.001,
@@ -278,6 +323,90 @@ def test_random_clutter_guarantees(formation, seed):
     for i, a in enumerate(statics):
         for b in statics[i + 1:]:
             assert np.hypot(*(a.centre() - b.centre())) > a.bounding_radius() + b.bounding_radius()
+
+
+def _boundary(o, t=0.0, n=400) -> np.ndarray:
+    """Dense samples (n, 2) of an obstacle's outline at time ``t``, built from its config by
+    hand (the tests' own geometry, not ``sim.geometry``)."""
+    c = np.asarray(o.centre(t))
+    if o.shape == "circle":
+        a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+        return c + o.radius * np.stack([np.cos(a), np.sin(a)], -1)
+    w, h = o.size
+    corners = np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]])
+    ca, sa = math.cos(o.angle), math.sin(o.angle)
+    corners = corners @ np.array([[ca, sa], [-sa, ca]]) + c
+    u = np.linspace(0.0, 1.0, n // 4, endpoint=False)[:, None]
+    return np.concatenate([corners[k] + u * (corners[(k + 1) % 4] - corners[k])
+                           for k in range(4)])
+
+
+def _segments_cross(path, a, b) -> bool:
+    """Brute force: does the polyline ``path`` cross segment a-b (sign changes of both)?"""
+    def side(p, q, r):
+        return (q[0] - p[0]) * (r[..., 1] - p[1]) - (q[1] - p[1]) * (r[..., 0] - p[0])
+    s_path = np.sign(side(a, b, path))
+    for k in np.flatnonzero(s_path[:-1] * s_path[1:] <= 0):
+        p, q = path[k], path[k + 1]
+        if side(p, q, a) * side(p, q, b) <= 0:
+            return True
+    return False
+
+
+ISSUE_SETTINGS = {
+    "defaults": dict(),
+    "hard": dict(difficulty=0.9, n_static=8, n_moving=3),
+    "line4": dict(n_followers=4, formation="line", difficulty=0.7),
+    "column3": dict(n_followers=3, formation="column", n_moving=3, difficulty=0.7),
+    "wedge8": dict(n_followers=8, difficulty=1.0, n_static=8, n_moving=3),
+}
+
+
+@pytest.mark.parametrize("setting", sorted(ISSUE_SETTINGS))
+@pytest.mark.parametrize("seed", [11, 12])
+def test_random_clutter_builds_only_passable_worlds(setting, seed):
+    """docs/scenarios.md "Guarantees", checked with the tests' own outline samples: no
+    follower's nominal path crosses a static gap narrower than ``pass_gap``; no follower's
+    nominal position sits in a narrow gap next to a mover (surface distances summing to less
+    than ``pass_gap``); movers slower than half the slowest follower."""
+    sc = random_clutter(seed, **ISSUE_SETTINGS[setting])
+    hull = sc.robot.body_radius
+    pass_gap = 2 * (hull + 0.2)
+    times = np.linspace(0.0, sc.max_cycles * sc.control_dt, 201)
+    paths = nominal_paths(sc, times)
+    followers = [paths[n][:, :2] for n in sc.follower_names]
+    v_slowest = min(f.v_max for f in sc.followers)
+    statics = [o for o in sc.obstacles if not o.is_moving]
+    movers = [o for o in sc.obstacles if o.is_moving]
+    for i, a in enumerate(statics):
+        pa = _boundary(a)
+        for b in statics[i + 1:]:
+            pb = _boundary(b)
+            d = np.hypot(*(pa[:, None, :] - pb[None, :, :]).transpose(2, 0, 1))
+            gap = float(d.min())
+            assert gap >= 0.1 - 1e-3
+            if gap < pass_gap:
+                k, m = np.unravel_index(int(np.argmin(d)), d.shape)
+                assert not any(_segments_cross(f, pa[k], pb[m]) for f in followers), (gap,)
+    for mv in movers:
+        assert math.hypot(mv.motion.vx, mv.motion.vy) <= 0.5 * v_slowest + 1e-12
+        for other in statics + [o for o in movers if o is not mv]:
+            for t in times[::4]:
+                pm, po = _boundary(mv, t, 100), _boundary(other, t, 100)
+                gap = float(np.min(np.hypot(*(pm[:, None] - po[None]).transpose(2, 0, 1))))
+                if gap >= pass_gap:
+                    continue
+                k = int(np.searchsorted(times, t))
+                for f in followers:
+                    d_m = float(np.min(np.hypot(*(pm - f[k]).T)))
+                    d_o = float(np.min(np.hypot(*(po - f[k]).T)))
+                    assert d_m + d_o >= pass_gap - 0.02, (t, gap, d_m, d_o)
+
+
+def test_random_clutter_rejects_movers_a_follower_cannot_outrun():
+    with pytest.raises(ConfigError, match=r"speed_range: the fastest mover \(0\.6 m/s\)"):
+        random_clutter(0, speed_range=(0.1, 0.6))
+    assert random_clutter(0, speed_range=(0.1, 0.6), mover_speed_frac=0.6).obstacles
 
 
 def test_random_clutter_bad_params():

@@ -2,8 +2,10 @@
 # fixed world): a seeded sinusoid leader, a wedge / line / column of followers on their eq. (8)
 # waypoints, static circles and boxes near the followers' nominal paths and moving circles
 # crossing them. Same seed -> same world; obstacles never overlap the initial robots or the
-# leader's path (see docs/scenarios.md). Override any parameter when loading, e.g.
-# load_scenario("random_clutter", seed=7, difficulty=0.8).
+# leader's path, no follower path crosses a gap narrower than the hull + 2 pass_margin,
+# movers are slower than half the slowest follower (see docs/scenarios.md, "Guarantees").
+# Override any parameter when loading, e.g. load_scenario("random_clutter", seed=7,
+# difficulty=0.8).
 generator: random_clutter
 params:
   seed: 0
@@ -20,3 +22,5 @@ params:
   leader_clearance: 0.5
   walls: true
   disturbance: 0.0
+  pass_margin: 0.2
+  mover_speed_frac: 0.5

@@ -443,6 +443,7 @@ class ScenarioConfig:
                     raise ConfigError(f"followers[{i}].initial_pose: ({x}, {y}) lies outside "
                                       f"arena.bounds {self.arena.bounds}")
         self._check_leader_limits()
+        self._check_layout()
 
     def _check_leader_limits(self) -> None:
         traj = self.leader.trajectory.build()
@@ -455,6 +456,45 @@ class ScenarioConfig:
             if abs(w) > self.leader.w_max * (1 + 1e-9):
                 raise ConfigError(f"leader.w_max: reference turn rate {w:.4g} rad/s at t = "
                                   f"{t:.4g} s exceeds leader.w_max {self.leader.w_max!r}")
+
+    def _check_layout(self) -> None:
+        """Reject worlds that cannot start: two robots' hulls overlapping at t = 0 (a follower
+        on the leader or on another follower), an obstacle on a start pose (within the hull
+        radius plus the start jitter ``seed_jitter``, both axes), or two obstacles overlapping
+        at t = 0. Each error names the items (``obstacles[i]``, ``followers[j].initial_pose``,
+        ``leader``) and the distances."""
+        from formation_marl.sim.geometry import obstacle_gap, surface_distance
+
+        hull = self.robot.body_radius
+        x0, y0, _ = self.leader.trajectory.build().pose(0.0)
+        starts = [("leader (trajectory at t = 0)", np.array([x0, y0]), 0.0)]
+        reach = self.seed_jitter * math.sqrt(2.0)
+        starts += [(f"followers[{i}].initial_pose", np.asarray(f.initial_pose[:2], dtype=float),
+                    reach) for i, f in enumerate(self.followers)]
+        for j, (name_j, p_j, r_j) in enumerate(starts):
+            for name_i, p_i, r_i in starts[:j]:
+                d = float(np.hypot(*(p_j - p_i)))
+                need = 2.0 * hull + r_i + r_j
+                if d < need:
+                    raise ConfigError(f"{name_j}: the robot starts on {name_i} (centres "
+                                      f"{d:.3g} m apart; two hulls of radius {hull} m"
+                                      f"{' plus the start jitter' if r_i + r_j else ''} need "
+                                      f">= {need:.3g} m)")
+        for k, o in enumerate(self.obstacles):
+            label = f"obstacles[{k}]" + (f" ({o.label!r})" if o.label else "")
+            for name, p, r in starts:
+                gap = float(surface_distance(o, p, 0.0))
+                if gap < hull + r:
+                    raise ConfigError(f"{label}: lies on the start pose of {name} ({gap:.3g} m "
+                                      f"from its centre at t = 0; the hull of radius {hull} m"
+                                      f"{' plus the start jitter' if r else ''} needs "
+                                      f">= {hull + r:.3g} m)")
+            for m in range(k):
+                gap = obstacle_gap(o, self.obstacles[m], 0.0)
+                if gap < -1e-9:
+                    raise ConfigError(f"{label}: overlaps obstacles[{m}] at t = 0 (by "
+                                      f"{-gap:.3g} m); move one of them or merge them into a "
+                                      f"polygon")
 
     @property
     def follower_names(self) -> tuple[str, ...]:

@@ -11,7 +11,8 @@
   circles crossing them, never overlapping the initial robots or the leader's path.
 
 Geometry helpers used by the generator and the tests: :func:`nominal_paths`,
-:func:`surface_distance`.
+:func:`~formation_marl.sim.geometry.surface_distance` (re-exported here) and
+:func:`~formation_marl.sim.geometry.obstacle_gap`.
 """
 
 from __future__ import annotations
@@ -33,6 +34,12 @@ from formation_marl.configio import (
     validate,
 )
 from formation_marl.sim.config import ObstacleConfig, ScenarioConfig, TrajectoryConfig
+from formation_marl.sim.geometry import (
+    gap_segment,
+    obstacle_gap,
+    polyline_crosses,
+    surface_distance,
+)
 
 _PACKAGE = "formation_marl.configs.scenarios"
 
@@ -43,40 +50,20 @@ def nominal_paths(scenario: ScenarioConfig, times) -> dict[str, np.ndarray]:
     its reference, each follower on its eq. (8) waypoint
     ``p_leader - l (cos(beta + theta), sin(beta + theta))`` with ``theta`` the leader's heading
     (the paper sets ``theta_i = theta_{i-1}``)."""
+    links = [(f.leader, f.l, f.beta) for f in scenario.followers]
+    return _link_paths(scenario.leader.trajectory.build(), links, scenario.follower_names, times)
+
+
+def _link_paths(traj, links, names, times) -> dict[str, np.ndarray]:
+    """:func:`nominal_paths` from a leader trajectory and ``(leader, l, beta)`` links."""
     times = np.asarray(times, dtype=float)
-    traj = scenario.leader.trajectory.build()
     lead = np.array([traj.pose(float(t)) for t in times])
     out = {"leader": lead}
     theta = lead[:, 2]
-    for name, f in zip(scenario.follower_names, scenario.followers, strict=True):
-        ref = out[f.leader]
-        pos = ref[:, :2] - f.l * np.stack([np.cos(f.beta + theta), np.sin(f.beta + theta)], 1)
+    for name, (leader, l, beta) in zip(names, links, strict=True):
+        pos = out[leader][:, :2] - l * np.stack([np.cos(beta + theta), np.sin(beta + theta)], 1)
         out[name] = np.column_stack([pos, theta])
     return out
-
-
-def surface_distance(obstacle, points, t: float = 0.0) -> np.ndarray:
-    """Signed distance (m) from ``points`` ``(..., 2)`` to the obstacle's surface at time ``t``
-    (negative inside). ``obstacle`` is an :class:`~formation_marl.sim.config.ObstacleConfig`."""
-    pts = np.asarray(points, dtype=float)
-    c = obstacle.centre(t)
-    rel = pts - c
-    if obstacle.shape == "circle":
-        return np.hypot(rel[..., 0], rel[..., 1]) - obstacle.radius
-    ca, sa = math.cos(obstacle.angle), math.sin(obstacle.angle)
-    local = np.stack([ca * rel[..., 0] + sa * rel[..., 1], -sa * rel[..., 0] + ca * rel[..., 1]],
-                     axis=-1)
-    v = obstacle.local_vertices()
-    a, b = v, np.roll(v, -1, axis=0)
-    ab = b - a
-    ap = local[..., None, :] - a
-    u = np.clip(np.sum(ap * ab, -1) / np.sum(ab * ab, -1), 0.0, 1.0)
-    closest = a + u[..., None] * ab
-    dist = np.min(np.linalg.norm(local[..., None, :] - closest, axis=-1), axis=-1)
-    # inside test for a convex polygon (either orientation): all cross products share a sign
-    cross = ab[:, 0] * ap[..., 1] - ab[:, 1] * ap[..., 0]
-    inside = np.all(cross >= 0, axis=-1) | np.all(cross <= 0, axis=-1)
-    return np.where(inside, -dist, dist)
 
 
 # --------------------------------------------------------------------------- catalogue
@@ -189,6 +176,8 @@ class RandomClutterParams:
     leader_clearance: float = field(default=0.5, metadata=bounds(0.0, None))
     walls: bool = True
     disturbance: float = field(default=0.0, metadata=bounds(0.0, None))
+    pass_margin: float = field(default=0.2, metadata=bounds(0.0, None))
+    mover_speed_frac: float = field(default=0.5, metadata=bounds(0.0, 1.0, lo_open=True))
 
     def __post_init__(self) -> None:
         validate(self, "random_clutter")
@@ -199,6 +188,17 @@ class RandomClutterParams:
             lo, hi = getattr(self, name)
             if lo > hi:
                 raise ConfigError(f"{name}: lower bound {lo} exceeds upper bound {hi}")
+        v_slowest = _follower_v_max(0)
+        if self.speed_range[1] > self.mover_speed_frac * v_slowest:
+            raise ConfigError(f"speed_range: the fastest mover ({self.speed_range[1]} m/s) "
+                              f"must not exceed mover_speed_frac * the slowest follower's "
+                              f"v_max = {self.mover_speed_frac} * {v_slowest} m/s (a follower "
+                              f"must be able to get out of any mover's way)")
+
+
+def _follower_v_max(k: int) -> float:
+    """``v_max`` (m/s) of the ``k``-th follower of a random_clutter world: outer ranks faster."""
+    return 1.1 + 0.5 * (k // 2)
 
 
 def _formation_links(n: int, formation: str, spacing: float) -> list[dict]:
@@ -217,13 +217,80 @@ def _formation_links(n: int, formation: str, spacing: float) -> list[dict]:
     return links
 
 
+class _Placement:
+    """The rejection tests of :func:`random_clutter` (docs/scenarios.md, "Guarantees").
+
+    ``times`` is the check grid (s); ``paths`` the nominal paths on it (``nominal_paths``);
+    ``pass_gap`` the narrowest gap (m) a follower's path may lead through.
+    """
+
+    def __init__(self, p: RandomClutterParams, times, paths, names, body_r: float) -> None:
+        self.p, self.times, self.paths, self.names, self.body_r = p, times, paths, names, body_r
+        self.pass_gap = 2.0 * (body_r + p.pass_margin)
+        self.lead = paths["leader"][:, :2]
+        self.initial = np.array([paths[n][0, :2] for n in ("leader", *names)])
+        self.followers = np.stack([paths[n][:, :2] for n in names])      # (F, T, 2)
+        self.placed: list[tuple[ObstacleConfig, np.ndarray]] = []        # (config, centres)
+
+    def centres(self, oc: ObstacleConfig) -> np.ndarray:
+        return np.array([oc.centre(float(t)) for t in self.times])
+
+    def _gap_over_time(self, oc, c_oc, other, c_other) -> np.ndarray:
+        """Surface gap (m) between two obstacles at every grid time (one of them moving)."""
+        if other.shape == "circle" and oc.shape == "circle":
+            return np.hypot(*(c_oc - c_other).T) - oc.radius - other.radius
+        mover, c_mover, fixed = (oc, c_oc, other) if oc.is_moving else (other, c_other, oc)
+        if fixed.is_moving:  # two moving non-circles: not produced by the generator
+            return np.array([obstacle_gap(oc, other, float(t)) for t in self.times])
+        return surface_distance(fixed, c_mover) - mover.radius
+
+    def ok(self, oc: ObstacleConfig) -> bool:
+        p, body_r = self.p, self.body_r
+        c_oc = self.centres(oc)
+        # leader: its path (static) / its position at the same time (moving), plus the hull
+        if oc.is_moving:
+            if np.any(np.hypot(*(c_oc - self.lead).T) - oc.radius < p.leader_clearance + body_r):
+                return False
+        elif np.any(surface_distance(oc, self.lead) < p.leader_clearance + body_r):
+            return False
+        # initial robots: r_p + hull at t = 0
+        if np.any(surface_distance(oc, self.initial, 0.0) < p.r_p + body_r):
+            return False
+        for other, c_other in self.placed:
+            if not (oc.is_moving or other.is_moving):
+                gap = obstacle_gap(oc, other)
+                if gap < 0.1:
+                    return False
+                if gap < self.pass_gap:
+                    a, b = gap_segment(oc, other)
+                    if any(polyline_crosses(self.followers[f], a, b)
+                           for f in range(len(self.names))):
+                        return False  # a follower's path leads through a narrow gap
+                continue
+            gap = self._gap_over_time(oc, c_oc, other, c_other)
+            if np.any(gap < 0.1):
+                return False
+            narrow = gap < self.pass_gap
+            if np.any(narrow):
+                # a follower's nominal position inside a narrow gap between a mover and
+                # something else (its surface distances to both sum to less than pass_gap)
+                d_oc = np.hypot(*(self.followers - c_oc).transpose(2, 0, 1)) \
+                    - oc.bounding_radius()
+                d_other = np.hypot(*(self.followers - c_other).transpose(2, 0, 1)) \
+                    - other.bounding_radius()
+                if np.any(narrow & (d_oc + d_other < self.pass_gap)):
+                    return False
+        return True
+
+
 def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge",
                    n_static: int = 6, n_moving: int = 2,
                    size_range: tuple[float, float] = (0.15, 0.4),
                    speed_range: tuple[float, float] = (0.05, 0.3), difficulty: float = 0.5,
                    horizon_s: float = 40.0, spacing: float = 1.2, r_p: float = 0.35,
                    leader_clearance: float = 0.5, walls: bool = True,
-                   disturbance: float = 0.0) -> ScenarioConfig:
+                   disturbance: float = 0.0, pass_margin: float = 0.2,
+                   mover_speed_frac: float = 0.5) -> ScenarioConfig:
     """A seeded cluttered world (same arguments -> identical scenario).
 
     Leader: a sinusoid starting at the origin with heading 0 (``vx`` in [0.25, 0.4] m/s,
@@ -237,20 +304,27 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
     travel on straight lines that cross a follower's nominal path at a random time, at 45 to
     ``135 + 45 difficulty`` degrees to it (up to head-on when ``difficulty`` is 1).
 
-    Rejection sampling guarantees: every obstacle surface stays ``leader_clearance`` + hull
-    radius away from the leader's path (static) or from the leader's position at the same time
-    (moving); ``r_p`` + hull radius away from every initial robot; obstacles do not overlap each
-    other (moving ones checked over the horizon). In a ``column`` the followers' nominal paths
-    are the leader's own path, so static obstacles go just outside the leader's clearance
-    corridor (only moving ones cross the column). Walls, if requested, enclose everything with a
-    1.5 m margin. Raises ``ValueError`` if an obstacle cannot be placed in 500 attempts.
+    Guarantees (rejection sampling; docs/scenarios.md states and tests them): every obstacle
+    surface stays ``leader_clearance`` + hull radius away from the leader's path (static) or
+    from the leader's position at the same time (moving); ``r_p`` + hull radius away from every
+    initial robot; obstacles keep >= 0.1 m from each other (moving ones over the whole horizon);
+    no follower's nominal path leads through a gap narrower than ``pass_gap = 2 (hull radius +
+    pass_margin)`` between two static obstacles; no follower's nominal position is within
+    ``pass_gap`` of both a mover and another obstacle while the gap between those two is
+    narrower than ``pass_gap`` (no pinning); every mover is slower than ``mover_speed_frac``
+    times the slowest follower's ``v_max`` (``speed_range`` above that is rejected). In a
+    ``column`` the followers' nominal paths are the leader's own path, so static obstacles go
+    just outside the leader's clearance corridor (only moving ones cross the column). Walls, if
+    requested, enclose everything with a 1.5 m margin. Raises ``ValueError`` if an obstacle
+    cannot be placed in 2000 attempts.
     """
     p = RandomClutterParams(seed=seed, n_followers=n_followers, formation=formation,
                             n_static=n_static, n_moving=n_moving, size_range=tuple(size_range),
                             speed_range=tuple(speed_range), difficulty=difficulty,
                             horizon_s=horizon_s, spacing=spacing, r_p=r_p,
                             leader_clearance=leader_clearance, walls=walls,
-                            disturbance=disturbance)
+                            disturbance=disturbance, pass_margin=pass_margin,
+                            mover_speed_frac=mover_speed_frac)
     rng = np.random.default_rng(p.seed)
     vx = float(rng.uniform(0.25, 0.4))
     amp = float(rng.uniform(0.5, 1.5))
@@ -260,56 +334,30 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
     control_dt = 0.02
     max_cycles = int(round(p.horizon_s / control_dt))
     links = _formation_links(p.n_followers, p.formation, p.spacing)
+    names = tuple(f"follower_{k}" for k in range(p.n_followers))
+    times = np.linspace(0.0, p.horizon_s, int(p.horizon_s * 10) + 1)
+    paths = _link_paths(TrajectoryConfig(**leader_traj).build(),
+                        [(d["leader"], d["l"], d["beta"]) for d in links], names, times)
     base = {
         "name": "random_clutter",
         "description": f"random_clutter(seed={p.seed}, formation={p.formation}, "
                        f"difficulty={p.difficulty})",
         "leader": {"trajectory": leader_traj, "v_max": 0.8, "w_max": math.pi / 2},
-        "followers": [dict(link, initial_pose=[0.0, 0.0, 0.0], v_max=1.1 + 0.5 * (k // 2),
-                           w_max=math.pi / 2, r_p=p.r_p, r_s=p.r_p)
+        "followers": [dict(link, initial_pose=[float(c) for c in paths[names[k]][0]],
+                           v_max=_follower_v_max(k), w_max=math.pi / 2, r_p=p.r_p, r_s=p.r_p)
                       for k, link in enumerate(links)],
         "control_dt": control_dt, "substeps": 4, "max_cycles": max_cycles,
         "disturbance": {"kind": "uniform", "max_torque": p.disturbance},
     }
     skeleton = from_mapping(ScenarioConfig, base)
-    times = np.linspace(0.0, p.horizon_s, int(p.horizon_s * 10) + 1)
-    paths = nominal_paths(skeleton, times)
-    for k, name in enumerate(skeleton.follower_names):
-        x, y, th = paths[name][0]
-        base["followers"][k]["initial_pose"] = [float(x), float(y), float(th)]
-    skeleton = from_mapping(ScenarioConfig, base)
     body_r = skeleton.robot.body_radius
-    initial = np.array([paths[n][0, :2] for n in ("leader",) + skeleton.follower_names])
-    lead_xy = paths["leader"][:, :2]
-    names = skeleton.follower_names
-    placed: list[ObstacleConfig] = []
-
-    def ok(oc: ObstacleConfig) -> bool:
-        if oc.is_moving:
-            pos = np.array([oc.centre(float(t)) for t in times])
-            if np.any(np.hypot(*(pos - lead_xy).T) - oc.radius
-                      < p.leader_clearance + body_r):
-                return False
-        elif np.any(surface_distance(oc, lead_xy) < p.leader_clearance + body_r):
-            return False
-        if np.any(surface_distance(oc, initial, 0.0) < p.r_p + body_r):
-            return False
-        for other in placed:
-            gap = oc.bounding_radius() + other.bounding_radius() + 0.1
-            if oc.is_moving or other.is_moving:
-                a = np.array([oc.centre(float(t)) for t in times[::5]])
-                b = np.array([other.centre(float(t)) for t in times[::5]])
-                if np.any(np.hypot(*(a - b).T) < gap):
-                    return False
-            elif np.hypot(*(oc.centre() - other.centre())) < gap:
-                return False
-        return True
+    place = _Placement(p, times, paths, names, body_r)
 
     t_lo, t_hi = min(3.0, p.horizon_s / 4), max(p.horizon_s - 3.0, p.horizon_s * 3 / 4)
     lateral = 1.0 - p.difficulty
     for kind, count in (("static", p.n_static), ("moving", p.n_moving)):
         for _ in range(count):
-            for _attempt in range(500):
+            for _attempt in range(2000):
                 name = names[int(rng.integers(len(names)))]
                 t = float(rng.uniform(t_lo, t_hi))
                 i = int(np.searchsorted(times, t))
@@ -341,18 +389,18 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
                                               vx=vxo, vy=vyo)
                     oc = ObstacleConfig(shape="circle", radius=size, motion=motion,
                                         label=f"moving across {name} at t={t:.1f}s")
-                if ok(oc):
-                    placed.append(oc)
+                if place.ok(oc):
+                    place.placed.append((oc, place.centres(oc)))
                     break
             else:
                 raise ValueError(f"random_clutter(seed={p.seed}): could not place a {kind} "
-                                 f"obstacle after 500 attempts; lower n_static/n_moving or "
+                                 f"obstacle after 2000 attempts; lower n_static/n_moving or "
                                  f"size_range")
+    placed = [oc for oc, _ in place.placed]
     scenario = skeleton.with_overrides(obstacles=[to_dict(o) for o in placed])
     if p.walls:
-        pts = [lead_xy] + [paths[n][:, :2] for n in names]
-        for o in placed:
-            c = np.array([o.centre(float(t)) for t in times])
+        pts = [place.lead] + [paths[n][:, :2] for n in names]
+        for o, c in place.placed:
             pts.append(c - o.bounding_radius())
             pts.append(c + o.bounding_radius())
         allp = np.vstack(pts)
@@ -361,4 +409,3 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
         scenario = scenario.with_overrides(arena={
             "bounds": [float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])], "walls": True})
     return scenario
-
