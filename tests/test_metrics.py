@@ -310,3 +310,36 @@ def test_summarize_per_obstacle_and_team():
     assert s["team"]["collisions"]["mean"] == 0.0
     assert summarize(eps, rng=0) == s
     assert_no_nan(s)
+
+
+def test_avoidance_switches_count_flag_transitions_per_obstacle():
+    """Hand-counted: obstacle 3 is avoided once cleanly (2 switches), obstacle 5 chatters
+    (three on-periods: 6 switches), and the episode ends while avoiding obstacle 7 (1 switch)."""
+    n = 40
+    avoid = np.zeros(n, bool)
+    nearest = np.full(n, -1)
+    clear = np.full(n, 1.0)
+    avoid[2:6] = True
+    nearest[2:6] = 3
+    for a, b in ((10, 12), (13, 15), (17, 18)):
+        avoid[a:b] = True
+    nearest[9:19] = 5
+    nearest[12] = 3          # obstacle 3 nearest between two on-periods: not attributed
+    clear[10:12] = (0.3, 0.2)
+    avoid[35:] = True
+    nearest[35:] = 7
+    tr = make_trace(n, avoiding=avoid, nearest=nearest, clearance=clear)
+    m = agent_metrics(tr, DT)
+    assert m["avoidance_switches"] == 2 + 6 + 1
+    assert m["avoidance_switches_by_obstacle"] == {"3": 2, "5": 6, "7": 1}
+    assert m["avoidance_switches_max_per_obstacle"] == 6
+    quiet = agent_metrics(make_trace(n), DT)
+    assert quiet["avoidance_switches"] == 0 and quiet["avoidance_switches_max_per_obstacle"] == 0
+    # the flag on from the first step counts as a switch on; no obstacle -> "none"
+    early = agent_metrics(make_trace(6, avoiding=np.array([1, 1, 0, 0, 0, 0], bool)), DT)
+    assert early["avoidance_switches"] == 2
+    assert early["avoidance_switches_by_obstacle"] == {"none": 2}
+    rec = EpisodeRecord(agents={"a": tr, "b": make_trace(6, avoiding=np.ones(6, bool))}, dt=DT)
+    team = episode_metrics(rec)["team"]
+    assert team["avoidance_switches"] == 9 + 1
+    assert team["avoidance_switches_max_per_obstacle"] == 6

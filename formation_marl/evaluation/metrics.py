@@ -38,6 +38,7 @@ __all__ = [
     "DEFAULT_THRESHOLDS",
     "CI",
     "avoidance_segments",
+    "avoidance_switches",
     "bootstrap_ci",
     "agent_metrics",
     "episode_metrics",
@@ -441,6 +442,37 @@ def avoidance_segments(trace: AgentTrace, dt: float,
     return segments
 
 
+def avoidance_switches(trace: AgentTrace) -> tuple[int, dict[str, int]]:
+    """How often the avoiding flag switched (docs/metrics.md, "Avoidance switches").
+
+    Returns ``(total, by_obstacle)``: ``total`` counts the flag's on and off transitions over
+    the episode (the flag is off before the first step); ``by_obstacle`` attributes each
+    on-period (a maximal run of avoiding steps) to the ``nearest_obstacle`` at its sample of
+    minimum clearance (as :func:`avoidance_segments` does; ``"none"`` without one) and counts
+    its switches: 2 (on, then off) or 1 when the episode ends while avoiding. A policy that
+    switches avoidance on and off at most twice per obstacle encounter has no value above 2.
+    """
+    avoid = np.asarray(trace.avoiding, dtype=bool)
+    n = avoid.size
+    if n == 0:
+        return 0, {}
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], avoid]).astype(np.int8)))
+    by_obstacle: dict[str, int] = {}
+    starts = edges[0::2]
+    ends = np.append(edges[1::2], n)[:starts.size]
+    for a, e in zip(starts, ends, strict=True):
+        ids = trace.nearest_obstacle[a:e]
+        clear = np.where(ids >= 0, trace.min_clearance[a:e], np.inf)
+        key = "none"
+        if np.any(ids >= 0):
+            k = int(np.argmin(clear)) if np.any(np.isfinite(clear)) else int(
+                np.flatnonzero(ids >= 0)[0])
+            key = str(int(ids[k]))
+        by_obstacle[key] = by_obstacle.get(key, 0) + (2 if e < n else 1)
+    return int(edges.size), dict(sorted(by_obstacle.items(), key=lambda kv: _obstacle_sort_key(
+        kv[0])))
+
+
 # ----------------------------------------------------------------------------------------------
 # Per-agent and per-episode metrics
 # ----------------------------------------------------------------------------------------------
@@ -450,6 +482,8 @@ SUMMARY_METRICS: dict[str, str] = {
     "path_length_m": "m",
     "avoidance_path_length_m": "m",
     "n_avoidance_segments": "count",
+    "avoidance_switches": "count",
+    "avoidance_switches_max_per_obstacle": "count",
     "avoidance_time_s": "s",
     "distance_error_rms_m": "m",
     "distance_error_max_m": "m",
@@ -479,7 +513,8 @@ def agent_metrics(trace: AgentTrace, dt: float,
     ``velocity_error_rms`` / ``velocity_error_max`` (eq. 34, rad/s, or None), ``segments``
     (list of :meth:`Segment.to_dict`), ``path_length_by_obstacle_m`` (obstacle id (str) ->
     summed segment path length), ``flag_path_length_by_obstacle_m`` (the same with
-    :attr:`Segment.flag_path_length_m`) and ``segments_by_obstacle`` (id -> count).
+    :attr:`Segment.flag_path_length_m`), ``segments_by_obstacle`` (id -> count) and
+    ``avoidance_switches_by_obstacle`` (id -> switches, :func:`avoidance_switches`).
     """
     n = len(trace)
     segs = avoidance_segments(trace, dt, thresholds)
@@ -533,6 +568,7 @@ def agent_metrics(trace: AgentTrace, dt: float,
         count_obstacle[key] = count_obstacle.get(key, 0) + 1
 
     avoid_steps = int(np.count_nonzero(trace.avoiding))
+    switches, switches_by_obstacle = avoidance_switches(trace)
     return {
         "n_steps": n,
         "desired_distance_m": float(trace.desired_distance),
@@ -541,6 +577,9 @@ def agent_metrics(trace: AgentTrace, dt: float,
         "path_length_m": total_path,
         "avoidance_path_length_m": float(sum(s.path_length_m for s in segs)),
         "n_avoidance_segments": len(segs),
+        "avoidance_switches": switches,
+        "avoidance_switches_max_per_obstacle": max(switches_by_obstacle.values(), default=0),
+        "avoidance_switches_by_obstacle": switches_by_obstacle,
         "avoidance_time_s": float(avoid_steps * dt),
         "distance_error_rms_m": _rms(trace.distance_error),
         "distance_error_max_m": _maxabs(trace.distance_error),
@@ -575,7 +614,8 @@ def episode_metrics(record: EpisodeRecord,
     """Metrics of every follower plus team aggregates (JSON-ready, no NaN/inf).
 
     Returns ``{"agents": {name: agent_metrics}, "team": {...}, "n_steps", "duration_s"}``.
-    Team aggregates: ``collisions`` (sum), ``min_clearance_m`` (min over followers),
+    Team aggregates: ``collisions`` (sum), ``avoidance_switches`` (sum),
+    ``avoidance_switches_max_per_obstacle`` (max), ``min_clearance_m`` (min over followers),
     ``path_length_m`` (sum), ``control_effort_N2m2s`` (sum), ``all_regained`` (True iff every
     follower that avoided regained formation; None if nobody avoided), ``regain_time_s``
     (max over followers that avoided, None if any did not regain or nobody avoided).
@@ -596,6 +636,9 @@ def episode_metrics(record: EpisodeRecord,
         "agents": agents,
         "team": {
             "collisions": int(sum(v["collisions"] for v in vals)),
+            "avoidance_switches": int(sum(v["avoidance_switches"] for v in vals)),
+            "avoidance_switches_max_per_obstacle": max(
+                (v["avoidance_switches_max_per_obstacle"] for v in vals), default=0),
             "min_clearance_m": min(clear) if clear else None,
             "path_length_m": float(sum(v["path_length_m"] for v in vals)),
             "control_effort_N2m2s": float(sum(v["control_effort_N2m2s"] for v in vals)),
@@ -699,8 +742,8 @@ def summarize(episodes: Sequence[Mapping[str, Any]], n_resamples: int = 2000, ci
                 for k in sorted(obstacles, key=_obstacle_sort_key)
             }
         agents_out[a] = out
-    team_keys = ("collisions", "min_clearance_m", "path_length_m", "control_effort_N2m2s",
-                 "regain_time_s")
+    team_keys = ("collisions", "avoidance_switches", "avoidance_switches_max_per_obstacle",
+                 "min_clearance_m", "path_length_m", "control_effort_N2m2s", "regain_time_s")
     team = {k: ci_of([e.get("team", {}).get(k) for e in eps]) for k in team_keys}
     regs = [e.get("team", {}).get("all_regained") for e in eps]
     regs = [r for r in regs if r is not None]
