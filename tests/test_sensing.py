@@ -151,3 +151,64 @@ def test_intersections_validation_mirror_and_world():
     np.testing.assert_allclose(world[0], [1.0 - math.sin(0.5), 1.0 + math.cos(0.5)])
     with pytest.raises(ValueError):
         inter.points[0, 0] = 3.0  # read-only
+
+
+def _brute_partition(ranges, ang, max_range, full, bridge):
+    """Union-find over the linked pairs (the module docstring's rule, written out)."""
+    n = len(ranges)
+    hit = [r < max_range for r in ranges]
+    parent = list(range(n))
+
+    def find(i):
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    def link(i, j, steps):
+        if not (hit[i] and hit[j]):
+            return
+        pi = np.array([ranges[i] * math.cos(ang[i]), ranges[i] * math.sin(ang[i])])
+        pj = np.array([ranges[j] * math.cos(ang[j]), ranges[j] * math.sin(ang[j])])
+        dphi = abs(math.remainder(ang[j] - ang[i], 2 * math.pi))
+        thr = 3.0 * max(ranges[i], ranges[j]) * 2 * math.sin(dphi / 2) + 1e-3
+        if np.hypot(*(pi - pj)) < thr:
+            parent[find(i)] = find(j)
+
+    for i in range(n):
+        for steps in (1, 2) if bridge else (1,):
+            j = i + steps
+            if j >= n:
+                if not full:
+                    continue
+                j -= n
+            if steps == 2 and hit[(i + 1) % n]:
+                continue
+            link(i, j, steps)
+    groups = {}
+    for i in range(n):
+        if hit[i]:
+            groups.setdefault(find(i), set()).add(i)
+    return sorted(sorted(g) for g in groups.values())
+
+
+@pytest.mark.parametrize("full, bridge", [(True, 0), (True, 1), (False, 0), (False, 1)])
+def test_scan_labels_match_union_find_on_random_scans(full, bridge):
+    from formation_marl.core.sensing import ScanGeometry
+
+    rng = np.random.default_rng(4)
+    n = 24
+    ang = (np.linspace(-math.pi, math.pi, n, endpoint=False) if full
+           else np.linspace(-1.5, 1.5, n))
+    geo = ScanGeometry(ang, R_D, full_circle=full, bridge=bridge)
+    scans = []
+    for _ in range(300):
+        circles = [(rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(0.1, 0.6))
+                   for _ in range(rng.integers(0, 4))]
+        r = cast_circles(ang, circles)
+        r[rng.random(n) < 0.1] = R_D  # dropouts
+        scans.append(r)
+    scans.append(np.full(n, 1.0))  # surrounded
+    labels = geo.labels(np.array(scans))  # all scans at once
+    for r, lab in zip(scans, labels, strict=True):
+        got = sorted(sorted(np.flatnonzero(lab == k).tolist()) for k in set(lab.tolist()) - {-1})
+        assert got == _brute_partition(r, ang, R_D, full, bridge)

@@ -148,13 +148,100 @@ def kinematic_error(q, q_w) -> np.ndarray:
     return np.array([c * dx + s * dy, -s * dx + c * dy, wrap_angle(q_w[2] - q[2])])
 
 
-def kinematic_law(E_q, v_w: float, w_w: float, gains: KinematicGains) -> tuple[float, float]:
+def kinematic_law(E_q, v_w, w_w, gains: KinematicGains, K2=None):
     """Eq. (26): ``v_f = v_w cos(theta_E) + K1 x_E`` (m/s),
-    ``w_f = w_w + K2 v_w y_E + K3 sin(theta_E)`` (rad/s)."""
-    x_e, y_e, th_e = float(E_q[0]), float(E_q[1]), float(E_q[2])
-    v_f = v_w * math.cos(th_e) + gains.K1 * x_e
-    w_f = w_w + gains.K2 * v_w * y_e + gains.K3 * math.sin(th_e)
-    return float(v_f), float(w_f)
+    ``w_f = w_w + K2 v_w y_E + K3 sin(theta_E)`` (rad/s).
+
+    Broadcasts over robots: ``E_q`` of shape ``(..., 3)`` with ``v_w``, ``w_w`` (and an optional
+    per-robot ``K2`` replacing ``gains.K2``) of shape ``(...)``; floats for a single robot."""
+    E = np.asarray(E_q, dtype=float)
+    K2 = gains.K2 if K2 is None else K2
+    v_f = v_w * np.cos(E[..., 2]) + gains.K1 * E[..., 0]
+    w_f = w_w + K2 * v_w * E[..., 1] + gains.K3 * np.sin(E[..., 2])
+    if np.ndim(v_f) == 0:
+        return float(v_f), float(w_f)
+    return v_f, w_f
+
+
+def wheel_command(a_hat, v_f, w_f) -> np.ndarray:
+    """Eq. (28): ``v_c = [[a1_hat, a2_hat], [a1_hat, -a2_hat]] (v_f, w_f)`` (rad/s), shape
+    ``(..., 2)`` for ``a_hat`` of shape ``(..., 2)``."""
+    a = np.asarray(a_hat, dtype=float)
+    return np.stack([a[..., 0] * v_f + a[..., 1] * w_f, a[..., 0] * v_f - a[..., 1] * w_f], -1)
+
+
+def kinematic_adaptation(a_hat, a_hat0, E_q, v_f, w_f, dt: float, gains: KinematicGains,
+                         K2=None) -> np.ndarray:
+    """Eq. (32), forward Euler over ``dt``: ``d/dt a1_hat = gamma1 x_E v_f``,
+    ``d/dt a2_hat = gamma2 w_f sin(theta_E) / K2``, then the projection of
+    ``KinematicGains.a_rel_bound`` and a positivity floor ``1e-3 a_hat0``. Broadcasts like
+    :func:`kinematic_law`."""
+    E = np.asarray(E_q, dtype=float)
+    a0 = np.asarray(a_hat0, dtype=float)
+    K2 = gains.K2 if K2 is None else K2
+    da = np.stack([gains.gamma1 * E[..., 0] * v_f,
+                   gains.gamma2 * w_f * np.sin(E[..., 2]) / K2], -1)
+    a_new = np.asarray(a_hat, dtype=float) + dt * da
+    if gains.a_rel_bound is not None:
+        a_new = np.clip(a_new, a0 * (1.0 - gains.a_rel_bound), a0 * (1.0 + gains.a_rel_bound))
+    return np.maximum(a_new, 1e-3 * a0)
+
+
+def robust_switch(E_c, boundary_layer: float) -> np.ndarray:
+    """``sgn(E_c)`` (the paper, ``boundary_layer = 0``) or ``sat(E_c / phi)``."""
+    if boundary_layer > 0.0:
+        return np.clip(np.asarray(E_c, dtype=float) / boundary_layer, -1.0, 1.0)
+    return np.sign(E_c)
+
+
+def torque_law(P_hat, c0_hat, c1_hat, wheel_vel, v_c, dv_c, theta_dot, gains: TorqueGains,
+               tau_max: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eqs. (34), (36), (37): ``E_c = v - v_c``, ``Y_c`` and
+    ``tau = -K_d E_c + Y_c P_hat - (c0_hat + c1_hat |v|) s(E_c)`` (``Bbar = I``), clipped to
+    ``+-tau_max`` if given. Returns ``(tau, E_c, Y_c)``; broadcasts over robots (wheel arrays
+    ``(..., 2)``, ``P_hat`` ``(..., 3)``, ``c0_hat``, ``c1_hat``, ``theta_dot`` ``(...)``)."""
+    v = np.asarray(wheel_vel, dtype=float)
+    E_c = v - v_c
+    Y = regressor(dv_c, v_c, theta_dot)
+    A = c0_hat + c1_hat * np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
+    tau = (-np.asarray(gains.K_d) * E_c + (Y @ np.asarray(P_hat)[..., None])[..., 0]
+           - np.asarray(A)[..., None] * robust_switch(E_c, gains.boundary_layer))
+    if tau_max is not None:
+        tau = np.clip(tau, -tau_max, tau_max)
+    return tau, E_c, Y
+
+
+def torque_adaptation(P_hat, P_hat0, c0_hat, c1_hat, E_c, Y, wheel_vel, dt: float,
+                      gains: TorqueGains):
+    """Eq. (40) with the robust fixes, forward Euler over ``dt``: ``d/dt P_hat = -Gamma Y_c^T
+    E_a - sigma (P_hat - P_hat0)``, ``d/dt c0_hat = gamma3 |E_a| - sigma c0_hat``,
+    ``d/dt c1_hat = gamma4 |v| |E_a| - sigma c1_hat`` with ``E_a`` the dead-zone error of the
+    boundary layer, then the projections. Returns ``(P_hat, c0_hat, c1_hat)``; broadcasts like
+    :func:`torque_law`."""
+    g = gains
+    phi = g.boundary_layer
+    E_c = np.asarray(E_c, dtype=float)
+    E_a = E_c - phi * np.clip(E_c / phi, -1.0, 1.0) if phi > 0.0 else E_c
+    e_norm = np.sqrt(E_a[..., 0] ** 2 + E_a[..., 1] ** 2)
+    v = np.asarray(wheel_vel, dtype=float)
+    v_norm = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
+    P_hat = np.asarray(P_hat, dtype=float)
+    P0 = np.asarray(P_hat0, dtype=float)
+    dP = (-np.asarray(g.Gamma) * (np.swapaxes(Y, -1, -2) @ E_a[..., None])[..., 0]
+          - g.leakage * (P_hat - P0))
+    dc0 = g.gamma3 * e_norm - g.leakage * c0_hat
+    dc1 = g.gamma4 * v_norm * e_norm - g.leakage * c1_hat
+    P_new = P_hat + dt * dP
+    if g.P_rel_bound is not None:
+        span = g.P_rel_bound * np.abs(P0)
+        P_new = np.clip(P_new, P0 - span, P0 + span)
+    c0_new = np.maximum(0.0, c0_hat + dt * dc0)
+    c1_new = np.maximum(0.0, c1_hat + dt * dc1)
+    if g.c0_max is not None:
+        c0_new = np.minimum(c0_new, g.c0_max)
+    if g.c1_max is not None:
+        c1_new = np.minimum(c1_new, g.c1_max)
+    return P_new, c0_new, c1_new
 
 
 class AdaptiveKinematicController:
@@ -194,18 +281,10 @@ class AdaptiveKinematicController:
         E_q = _finite("E_q", E_q, (3,))
         g = self.gains
         v_f, w_f = kinematic_law(E_q, float(v_w), float(w_w), g)
-        v_f = float(np.clip(v_f, -v_max, v_max))
-        w_f = float(np.clip(w_f, -w_max, w_max))
-        a1h, a2h = self.a_hat
-        v_c = np.array([a1h * v_f + a2h * w_f, a1h * v_f - a2h * w_f])
-        # eq. (32)
-        da1 = g.gamma1 * E_q[0] * v_f
-        da2 = g.gamma2 * w_f * math.sin(E_q[2]) / g.K2
-        a_new = self.a_hat + dt * np.array([da1, da2])
-        if g.a_rel_bound is not None:
-            a_new = np.clip(a_new, self._a0 * (1.0 - g.a_rel_bound),
-                            self._a0 * (1.0 + g.a_rel_bound))
-        self.a_hat = np.maximum(a_new, 1e-3 * self._a0)
+        v_f = min(max(v_f, -v_max), v_max)
+        w_f = min(max(w_f, -w_max), w_max)
+        v_c = wheel_command(self.a_hat, v_f, w_f)
+        self.a_hat = kinematic_adaptation(self.a_hat, self._a0, E_q, v_f, w_f, dt, g)
         self.v_f, self.w_f = v_f, w_f
         return v_c
 
@@ -234,10 +313,7 @@ class AdaptiveTorqueController:
 
     def robust_switch(self, E_c: np.ndarray) -> np.ndarray:
         """``sgn(E_c)`` (paper) or ``sat(E_c / phi)`` (boundary layer ``phi > 0``)."""
-        phi = self.gains.boundary_layer
-        if phi > 0.0:
-            return np.clip(E_c / phi, -1.0, 1.0)
-        return np.sign(E_c)
+        return robust_switch(E_c, self.gains.boundary_layer)
 
     def step(self, wheel_vel, v_c, dv_c, theta_dot: float, dt: float,
              tau_max: float | None = None) -> np.ndarray:
@@ -249,36 +325,14 @@ class AdaptiveTorqueController:
         Estimates are then updated by (40) (forward Euler over ``dt``).
         """
         dt = _check_dt(dt)
-        g = self.gains
         v = _finite("wheel_vel", wheel_vel, (2,))
         v_c = _finite("v_c", v_c, (2,))
         dv_c = _finite("dv_c", dv_c, (2,))
-        E_c = v - v_c                                            # eq. (34)
-        Y = regressor(dv_c, v_c, float(theta_dot))               # eq. (36)
-        v_norm = float(np.linalg.norm(v))
-        A = self.c0_hat + self.c1_hat * v_norm
-        K_d = np.asarray(g.K_d)
-        tau = -K_d * E_c + Y @ self.P_hat - A * self.robust_switch(E_c)   # eq. (37), Bbar = I
-        if tau_max is not None:
-            tau = np.clip(tau, -tau_max, tau_max)
-        # adaptation, eq. (40) (dead zone of the boundary layer when phi > 0)
-        phi = g.boundary_layer
-        E_a = E_c - phi * np.clip(E_c / phi, -1.0, 1.0) if phi > 0.0 else E_c
-        e_norm = float(np.linalg.norm(E_a))
-        dP = -np.asarray(g.Gamma) * (Y.T @ E_a) - g.leakage * (self.P_hat - self._P0)
-        dc0 = g.gamma3 * e_norm - g.leakage * self.c0_hat
-        dc1 = g.gamma4 * v_norm * e_norm - g.leakage * self.c1_hat
-        P_new = self.P_hat + dt * dP
-        if g.P_rel_bound is not None:
-            span = g.P_rel_bound * np.abs(self._P0)
-            P_new = np.clip(P_new, self._P0 - span, self._P0 + span)
-        c0_new = max(0.0, self.c0_hat + dt * dc0)
-        c1_new = max(0.0, self.c1_hat + dt * dc1)
-        if g.c0_max is not None:
-            c0_new = min(c0_new, g.c0_max)
-        if g.c1_max is not None:
-            c1_new = min(c1_new, g.c1_max)
-        self.P_hat, self.c0_hat, self.c1_hat = P_new, c0_new, c1_new
+        tau, E_c, Y = torque_law(self.P_hat, self.c0_hat, self.c1_hat, v, v_c, dv_c,
+                                 float(theta_dot), self.gains, tau_max)
+        P_new, c0_new, c1_new = torque_adaptation(self.P_hat, self._P0, self.c0_hat,
+                                                  self.c1_hat, E_c, Y, v, dt, self.gains)
+        self.P_hat, self.c0_hat, self.c1_hat = P_new, float(c0_new), float(c1_new)
         self.E_c = E_c
         return tau
 
@@ -394,6 +448,7 @@ def lyapunov_v2(E_q, a_tilde, E_c, P_tilde, c0_tilde: float, c1_tilde: float,
 __all__ = [
     "ADAPTIVE_KINEMATIC_GAINS", "DEFAULT_CONTROL_DT", "KinematicGains", "TorqueGains",
     "AdaptiveKinematicController", "AdaptiveTorqueController", "AdaptiveTrackingController",
-    "kinematic_error", "kinematic_law", "lyapunov_v1", "lyapunov_v2",
-    "max_stable_control_period",
+    "kinematic_adaptation", "kinematic_error", "kinematic_law", "lyapunov_v1", "lyapunov_v2",
+    "max_stable_control_period", "robust_switch", "torque_adaptation", "torque_law",
+    "wheel_command",
 ]

@@ -188,11 +188,15 @@ def regressor(dv_c, v_c, theta_dot: float) -> np.ndarray:
     """``Y_c`` of eq. (36) (2x3), with ``Mbar dv_c + Vbar v_c = Y_c P``:
 
     ``Y_c = [[dv_1c, dv_2c, thetadot v_2c], [dv_2c, dv_1c, -thetadot v_1c]]``.
+
+    Broadcasts over leading dimensions: ``dv_c``, ``v_c`` of shape ``(..., 2)`` and
+    ``theta_dot`` of shape ``(...)`` give ``(..., 2, 3)`` (one regressor per robot).
     """
-    a1, a2 = float(dv_c[0]), float(dv_c[1])
-    v1, v2 = float(v_c[0]), float(v_c[1])
-    w = float(theta_dot)
-    return np.array([[a1, a2, w * v2], [a2, a1, -w * v1]])
+    dv_c = np.asarray(dv_c, dtype=float)
+    v_c = np.asarray(v_c, dtype=float)
+    a1, a2 = dv_c[..., 0], dv_c[..., 1]
+    wv1, wv2 = theta_dot * v_c[..., 0], theta_dot * v_c[..., 1]
+    return np.stack([np.stack([a1, a2, wv2], -1), np.stack([a2, a1, -wv1], -1)], -2)
 
 
 def state_derivative(state, tau, params: RobotParams, tau_d=0.0) -> np.ndarray:

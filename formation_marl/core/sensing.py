@@ -192,9 +192,94 @@ def is_full_circle(angles) -> bool:
     return bool(span_gap > 0 and span_gap <= 1.5 * float(np.max(np.diff(ang))) + 1e-12)
 
 
+class ScanGeometry:
+    """The ray layout of one range finder, precomputed for grouping many scans at once.
+
+    Args:
+        angles: (n,) body-frame ray angles (rad), strictly ascending.
+        max_range: sensor range ``r_d`` (m).
+        gap, gap_factor, gap_floor, full_circle: the grouping rule of :func:`group_hits`.
+        bridge: also link two hits separated by exactly ONE no-hit ray when their points are
+            closer than the rule's threshold for two ray spacings (a dropped ray inside one
+            obstacle, Section 2.3 sensor faults); 0 = a no-hit ray always splits.
+    """
+
+    def __init__(self, angles, max_range: float, gap: float | None = None, *,
+                 gap_factor: float = 3.0, gap_floor: float = 1e-3,
+                 full_circle: bool | None = None, bridge: int = 0) -> None:
+        _, ang = _check_scan(np.zeros(np.size(angles)), angles, max_range)
+        if gap is not None and not (math.isfinite(gap) and gap > 0):
+            raise ValueError(f"gap: {gap!r} must be a finite value > 0 m")
+        if not (math.isfinite(gap_factor) and gap_factor > 0):
+            raise ValueError(f"gap_factor: {gap_factor!r} must be > 0")
+        if bridge not in (0, 1):
+            raise ValueError(f"bridge: {bridge!r} is not one of [0, 1]")
+        self.angles = ang
+        self.n = ang.size
+        self.max_range = float(max_range)
+        self.no_hit = self.max_range * (1.0 - NO_HIT_RTOL)
+        self.full_circle = bool(is_full_circle(ang) if full_circle is None else full_circle)
+        self.cos, self.sin = np.cos(ang), np.sin(ang)
+        self.gap, self.gap_factor, self.gap_floor, self.bridge = gap, gap_factor, gap_floor, bridge
+        n = self.n
+        self._next = (np.arange(n) + 1) % n
+        self._next2 = (np.arange(n) + 2) % n
+        # chord factor 2 sin(|dphi| / 2) between ray i and i+1 (i+2); 0 where no neighbour
+        self._chord1 = 2.0 * np.sin(np.abs(wrap_angle(ang[self._next] - ang)) / 2.0)
+        self._chord2 = 2.0 * np.sin(np.abs(wrap_angle(ang[self._next2] - ang)) / 2.0)
+        self._has1 = np.ones(n, dtype=bool)
+        self._has2 = np.ones(n, dtype=bool)
+        if not self.full_circle:
+            self._has1[-1:] = False
+            self._has2[-2:] = False
+        if n < 2:
+            self._has1[:] = False
+        if n < 3:
+            self._has2[:] = False
+
+    def points(self, ranges) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame hit coordinates ``(x, y)``, each ``(..., n)`` (m)."""
+        r = np.asarray(ranges, dtype=float)
+        return r * self.cos, r * self.sin
+
+    def _linked(self, r, x, y, hit, nxt, chord, has) -> np.ndarray:
+        d = np.hypot(x[..., nxt] - x, y[..., nxt] - y)
+        if self.gap is not None:
+            thr = self.gap
+        else:
+            thr = self.gap_factor * np.maximum(r, r[..., nxt]) * chord + self.gap_floor
+        return hit & hit[..., nxt] & (d < thr) & has
+
+    def labels(self, ranges, x=None, y=None) -> np.ndarray:
+        """Obstacle label of every ray, ``(..., n)`` int: -1 for no hit, else ``0, 1, ...`` per
+        scan (row), one label per group of linked hits (the rule of :func:`group_hits`; with
+        ``bridge`` a single no-hit ray inside a group does not split it). Labels are numbered
+        in ascending ray order; a group through the wrap-around of a 360-degree view has the
+        label of its part at the last rays."""
+        r = np.asarray(ranges, dtype=float)
+        if x is None or y is None:
+            x, y = self.points(r)
+        hit = np.isfinite(r) & (r < self.no_hit)
+        link = self._linked(r, x, y, hit, self._next, self._chord1, self._has1)
+        into = np.roll(link, 1, axis=-1)            # ray i is linked from ray i-1
+        if self.bridge:
+            two = self._linked(r, x, y, hit, self._next2, self._chord2, self._has2)
+            two &= ~hit[..., self._next]             # only across one no-hit ray
+            into |= np.roll(two, 2, axis=-1)
+            link |= two                              # for the wrap-around test below
+        start = hit & ~into
+        lab = np.cumsum(start, axis=-1) - 1
+        # a run through the wrap-around: the hits before the first start of a row continue
+        # its last group (a row linked all around has no start: one group, label 0)
+        if self.full_circle:
+            last = np.maximum(lab[..., -1:], 0)
+            lab = np.where(lab < 0, last, lab)
+        return np.where(hit, lab, -1)
+
+
 def group_hits(ranges, angles, max_range: float, gap: float | None = None, *,
                gap_factor: float = 3.0, gap_floor: float = 1e-3,
-               full_circle: bool | None = None) -> list[Intersections]:
+               full_circle: bool | None = None, bridge: int = 0) -> list[Intersections]:
     """Split one scan into per-obstacle :class:`Intersections` (Section 2.3).
 
     Args:
@@ -205,6 +290,7 @@ def group_hits(ranges, angles, max_range: float, gap: float | None = None, *,
             docstring with ``gap_factor`` and ``gap_floor`` (m).
         full_circle: whether the last and first ray are neighbours (360-degree field of view);
             ``None`` detects it with :func:`is_full_circle`.
+        bridge: 1 links hits across one no-hit ray (see :class:`ScanGeometry`).
 
     Returns:
         One :class:`Intersections` per obstacle, each numbered clockwise, with ``groups`` set to
@@ -213,51 +299,14 @@ def group_hits(ranges, angles, max_range: float, gap: float | None = None, *,
         angle), or after the largest empty gap for 360 degrees. Empty if nothing is hit.
     """
     rng, ang = _check_scan(ranges, angles, max_range)
-    if gap is not None and not (math.isfinite(gap) and gap > 0):
-        raise ValueError(f"gap: {gap!r} must be a finite value > 0 m")
-    if not (math.isfinite(gap_factor) and gap_factor > 0):
-        raise ValueError(f"gap_factor: {gap_factor!r} must be > 0")
-    hit = np.isfinite(rng) & (rng < max_range * (1.0 - NO_HIT_RTOL))
-    n = rng.size
-    if not np.any(hit):
+    geo = ScanGeometry(ang, max_range, gap, gap_factor=gap_factor, gap_floor=gap_floor,
+                       full_circle=full_circle, bridge=bridge)
+    lab = geo.labels(rng)
+    if not np.any(lab >= 0):
         return []
-    if full_circle is None:
-        full_circle = is_full_circle(ang)
-    pts = np.zeros((n, 2))
-    pts[hit] = np.stack([rng[hit] * np.cos(ang[hit]), rng[hit] * np.sin(ang[hit])], axis=-1)
-
-    def linked(i: int, j: int) -> bool:
-        if not (hit[i] and hit[j]):
-            return False
-        dist = float(np.hypot(*(pts[i] - pts[j])))
-        if gap is not None:
-            return dist < gap
-        dphi = abs(wrap_angle(ang[j] - ang[i]))
-        thr = gap_factor * max(rng[i], rng[j]) * 2.0 * math.sin(dphi / 2.0) + gap_floor
-        return dist < thr
-
-    # connected runs of linked neighbours
-    link_next = np.array([linked(i, i + 1) for i in range(n - 1)] +
-                         [bool(full_circle and n > 1 and linked(n - 1, 0))])
-    runs: list[list[int]] = []
-    if full_circle and np.all(link_next):
-        runs = [list(range(n))]  # surrounded: one obstacle all around
-    else:
-        # start right after a break so that a run through the wrap-around is not split
-        start = int((np.flatnonzero(~link_next)[0] + 1) % n) if full_circle else 0
-        current: list[int] = []
-        for k in range(n):
-            i = (start + k) % n
-            if hit[i]:
-                current.append(i)
-            if not link_next[i] and current:
-                runs.append(current)
-                current = []
-        if current:
-            runs.append(current)
-    start = None if full_circle else float(ang[-1])
-    groups = [Intersections.from_polar(rng[r], ang[r], ray_indices=np.asarray(r),
-                                       start_angle=start) for r in runs]
+    start = None if geo.full_circle else float(ang[-1])
+    groups = [Intersections.from_polar(rng[r], ang[r], ray_indices=r, start_angle=start)
+              for r in (np.flatnonzero(lab == k) for k in range(int(lab.max()) + 1))]
     order = clockwise_order([g.angles[0] for g in groups], start)
     out = []
     for gid, k in enumerate(order):
