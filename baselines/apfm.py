@@ -35,12 +35,11 @@ from formation_marl.baselines.tracking import (
     TrackingConfig,
     TrackingPolicy,
     cruise_speed,
-    parse_observation,
     pursuit_inputs,
 )
 from formation_marl.configio import bounds, validate
 from formation_marl.core import apfm
-from formation_marl.core.sensing import group_hits
+from formation_marl.core.sensing import ScanGeometry, intersections_of
 
 __all__ = ["APFMConfig", "APFMPolicy"]
 
@@ -85,6 +84,8 @@ class APFMPolicy(TrackingPolicy):
         self.config = config if config is not None else APFMConfig()
         c = self.config
         super().__init__(specs, c.tracking)
+        ref = self.specs[self.agents[0]]
+        self.geometry = ScanGeometry(ref.ray_angles, ref.r_d)
         self.params = {}
         for a, s in self.specs.items():
             p = c.potential
@@ -111,44 +112,58 @@ class APFMPolicy(TrackingPolicy):
         return near * (max(n - body_radius, rho_min) / n)
 
     def act(self, observations, infos=None) -> dict[str, np.ndarray]:
-        out = {}
+        present, ob = self._rows(observations)
+        if not present:
+            return {}
         c = self.config
-        for a in self.agents:
+        st = self.stack
+        L = self.layout
+        st.observe(ob.wheel_vel)
+        E_form = self.predictor.predict(ob.E_q, ob.v_w, ob.w_w, ob.comms)
+        E_q, v_ref, w_ref, v_hi, K2, adapt = st.formation_inputs(E_form, ob.v_w, ob.w_w, L.l,
+                                                                L.beta)
+        labels = self.geometry.labels(ob.ranges)
+        diags = {}
+        for k, a in enumerate(self.agents):
             if a not in observations:
                 continue
             spec = self.specs[a]
-            st = self.stacks[a]
-            ob = parse_observation(observations[a], spec)
-            st.observe(ob.wheel_vel)
-            E_form = self.predictors[a].predict(ob.E_q, ob.v_w, ob.w_w, ob.comms)
-            groups = group_hits(ob.ranges, spec.ray_angles, spec.r_d)
-            terms = apfm.obstacle_terms(groups, spec.obstacle_radius) if groups else []
             params = self.params[a]
+            groups = (intersections_of(ob.ranges[k], labels[k], self.geometry)
+                      if np.any(labels[k] >= 0) else [])
+            terms = apfm.obstacle_terms(groups, spec.obstacle_radius) if groups else []
             if c.hull_relative:
                 terms = [(self._to_hull(near, spec.body_radius, params.rho_min), centre)
                          for near, centre in terms]
             repelled = any(apfm.repulsive_magnitude(float(np.hypot(*near)), params) > 0.0
                            for near, _ in terms)
-            force = apfm.apfm_force(E_form[:2], terms, params)
+            force = apfm.apfm_force(E_form[k, :2], terms, params)
+            wp = None
             if repelled:
-                wp = apfm.apfm_waypoint(E_form[:2], terms, params)
-                v = cruise_speed(E_form, ob.v_w, ob.w_w, c.tracking.kinematic,
+                wp = apfm.apfm_waypoint(E_form[k, :2], terms, params)
+                v = cruise_speed(E_form[k], ob.v_w[k], ob.w_w[k], c.tracking.kinematic,
                                  c.cruise_speed_min, spec.v_max)
                 if float(np.hypot(wp[0], wp[1])) < 1e-9:  # local minimum: stop and wait
-                    E_q, v_w, w_w, v = np.zeros(3), 0.0, 0.0, 0.0
+                    E_q[k], v_ref[k], w_ref[k], v_hi[k] = 0.0, 0.0, 0.0, 0.0
                 else:
-                    E_q = wp.copy()
-                    v_w, w_w = pursuit_inputs(wp, v, spec.w_max)
-                out[a] = st.step(E_q, v_w, w_w, ob.wheel_vel, v_limit=v, adapt=False)
-            else:
-                E_q = E_form
-                out[a] = st.track_formation(E_form, ob.v_w, ob.w_w, spec.l, spec.beta,
-                                            ob.wheel_vel)
+                    E_q[k] = wp
+                    v_ref[k], w_ref[k] = pursuit_inputs(wp, v, spec.w_max)
+                    v_hi[k] = v
+                K2[k] = c.tracking.kinematic.K2
+                adapt[k] = False
+            diags[a] = (repelled, wp, force)
+        actions = st.step(E_q, v_ref, w_ref, ob.wheel_vel, v_hi, K2, adapt)
+        out = {}
+        for k, a in enumerate(self.agents):
+            if a not in diags:
+                continue
+            repelled, wp, force = diags[a]
+            out[a] = actions[k]
             self._diag[a] = {
                 "avoiding": bool(repelled), "mode": "apfm" if repelled else "formation",
-                "goacm_waypoint": E_q.copy() if repelled else None,
-                "tracking_error": st.E_q.copy(), "velocity_error": st.E_c.copy(),
-                "intersection": None, "force": force, "comms": bool(ob.comms)}
+                "goacm_waypoint": None if wp is None else E_q[k].copy(),
+                "tracking_error": st.E_q[k].copy(), "velocity_error": st.E_c[k].copy(),
+                "intersection": None, "force": force, "comms": bool(ob.comms[k])}
         return out
 
 

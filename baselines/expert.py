@@ -3,59 +3,56 @@
 ``ExpertPolicy`` reproduces the control flow of Fig. 10 (Dai & Lee) for every follower it is
 built for, acting ONLY on ``formation_v0`` observations (decoded through
 ``AgentSpec.obs_slices``) and the public ``AgentSpec``; it returns normalised wheel torques in
-``[-1, 1]^2``. ``docs/expert.md`` is the long description; in short, each control period:
+``[-1, 1]^2``. ``docs/expert.md`` is the long description; in short, each control period, for
+all its followers at once (numpy over followers and rays):
 
-1. **Perception** (per follower): ranges -> per-obstacle intersection sets ``A_1..A_n``
-   (Section 2.3, :func:`formation_marl.core.sensing.group_hits`); odometry from the measured
-   wheel speeds (eq. (6)); circular obstacles of the known radius (Section 3.1.2, the
-   ``AgentSpec.obstacle_radius`` sensor assumption) get a centre estimate ``B`` that is tracked
-   across scans in the odometry frame, its velocity is the least-squares slope of the centre
-   track (no simulator state is read).
+1. **Perception**: ranges -> hit points and per-obstacle groups (Section 2.3,
+   :class:`~formation_marl.core.sensing.ScanGeometry`, bridging single dropped rays); odometry
+   from the measured wheel speeds (eq. (6)); every group's velocity from successive scans in
+   the odometry frame (:class:`~formation_marl.core.sensing.ScanMotion`: scan-to-scan
+   registration for any outline, the centre track of a circle of the known radius
+   ``AgentSpec.obstacle_radius`` where one fits, Section 3.1.2). No simulator state is read.
 2. **Block (A)** (Fig. 10, Section 3.2): the nearest obstacle decides the GOACM variant (dynamic
-   (15)-(20) if it is a tracked circle moving faster than ``dynamic_speed``, else static
-   (9)-(14) on the merged set of the obstacles that form one cluster, Section 3.1.3); the
-   3.1.1 / 3.1.2 rule proposes ``A_1`` or ``A_n``; ``phi_wd`` (Case 1) and the leader link
-   (Case 2) decide whether GOACM starts (:func:`formation_marl.core.goacm.block_a`).
-3. **Team rule** (Section 3.1.4): the policy plans all its followers at once; a follower that
-   starts GOACM next to a team-mate avoiding (case 2) or starting to avoid (case 3) the SAME
-   obstacle takes the intersection given by their left/right relation.
-4. **Waypoint reaching**: the GOACM waypoint (14)/(20) is stored in the odometry frame and
-   tracked with (26) using ``v_w`` = the formation's catch-up pace (``tracking.cruise_speed``,
-   clipped to ``[cruise_speed_min, v_cap]``), the heading ``theta_w = phi +- alpha`` of
-   (14)/(20), and ``w_w`` = the turn rate of the circular arc tangent to the robot's heading
-   through the waypoint (pure pursuit). A new scan with the obstacle inside the shell replaces the
-   waypoint; after the obstacle leaves the shell the last waypoint is kept until reached
-   (at most ``hold_max_s``). Otherwise the robot tracks the eq. (8) formation waypoint.
-5. **Tracking stack** (:mod:`formation_marl.baselines.tracking`): (26) -> (28)/(32) ->
-   (37)/(40) -> ``tau / tau_max``.
+   (15)-(20) for a moving one, else static (9)-(14) on the merged set of the obstacles forming
+   one cluster with it, Section 3.1.3); the 3.1.1 / 3.1.2 rule proposes ``A_1`` or ``A_n``;
+   ``phi_wd`` (Case 1) and the leader link (Case 2) decide whether GOACM starts
+   (:func:`formation_marl.core.goacm.block_a`), with hysteresis on ``phi_wd`` and on the shell.
+3. **Team rule** (Section 3.1.4) for followers starting next to a team-mate that avoids the
+   same obstacle.
+4. **Waypoint reaching**: the GOACM waypoint (14)/(20), smoothed in the odometry frame, tracked
+   with (26) at the formation's catch-up pace (``tracking.cruise_speed``) by pure pursuit.
+   Otherwise the eq. (8) formation waypoint.
+5. **Safety layer** (an extension, :mod:`formation_marl.baselines.safety`, ``safety=None``
+   turns it off): the (26) command ``(v, w)`` is checked against the scan and replaced only if
+   it would bring the hull within ``SafetyConfig.margin`` of a sensed point.
+6. **Tracking stack** (:mod:`formation_marl.baselines.tracking`): (28) -> (37)/(40) ->
+   ``tau / tau_max``.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from formation_marl.baselines.base import BasePolicy, register_policy
+from formation_marl.baselines.safety import SafetyConfig, SafetyFilter
 from formation_marl.baselines.tracking import (
-    ParsedObservation,
+    BatchTrackingStack,
+    ObservationLayout,
     TrackingConfig,
-    TrackingStack,
     WaypointPredictor,
     cruise_speed,
-    parse_observation,
     pursuit_inputs,
 )
 from formation_marl.configio import bounds, validate
 from formation_marl.core import goacm
 from formation_marl.core.angles import wrap_angle
-from formation_marl.core.robot import body_velocity
-from formation_marl.core.sensing import Intersections, group_hits
+from formation_marl.core.sensing import Intersections, ScanGeometry, ScanMotion
 
-__all__ = ["ExpertConfig", "ExpertPolicy", "ObstacleTracker"]
+__all__ = ["ExpertConfig", "ExpertPolicy"]
 
 _POS = bounds(0.0, None, lo_open=True)
 _NONNEG = bounds(0.0, None)
@@ -67,207 +64,173 @@ MODES = ("formation", "goacm_static", "goacm_dynamic")
 class ExpertConfig:
     """Parameters of :class:`ExpertPolicy` (SI units). ``docs/expert.md`` explains each.
 
-    Attributes:
-        tracking: the shared tracking stack (paper gains by default).
+    GOACM and block (A) (paper Sections 3.1-3.2):
         epsilon: deadlock angle of eq. (11) (rad).
-        cruise_speed_min: lowest waypoint speed ``v_w`` (m/s) while tracking a GOACM waypoint.
-        cruise_speed_max: highest GOACM waypoint speed (m/s); None = the robot's ``v_max``.
-        hold_max_s: after the obstacle has left the protected shell, the last GOACM waypoint is
-            kept until it is reached or for at most this long (s); 0 disables the hold.
-        reach_tol: a held waypoint counts as reached when it is closer than this (m) or no
-            longer ahead of the robot (``x_E <= 0``).
+        shell_margin: added (m) to ``r_p`` and ``r_s`` of the AgentSpec: the paper's robot is
+            a point, ours a hull of radius ``body_radius`` with the ranges measured from its
+            centre. None = ``body_radius`` (shells measured from the hull); 0 = the paper's
+            numbers from the centre.
+        static_safe_factor: a static obstacle (9)-(14) uses ``static_safe_factor *
+            shell_margin`` (a moving one (15)-(20) the full margin): 0.75 leaves 0.30 m of free
+            space around a 0.2 m hull at ``r_p = r_s = 0.35`` m.
+        release_margin: hysteresis on release (m): GOACM that runs keeps running while the
+            nearest obstacle is within ``r_p + release_margin`` and either the paper's rule
+            holds (in the shell, ``|phi_wd| < pi/2``) or the straight way to the formation
+            waypoint (look-ahead) still passes the obstacle's static shell; it stops when that
+            way is clear or the obstacle is beyond the band (a robot passing along the safe line
+            ``r_s = r_p`` sits on the shell boundary and sees ``|phi_wd|`` near ``pi/2`` for a
+            while; with the paper's rule the flag flickers on and off there).
+        phi_hysteresis: hysteresis on Case 1 (rad): a robot that is not avoiding starts only
+            if ``|phi_wd| < pi/2 - phi_hysteresis`` (the paper: ``pi/2``).
+        encounter_memory_s: GOACM that restarts within this time (s) on the obstacle it was
+            released from (its nearest hit within ``same_obstacle_tol + 0.3`` m of the one at
+            release, odometry frame) continues the same encounter on the same side, and only
+            while that obstacle is in the straight way to the formation waypoint; 0 = off.
+        max_turn: an avoidance in which the robot has turned by more than this (rad, odometry
+            heading; the formation waypoint keeps behind the obstacle) is ended: the robot is
+            circling the obstacle.
+        held_back_s: a robot that the safety layer has held back for this long (s) while
+            tracking its formation waypoint starts GOACM on the nearest obstacle even outside
+            the shell (the waypoint is behind an obstacle the shell has not reached yet).
+        lookahead_s: Case 1 measures ``phi_wd`` to the formation waypoint moved this far ahead
+            (s) along (21)-(23) (a follower ON its waypoint has no direction to it); 0 = the
+            paper's current waypoint.
         cluster_gap: obstacles whose sensed points are closer than this (m) form one cluster
-            for the merged static GOACM of Section 3.1.3 (the robot cannot pass between them);
-            None = ``2 * body_radius + 0.1``.
-        dynamic_speed: a tracked circular obstacle whose estimated speed exceeds this (m/s)
-            uses the dynamic GOACM (15)-(20); slower or untracked ones the static (9)-(14).
-        circle_fit_tol: RMS residual (m) under which a hit set is accepted as a circle of the
-            known radius ``AgentSpec.obstacle_radius``.
-        velocity_window_s: time window (s) of the least-squares centre-track slope.
-        track_gate: largest centre displacement (m) between two scans for one track.
-        track_timeout_s: a track not seen for this long (s) is dropped.
-        same_obstacle_tol: two followers avoid the SAME obstacle (Section 3.1.4) when their
-            sensed points (expressed in one frame via the neighbour pose) come this close (m).
-        switch_hysteresis: the dynamic rule of 3.1.2 switches an already chosen intersection
-            only if the other one is closer to the relative velocity by this margin (rad).
-        predict_on_comms_loss: while the leader link is down, move the last received formation
-            waypoint along (21)-(23) (``tracking.WaypointPredictor``).
-        lookahead_s: Case 1 of block (A) measures ``phi_wd`` to the formation waypoint moved
-            this far ahead (s) along the waypoint model (21)-(23): a follower that is ON its
-            formation waypoint has no direction to it, while the waypoint's motion is what
-            carries the robot into the obstacle. 0 = the paper's current waypoint.
-        min_step: a GOACM waypoint closer than this (m) is moved along the obstacle surface
-            until it is this far (see ``_goacm_waypoint``); None = the robot's ``r_s``.
-        shell_margin: added (m) to ``r_p`` and ``r_s`` of the AgentSpec. The paper's robot is
-            a point ``O``: its shells are clearances. Our robots have a hull of radius
-            ``body_radius`` and ranges are measured from the axle midpoint, so ``r_p = 0.35``
-            m leaves only 0.15 m of free space around a 0.2 m hull. None = ``body_radius``
-            (shells measured from the hull); 0 = the paper's numbers from the centre.
-        static_safe_factor: for a static obstacle (9)-(14) both shells use
-            ``static_safe_factor * shell_margin`` (a moving obstacle (15)-(20) the full margin).
-            A static obstacle does not come toward the robot, so its shells can be tighter:
-            0.75 leaves 0.30 m of free space around a 0.2 m hull at ``r_p = r_s = 0.35`` m (full
-            margin: 0.35 m; the paper's point robot: 0.15 m): shorter detours and smaller
-            formation errors while passing (docs/expert.md).
-        smooth_s: time constant (s) of the exponential smoothing of successive GOACM waypoints
-            in the odometry frame (a coarse scan makes ``A_1``/``A_n`` jump between rays from
-            one period to the next); 0 = use each scan's waypoint as is.
+            for the merged static GOACM of 3.1.3 (passing between them would take the robot
+            inside ``r_s`` of one of them); None = ``2 * r_s`` of the static shell.
+        side_tie, side_horizon_s: 3.1.1 tie-break: when ``|angle(OA_1)|`` and
+            ``|angle(OA_n)|`` differ by less than ``side_tie`` (rad) the intersection closer in
+            angle to the formation waypoint ``side_horizon_s`` ahead is chosen; 0 = the paper's
+            rule only. A static obstacle keeps its side for the whole manoeuvre.
+        switch_hysteresis: the 3.1.2 rule switches an already chosen intersection of a moving
+            obstacle only if the other is closer to the relative velocity by this margin (rad).
+        same_obstacle_tol: two followers avoid the SAME obstacle (3.1.4) when their sensed
+            points, put in one frame with the neighbour pose, come this close (m).
         ignore_leader: while the leader link is up, range hits within ``2 body_radius`` of the
-            formation leader's position (known from the eq. (8) waypoint of the observation:
-            ``P_L = P_w + l (cos, sin)(beta + theta_L)``) are not obstacles. The leader keeps
-            its own distance ``l`` through the formation; without this, a follower whose shell
-            reaches its leader (``r_p + margin`` close to ``l``, e.g. Section 5.2's 0.7 m shell
-            with ``l = 1.2`` m) would run GOACM around the leader. Other followers stay
-            obstacles.
-        clearance_speed: cap the GOACM cruise speed (static obstacles) at this factor times
-            ``w_max`` times the clearance ``r_m - body_radius`` (m/s), see ``_cruise_speed``;
-            None = no cap.
-        phi_hysteresis: Case 1 of block (A) with hysteresis (rad): a robot that is not
-            avoiding starts GOACM only if ``|phi_wd| < pi/2 - phi_hysteresis``; once avoiding,
-            the paper's ``|phi_wd| < pi/2`` keeps it going. Without it, a robot that passes
-            an obstacle (``|phi_wd|`` crossing ``pi/2``) toggles GOACM on and off every step.
-        side_tie: static obstacles (3.1.1): when ``|angle(OA_1)|`` and ``|angle(OA_n)|`` from
-            the heading differ by less than this (rad) the paper's rule has no real preference
-            (a 32-ray scan quantises angles to 0.2 rad); the intersection closer in angle to
-            where the formation waypoint will be ``side_horizon_s`` ahead is chosen instead.
-            0 = the paper's rule only.
-        side_horizon_s: prediction time (s) of that tie-break: the formation waypoint moved
-            along (21)-(23) with the received ``(v_w, w_w)`` (an arc).
+            formation leader's position (from the eq. (8) waypoint of the observation) are not
+            obstacles to PLAN around (the safety layer still sees them), except hits closer
+            than the protected shell.
+        predict_on_comms_loss: while the leader link is down, move the last received formation
+            waypoint along (21)-(23).
+    Waypoint reaching (our reading of [17]):
+        min_step: a GOACM waypoint closer than this (m) is moved along the obstacle surface
+            until it is this far; None = the robot's ``r_s`` (static shell).
+        smooth_s: time constant (s) of the exponential smoothing of successive GOACM waypoints
+            in the odometry frame; 0 = each scan's waypoint as is.
+        hold_max_s, reach_tol: after release the last GOACM waypoint is kept until it is
+            closer than ``reach_tol`` (m), behind the robot, or ``hold_max_s`` (s) passed;
+            ``hold_max_s = 0`` disables the hold.
+        cruise_speed_min, cruise_speed_max: bounds (m/s) of the GOACM waypoint speed (None =
+            the robot's ``v_max``).
+        clearance_speed: cap of the static cruise speed at ``clearance_speed * w_max * (r_a -
+            body_radius)`` (m/s), ``r_a`` the shortest range within ``clearance_sector`` (rad)
+            of the heading: with 1 a turn at ``w_max`` has a radius no larger than the gap
+            ahead; None = no cap.
+    Perception:
+        dynamic_speed: an obstacle whose estimated speed exceeds this (m/s) is moving
+            (dynamic GOACM); it stays moving until it drops below half of it.
+        velocity_window_s: averaging time (s) of the velocity estimates.
+        track_gate: largest point displacement (m) between matched scans.
+        track_timeout_s: a track unseen for this long (s) is dropped.
+        circle_fit_tol: RMS residual (m) under which a group of >= 3 hits counts as a circle of
+            the known radius ``AgentSpec.obstacle_radius`` (its centre is then tracked).
+        bridge_dropouts: a single no-hit ray between two close hits does not split a group.
+    Safety layer:
+        safety: :class:`~formation_marl.baselines.safety.SafetyConfig`, or None for the
+            paper-pure GOACM without it.
+    tracking: the shared tracking stack
+        (:class:`~formation_marl.baselines.tracking.TrackingConfig`).
     """
 
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     epsilon: float = field(default=goacm.DEFAULT_EPSILON, metadata=bounds(0.0, 1.5, lo_open=True))
-    cruise_speed_min: float = field(default=0.15, metadata=_NONNEG)
-    cruise_speed_max: float | None = field(default=None, metadata=_POS)
-    hold_max_s: float = field(default=0.0, metadata=_NONNEG)
-    reach_tol: float = field(default=0.05, metadata=_POS)
-    cluster_gap: float | None = field(default=None, metadata=_POS)
-    dynamic_speed: float = field(default=0.05, metadata=_NONNEG)
-    circle_fit_tol: float = field(default=0.03, metadata=_POS)
-    velocity_window_s: float = field(default=0.3, metadata=_POS)
-    track_gate: float = field(default=0.25, metadata=_POS)
-    track_timeout_s: float = field(default=0.5, metadata=_POS)
-    same_obstacle_tol: float = field(default=0.3, metadata=_POS)
-    switch_hysteresis: float = field(default=0.2, metadata=_NONNEG)
-    predict_on_comms_loss: bool = True
-    lookahead_s: float = field(default=1.0, metadata=_NONNEG)
-    min_step: float | None = field(default=None, metadata=_POS)
     shell_margin: float | None = field(default=None, metadata=_NONNEG)
     static_safe_factor: float = field(default=0.75, metadata=bounds(0.0, 1.0))
-    smooth_s: float = field(default=0.15, metadata=_NONNEG)
-    ignore_leader: bool = True
-    clearance_speed: float | None = field(default=2.0, metadata=_POS)
+    release_margin: float = field(default=0.1, metadata=_NONNEG)
     phi_hysteresis: float = field(default=0.3, metadata=bounds(0.0, 1.5))
+    encounter_memory_s: float = field(default=3.0, metadata=_NONNEG)
+    max_turn: float = field(default=1.5 * math.pi, metadata=_POS)
+    held_back_s: float = field(default=0.3, metadata=_NONNEG)
+    lookahead_s: float = field(default=1.0, metadata=_NONNEG)
+    cluster_gap: float | None = field(default=None, metadata=_POS)
     side_tie: float = field(default=0.35, metadata=bounds(0.0, math.pi))
     side_horizon_s: float = field(default=3.0, metadata=_POS)
+    switch_hysteresis: float = field(default=0.2, metadata=_NONNEG)
+    same_obstacle_tol: float = field(default=0.3, metadata=_POS)
+    ignore_leader: bool = True
+    predict_on_comms_loss: bool = True
+    min_step: float | None = field(default=None, metadata=_POS)
+    smooth_s: float = field(default=0.15, metadata=_NONNEG)
+    hold_max_s: float = field(default=0.0, metadata=_NONNEG)
+    reach_tol: float = field(default=0.05, metadata=_POS)
+    cruise_speed_min: float = field(default=0.15, metadata=_NONNEG)
+    cruise_speed_max: float | None = field(default=None, metadata=_POS)
+    clearance_speed: float | None = field(default=1.0, metadata=_POS)
+    clearance_sector: float = field(default=math.pi / 3, metadata=bounds(0.0, math.pi))
+    dynamic_speed: float = field(default=0.1, metadata=_NONNEG)
+    velocity_window_s: float = field(default=0.6, metadata=_POS)
+    track_gate: float = field(default=0.15, metadata=_POS)
+    track_timeout_s: float = field(default=0.5, metadata=_POS)
+    circle_fit_tol: float = field(default=0.03, metadata=_POS)
+    bridge_dropouts: bool = True
+    safety: SafetyConfig | None = field(default_factory=SafetyConfig)
 
     def __post_init__(self) -> None:
         validate(self, "ExpertConfig")
 
 
-# ---------------------------------------------------------------------------------------------
-# obstacle velocity from successive scans
-
-
-class ObstacleTracker:
-    """Tracks centres of circular obstacles across scans in the odometry frame (Section 3.1.2).
-
-    Each scan's centre estimates ``B`` (odometry frame, m) are associated with the nearest
-    existing track within ``gate`` (m), else they open a new track. The velocity of a track is
-    the least-squares slope of its centre over the last ``window_s`` seconds (needs at least 3
-    samples spanning ``>= window_s / 3``), in m/s, odometry frame. Own motion is compensated
-    because the centres are stored in the odometry frame (dead reckoning, eq. (6)).
-    """
-
-    def __init__(self, dt: float, window_s: float, gate: float, timeout_s: float) -> None:
-        self.dt = float(dt)
-        self.window = max(3, int(round(window_s / dt)) + 1)
-        self.gate = float(gate)
-        self.timeout = max(1, int(round(timeout_s / dt)))
-        self.reset()
-
-    def reset(self) -> None:
-        self.k = 0
-        self._tracks: list[dict] = []
-
-    def update(self, centres_odom: Sequence[np.ndarray]) -> list[np.ndarray | None]:
-        """Feed this scan's centres; returns each centre's velocity estimate (or None)."""
-        self.k += 1
-        used: set[int] = set()
-        out: list[np.ndarray | None] = []
-        for c in centres_odom:
-            c = np.asarray(c, dtype=float)
-            best, best_d = None, self.gate
-            for j, tr in enumerate(self._tracks):
-                if j in used:
-                    continue
-                d = float(np.hypot(*(tr["c"][-1] - c)))
-                if d < best_d:
-                    best, best_d = j, d
-            if best is None:
-                self._tracks.append({"t": deque([self.k], maxlen=self.window),
-                                     "c": deque([c], maxlen=self.window), "seen": self.k})
-                used.add(len(self._tracks) - 1)
-                out.append(None)
-                continue
-            tr = self._tracks[best]
-            tr["t"].append(self.k)
-            tr["c"].append(c)
-            tr["seen"] = self.k
-            used.add(best)
-            out.append(self._velocity(tr))
-        self._tracks = [tr for tr in self._tracks if self.k - tr["seen"] <= self.timeout]
-        return out
-
-    def _velocity(self, tr: dict) -> np.ndarray | None:
-        t = np.asarray(tr["t"], dtype=float) * self.dt
-        if t.size < 3 or t[-1] - t[0] < (self.window - 1) * self.dt / 3.0:
-            return None
-        c = np.asarray(tr["c"], dtype=float)
-        tc = t - t.mean()
-        den = float(tc @ tc)
-        if den <= 0:
-            return None
-        v = (tc @ (c - c.mean(axis=0))) / den
-        return v if np.all(np.isfinite(v)) else None
+#: The ablation of docs/expert.md: the paper's GOACM without the safety layer.
+PAPER_PURE = ExpertConfig(safety=None)
 
 
 # ---------------------------------------------------------------------------------------------
-# per-agent state
+# per-follower state and per-period perception
 
 
 @dataclass
 class _Memory:
-    stack: TrackingStack
-    predictor: WaypointPredictor
-    tracker: ObstacleTracker
     avoiding: bool = False
     mode: str = "formation"
     use: str | None = None
-    held: np.ndarray | None = None      # GOACM waypoint (x, y, theta) in the odometry frame
-    held_steps: int = 0                 # steps since the obstacle left the shell (hold)
+    held: np.ndarray | None = None      # GOACM waypoint (x, y) in the odometry frame
+    held_steps: int = 0                 # periods since release (hold)
+    near: np.ndarray | None = None      # nearest hit of the GOACM obstacle, odometry frame
+    heading0: float | None = None       # odometry heading at the last period of avoidance
+    turned: float = 0.0                 # heading change since this encounter started (rad)
+    # the last encounter: (period of release, side, nearest hit in the odometry frame)
+    last: tuple | None = None
 
-    def reset(self) -> None:
-        self.stack.reset()
-        self.predictor.reset()
-        self.tracker.reset()
+    def release(self, period: int | None = None) -> None:
+        if period is not None and self.avoiding and self.use is not None \
+                and self.near is not None:
+            self.last = (period, self.use, self.near)
         self.avoiding, self.mode, self.use, self.held, self.held_steps = (
             False, "formation", None, None, 0)
+        self.heading0, self.turned = None, 0.0
+
+    def forget(self) -> None:
+        self.release()
+        self.near = self.last = None
 
 
 @dataclass
-class _Percept:
-    ob: ParsedObservation
-    groups: list[Intersections]
+class _Group:
+    inter: Intersections                # clockwise A_1..A_n of one obstacle (body frame)
+    r_min: float
+    velocity: np.ndarray                # body frame m/s
+    moving: bool
+    centre: np.ndarray | None           # body-frame circle centre (known radius) or None
+
+
+@dataclass
+class _Plan:
+    k: int
+    groups: list[_Group]
     r_m: float
-    E_form: np.ndarray
-    centres: list[np.ndarray | None]      # body-frame circle centre per group (or None)
-    velocities: list[np.ndarray | None]   # body-frame obstacle velocity per group (or None)
-    v_robot: float
-    # candidate GOACM problem of this step
-    kind: str | None = None               # "goacm_static" / "goacm_dynamic" / None
+    kind: str | None = None
     inter: Intersections | None = None
     centre: np.ndarray | None = None
+    velocity: np.ndarray | None = None
     own_use: str | None = None
     rel_velocity: np.ndarray | None = None
     decision: goacm.BlockADecision | None = None
@@ -280,7 +243,8 @@ class ExpertPolicy(BasePolicy):
     """GOACM + adaptive controllers for a team of followers (one instance plans them all).
 
     Args:
-        specs: agent -> ``AgentSpec`` (``env.agent_spec(agent)``), the only knowledge used.
+        specs: agent -> ``AgentSpec`` (``env.agent_spec(agent)``), the only knowledge used; the
+            agents must be followers of one env (same robot, sensor and observation layout).
         config: :class:`ExpertConfig`.
     """
 
@@ -290,15 +254,45 @@ class ExpertPolicy(BasePolicy):
         specs = dict(specs)
         super().__init__(list(specs))
         self.specs = specs
-        self.config = config if config is not None else ExpertConfig()
-        c = self.config
-        self.memory = {
-            a: _Memory(stack=TrackingStack.from_spec(s, c.tracking),
-                       predictor=WaypointPredictor(s.dt),
-                       tracker=ObstacleTracker(s.dt, c.velocity_window_s, c.track_gate,
-                                               c.track_timeout_s))
-            for a, s in specs.items()}
+        self.config = c = config if config is not None else ExpertConfig()
+        sl = [specs[a] for a in self.agents]
+        self.layout = ObservationLayout(sl)
+        self.stack = BatchTrackingStack.from_specs(sl, c.tracking)
+        self.predictor = WaypointPredictor(sl[0].dt)
+        ref = sl[0]
+        self.geometry = ScanGeometry(ref.ray_angles, ref.r_d, bridge=1 if c.bridge_dropouts
+                                     else 0)
+        dt = ref.dt
+        self.motion = ScanMotion(self.geometry, len(sl), dt, gate=c.track_gate,
+                                 moving_speed=c.dynamic_speed, timeout_s=c.track_timeout_s,
+                                 window_s=c.velocity_window_s)
+        self.hull = np.array([s.body_radius for s in sl])
+        hint = ref.obstacle_radius
+        self._radii = () if hint is None else (float(hint),)
+        self._track_range = 0.8 * ref.r_d
+        ang = np.asarray(ref.ray_angles)
+        self._ray_spacing = float(np.max(np.diff(ang))) if ang.size > 1 else math.pi
+        margin = self.hull if c.shell_margin is None else np.full(len(sl), c.shell_margin)
+        self._r_p = {"goacm_dynamic": np.array([s.r_p for s in sl]) + margin,
+                     "goacm_static": np.array([s.r_p for s in sl]) + c.static_safe_factor
+                     * margin}
+        self._r_s = {"goacm_dynamic": np.array([s.r_s for s in sl]) + margin,
+                     "goacm_static": np.array([s.r_s for s in sl]) + c.static_safe_factor
+                     * margin}
+        self._keep_leader = self._r_p["goacm_dynamic"]
+        # the safety margin never exceeds half the free space of the static shell: the layer
+        # must not stop a robot before GOACM (the planner) sees the obstacle in its shell
+        margin = (None if c.safety is None else
+                  np.minimum(c.safety.margin, 0.5 * (self._r_p["goacm_static"] - self.hull)))
+        self._held_back = np.zeros(len(sl), dtype=np.int64)  # periods the layer held it
+        self.safety = (None if c.safety is None else
+                       SafetyFilter([s.body_radius for s in sl], [s.v_max for s in sl],
+                                    [s.w_max for s in sl], c.safety, margin=margin))
+        self.memory = {a: _Memory() for a in self.agents}
+        self._period = 0
+        self._poses = np.zeros((len(sl), 3))
         self._diag: dict[str, dict] = {}
+        self._raw: dict[str, tuple] = {}
 
     @classmethod
     def from_env(cls, env, agents: Sequence[str], config: ExpertConfig | None = None
@@ -308,190 +302,284 @@ class ExpertPolicy(BasePolicy):
 
     def reset(self, seed: int | None = None) -> None:
         """Clear all memory (odometry, tracks, held waypoints, adaptive estimates)."""
+        self.stack.reset()
+        self.predictor.reset()
+        self.motion.reset()
+        self._held_back[:] = 0
         for m in self.memory.values():
-            m.reset()
+            m.forget()
+        self._period = 0
         self._diag = {}
+        self._raw = {}
 
     def diagnostics(self) -> dict[str, dict]:
         """Per agent, for the last :meth:`act`: ``avoiding`` (bool), ``mode``
         (``formation`` / ``goacm_static`` / ``goacm_dynamic``), ``goacm_waypoint`` (body-frame
-        (x, y, theta) being tracked while avoiding, else None), ``tracking_error`` (the E_q (24)
-        fed to (26)), ``velocity_error`` (E_c (34)), ``intersection`` (``"first"``/``"last"``
-        or None) and extras ``reason`` (block (A)), ``team_case``, ``r_m``, ``comms``,
-        ``obstacle_velocity`` (body frame m/s of the GOACM obstacle, dynamic mode)."""
+        (x, y, theta) being tracked while avoiding, else None), ``tracking_error`` (the E_q
+        (24) fed to (26)), ``velocity_error`` (E_c (34)), ``intersection`` (``"first"`` /
+        ``"last"`` or None) and extras ``reason`` (block (A)), ``team_case``, ``r_m``,
+        ``comms``, ``obstacle_velocity`` (body frame m/s of the GOACM obstacle in dynamic
+        mode), ``nearest_velocity`` (body-frame velocity estimate of the nearest sensed
+        obstacle, or None), ``command`` (the (v, w) sent to (28)), ``nominal_command`` (the
+        (26) output before the safety layer), ``safety_active`` and ``cruise_speed``."""
+        for a, raw in self._raw.items():
+            self._diag[a] = self._diag_of(*raw)
+        self._raw = {}
         return {a: dict(d) for a, d in self._diag.items()}
 
     # ----------------------------------------------------------------------- perception
-    def _shells(self, spec, kind: str | None = None) -> tuple[float, float]:
-        """Effective ``(r_p, r_s)`` (m): the spec's shells plus ``shell_margin`` (times
-        ``static_safe_factor`` for a static GOACM problem, ``kind == "goacm_static"``)."""
-        m = self.config.shell_margin
-        m = spec.body_radius if m is None else m
-        if kind == "goacm_static":
-            m = m * self.config.static_safe_factor
-        return spec.r_p + m, spec.r_s + m
+    def _shell(self, kind: str | None, k: int) -> tuple[float, float]:
+        key = "goacm_dynamic" if kind == "goacm_dynamic" else "goacm_static"
+        return float(self._r_p[key][k]), float(self._r_s[key][k])
 
-    def _cluster_gap(self, spec) -> float:
+    def _cluster_gap(self, k: int) -> float:
         g = self.config.cluster_gap
-        return 2.0 * spec.body_radius + 0.1 if g is None else g
+        return 2.0 * float(self._r_s["goacm_static"][k]) if g is None else g
 
-    def _perceive(self, agent: str, obs) -> _Percept:
-        spec = self.specs[agent]
-        mem = self.memory[agent]
-        c = self.config
-        ob = parse_observation(obs, spec)
-        odo = mem.stack.observe(ob.wheel_vel)
-        v_robot = body_velocity(ob.wheel_vel, spec.robot)[0]
-        ranges = ob.ranges
-        if c.ignore_leader and ob.comms:
-            ranges = self._mask_leader(spec, ob, self._shells(spec)[0])
-        groups = group_hits(ranges, spec.ray_angles, spec.r_d)
-        r_m = min((float(np.min(g.ranges)) for g in groups), default=float(spec.r_d))
-        E_form = (mem.predictor.predict(ob.E_q, ob.v_w, ob.w_w, ob.comms)
-                  if c.predict_on_comms_loss else ob.E_q.copy())
-        centres: list[np.ndarray | None] = [None] * len(groups)
-        velocities: list[np.ndarray | None] = [None] * len(groups)
-        radius = spec.obstacle_radius
-        if radius is not None:
-            idx, odom_centres = [], []
-            for k, g in enumerate(groups):
-                if g.n < 3:
+    def _perceive(self, ob, poses, E_form):
+        """Hit points, group labels, per-ray velocities (body frame), leader mask."""
+        geo = self.geometry
+        x, y = geo.points(ob.ranges)
+        labels = geo.labels(ob.ranges, x, y)
+        hit = labels >= 0
+        rows = np.flatnonzero(hit.any(axis=1))
+        leader = None
+        if rows.size:
+            L = self.layout
+            a = L.beta + E_form[:, 2]
+            lx = (E_form[:, 0] + L.l * np.cos(a))[:, None]
+            ly = (E_form[:, 1] + L.l * np.sin(a))[:, None]
+            leader = (((x - lx) ** 2 + (y - ly) ** 2 < (2.0 * self.hull[:, None]) ** 2)
+                      & hit & ob.comms[:, None])
+        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+        xy_odom = np.empty(x.shape + (2,))
+        xy_odom[..., 0] = c * x - s * y + poses[:, :1]
+        xy_odom[..., 1] = s * x + c * y + poses[:, 1:2]
+        centres = self._circle_centres(rows, labels, x, y, ob.ranges, leader, poses)
+        vel_odom, moving, _ = self.motion.update(xy_odom, labels, centres)
+        vel = np.empty_like(vel_odom)
+        vel[..., 0] = c * vel_odom[..., 0] + s * vel_odom[..., 1]
+        vel[..., 1] = -s * vel_odom[..., 0] + c * vel_odom[..., 1]
+        plan_labels = labels
+        if self.config.ignore_leader and leader is not None:
+            mask = leader & (ob.ranges >= self._keep_leader[:, None])
+            if np.any(mask):
+                plan_labels = geo.labels(np.where(mask, geo.max_range, ob.ranges), x, y)
+        return x, y, labels, plan_labels, vel, moving, centres
+
+    def _circle_centres(self, rows, labels, x, y, ranges, leader, poses) -> dict | None:
+        """Centre candidates for a circle of the known radius ``AgentSpec.obstacle_radius``
+        (Section 3.1.2) of every group that could be one: >= 2 hits, within ``track_range``,
+        no wider than such a circle can look from there, not the formation leader:
+        ``(robot, label) -> [(radius, x, y, confirmed, B, hits)]`` (odometry frame; ``B`` body
+        frame; ``confirmed`` for >= 3 hits within ``circle_fit_tol``), for
+        :meth:`ScanMotion.update`. All groups are fitted at once
+        (:func:`~formation_marl.core.goacm.fit_known_circles`)."""
+        if not rows.size or not self._radii:
+            return None
+        radius = self._radii[0]
+        geo = self.geometry
+        keys, ray_lists = [], []
+        for f in rows:
+            lab = labels[f]
+            for g in range(int(lab.max()) + 1):
+                rays = np.flatnonzero(lab == g)
+                if rays.size < 2 or leader[f, rays].all():
                     continue
-                B = goacm.estimate_circle_center(g, radius)
-                res = np.hypot(*(g.points - B).T) - radius
-                if float(np.sqrt(np.mean(res ** 2))) < c.circle_fit_tol:
-                    centres[k] = B
-                    idx.append(k)
-                    odom_centres.append(mem.stack.odometry.to_frame(B))
-            vels = mem.tracker.update(odom_centres)
-            cth, sth = math.cos(odo[2]), math.sin(odo[2])
-            for k, v in zip(idx, vels, strict=True):
-                if v is not None:  # odometry frame -> body frame
-                    velocities[k] = np.array([cth * v[0] + sth * v[1], -sth * v[0] + cth * v[1]])
-        return _Percept(ob=ob, groups=groups, r_m=r_m, E_form=E_form, centres=centres,
-                        velocities=velocities, v_robot=v_robot)
+                r_min = float(ranges[f, rays].min())
+                if r_min > self._track_range:
+                    continue
+                # a circle of radius R at range r_min spans 2 asin(R / (r_min + R))
+                span = 2.0 * math.asin(min(1.0, radius / (r_min + radius)))
+                if rays.size > span / self._ray_spacing + 2.5:
+                    continue
+                keys.append((int(f), g))
+                ray_lists.append(geo.clockwise_rays(rays))
+        if not keys:
+            return None
+        M = max(r.size for r in ray_lists)
+        G = len(keys)
+        fidx = np.array([k[0] for k in keys])
+        ridx = np.zeros((G, M), dtype=np.int64)
+        mask = np.zeros((G, M), dtype=bool)
+        for i, r in enumerate(ray_lists):
+            ridx[i, :r.size] = r
+            mask[i, :r.size] = True
+        P = np.stack([x[fidx[:, None], ridx], y[fidx[:, None], ridx]], -1)
+        B, rms = goacm.fit_known_circles(P, mask, radius)
+        hits = mask.sum(axis=1)
+        tol = self.config.circle_fit_tol
+        confirmed = (hits >= 3) & (rms < tol)
+        sub = np.flatnonzero(confirmed)
+        if sub.size:
+            # a circle of another size fits a short arc within the tolerance too, but its
+            # centre then slides with the viewpoint: confirmed only if neither half nor twice
+            # the known radius fits clearly better
+            for other in (0.5 * radius, 2.0 * radius):
+                _, rms_o = goacm.fit_known_circles(P[sub], mask[sub], other)
+                confirmed[sub] &= ~(rms_o < 0.5 * rms[sub] - 0.002)
+        th = poses[fidx, 2]
+        ca, sa = np.cos(th), np.sin(th)
+        ox = ca * B[:, 0] - sa * B[:, 1] + poses[fidx, 0]
+        oy = sa * B[:, 0] + ca * B[:, 1] + poses[fidx, 1]
+        return {key: [(radius, float(ox[i]), float(oy[i]), bool(confirmed[i]), B[i],
+                       int(hits[i]))] for i, key in enumerate(keys)}
 
-    @staticmethod
-    def _mask_leader(spec, ob: ParsedObservation, keep_within: float = 0.0) -> np.ndarray:
-        """Ranges with the hits on the formation leader's hull replaced by ``r_d`` (no hit),
-        except hits closer than ``keep_within`` (m, the protected shell): a leader that close
-        is an obstacle like any other (e.g. while the follower avoids something else)."""
-        E = ob.E_q
-        a = spec.beta + float(E[2])
-        leader = E[:2] + spec.l * np.array([math.cos(a), math.sin(a)])
-        ang = spec.ray_angles_array
-        pts = ob.ranges[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-        near = np.hypot(*(pts - leader).T) < 2.0 * spec.body_radius
-        out = ob.ranges.copy()
-        out[near & (ob.ranges < spec.r_d) & (ob.ranges >= keep_within)] = spec.r_d
+    def _groups(self, k, ranges, labels, x, y, vel, moving, centres, raw_labels) -> list[_Group]:
+        geo = self.geometry
+        lab = labels[k]
+        out = []
+        for g in range(int(lab.max()) + 1):
+            rays = geo.clockwise_rays(np.flatnonzero(lab == g))
+            r = ranges[k, rays]
+            pts = np.stack([x[k, rays], y[k, rays]], -1)
+            inter = Intersections.trusted(pts, r, geo.angles[rays], rays,
+                                          np.full(rays.size, len(out)))
+            near = int(rays[int(np.argmin(r))])
+            chosen = self.motion.chosen.get((int(k), int(raw_labels[k, near])))
+            centre = None if chosen is None else chosen[4]
+            out.append(_Group(inter, float(r.min()), vel[k, near], bool(moving[k, near]),
+                              centre))
         return out
 
-    def _candidate(self, agent: str, p: _Percept) -> None:
-        """Fill the GOACM problem of this step (variant, intersections, own 3.1.1/3.1.2 rule)
-        and the block (A) decision."""
-        spec = self.specs[agent]
-        mem = self.memory[agent]
+    # ----------------------------------------------------------------------- block (A)
+    def _candidate(self, p: _Plan, mem: _Memory, E_form, v_w, w_w, v_robot, comms) -> None:
+        """The GOACM problem of this period (variant, intersections, own 3.1.1 / 3.1.2 rule)
+        and the block (A) decision with its hystereses."""
         c = self.config
+        k = p.k
+        phi = None
+        blocked = blocked_start = recent = False
         if p.groups:
-            near = int(np.argmin([float(np.min(g.ranges)) for g in p.groups]))
-            vel = p.velocities[near]
-            if (p.centres[near] is not None and vel is not None
-                    and float(np.hypot(*vel)) > c.dynamic_speed):
+            near = int(np.argmin([g.r_min for g in p.groups]))
+            g = p.groups[near]
+            if g.moving:
                 p.kind = "goacm_dynamic"
-                p.inter = p.groups[near]
-                p.centre = p.centres[near]
-                p.rel_velocity = np.array([p.v_robot, 0.0]) - vel
+                p.inter = g.inter
+                p.velocity = g.velocity
+                p.centre = g.centre if g.centre is not None else self._centre_guess(k, g)
+                p.rel_velocity = np.array([v_robot, 0.0]) - g.velocity
                 p.own_use = goacm.choose_dynamic(p.inter, p.rel_velocity)
                 if mem.avoiding and mem.mode == "goacm_dynamic" and mem.use is not None \
                         and mem.use != p.own_use:
-                    # hysteresis on the 3.1.2 rule
                     psi = math.atan2(p.rel_velocity[1], p.rel_velocity[0])
                     d_keep = abs(wrap_angle(p.inter.angles[p.inter.index(mem.use)] - psi))
                     d_new = abs(wrap_angle(p.inter.angles[p.inter.index(p.own_use)] - psi))
                     if d_new > d_keep - c.switch_hysteresis:
                         p.own_use = mem.use
             else:
-                cluster = self._cluster(p.groups, near, self._cluster_gap(spec))
+                cluster = self._cluster(p.groups, near, self._cluster_gap(k))
                 p.kind = "goacm_static"
-                p.inter = goacm.merge_intersections([p.groups[k] for k in cluster])
+                p.inter = (p.groups[near].inter if len(cluster) == 1 else
+                           goacm.merge_intersections([p.groups[j].inter for j in cluster]))
                 p.own_use = goacm.choose_static(p.inter)
                 ang = p.inter.angles
                 if abs(abs(float(ang[0])) - abs(float(ang[-1]))) < c.side_tie:
-                    fut = self._future_waypoint(p, c.side_horizon_s)
+                    fut = _future_waypoint(E_form, v_w, w_w, c.side_horizon_s)
                     psi = math.atan2(fut[1], fut[0])
                     d_first = abs(wrap_angle(float(ang[0]) - psi))
                     d_last = abs(wrap_angle(float(ang[-1]) - psi))
                     p.own_use = "first" if d_first <= d_last else "last"
                 if mem.avoiding and mem.mode == "goacm_static" and mem.use is not None:
                     p.own_use = mem.use  # latched for the whole manoeuvre
-            anchor = p.inter.angles[p.inter.index(p.own_use)]
-            phi = goacm.phi_wd(float(anchor), self._lookahead(p))
-        else:
-            phi = None
-        r_p, _ = self._shells(spec, p.kind)
-        p.decision = goacm.block_a(p.r_m, spec.r_d, min(r_p, spec.r_d), phi, p.ob.comms)
+            if not mem.avoiding and mem.last is not None:
+                # the obstacle released shortly before: the same encounter, the same side
+                k_rel, side, point = mem.last
+                if (self._period - k_rel) * self.layout.specs[k].dt < c.encounter_memory_s:
+                    here = self._odom_point(k, p.inter.points[int(np.argmin(p.inter.ranges))])
+                    if float(np.hypot(*(here - point))) < c.same_obstacle_tol + 0.3:
+                        p.own_use, recent = side, True
+            anchor = float(p.inter.angles[p.inter.index(p.own_use)])
+            th = float(E_form[2])
+            ahead = E_form[:2] + c.lookahead_s * v_w * np.array([math.cos(th), math.sin(th)])
+            phi = goacm.phi_wd(anchor, ahead)
+            r_ps = self._shell("goacm_static", k)[0]
+            blocked_start = _in_the_way(p.inter.points, ahead, r_ps, r_ps)
+            blocked = _in_the_way(p.inter.points, ahead, r_ps + c.release_margin, r_ps)
+        r_p, _ = self._shell(p.kind, k)
+        r_d = self.layout.r_d
+        if self._held_back[k] * self.layout.specs[k].dt > c.held_back_s:
+            # the safety layer has held the robot back from this obstacle before it reached
+            # the shell: the obstacle is in the way, GOACM plans around it (ours)
+            r_p = max(r_p, p.r_m + 1e-6)
+        p.decision = goacm.block_a(p.r_m, r_d, min(r_p, r_d), phi, comms)
         p.start = bool(p.decision.start and p.inter is not None)
+        if mem.avoiding and comms and p.inter is not None:
+            # release (ours): an avoiding robot keeps GOACM while the obstacle is within
+            # release_margin beyond r_p and the paper's Case 1 holds (|phi_wd| < pi/2) or it is
+            # within r_p + release_margin of the straight way to the formation waypoint
+            # (look-ahead): once the way is clear (or the obstacle beyond the band) it goes to
+            # its slot without meeting the obstacle again
+            if mem.heading0 is not None:
+                mem.turned += float(wrap_angle(self._poses[k, 2] - mem.heading0))
+                mem.heading0 = float(self._poses[k, 2])
+            if abs(mem.turned) > c.max_turn:
+                p.start = False  # circling the obstacle: give up this encounter
+                p.decision = goacm.BlockADecision(False, False, "orbit")
+            elif p.r_m < r_p + c.release_margin and (blocked or abs(phi) < math.pi / 2):
+                if not p.start:
+                    p.decision = goacm.BlockADecision(True, False, "in_the_way")
+                p.start = True
+            elif p.start or p.decision.reason == "moving_away":
+                p.start = False
+                p.decision = goacm.BlockADecision(False, False, "way_clear")
         if (p.start and not mem.avoiding and p.decision.reason == "in_shell"
-                and abs(phi) > math.pi / 2 - c.phi_hysteresis):
-            # Case 1 with hysteresis: a robot that just stopped avoiding because the
-            # obstacle fell behind (|phi_wd| ~ pi/2) does not restart on every flicker
+                and (abs(phi) > math.pi / 2 - c.phi_hysteresis or (recent and not blocked_start))):
+            # Case 1 with hysteresis; an obstacle released moments ago (the same encounter)
+            # restarts GOACM only while it is in the straight way to the formation waypoint
             p.start = False
             p.decision = goacm.BlockADecision(False, False, "moving_away")
         p.use = p.own_use
 
-    def _lookahead(self, p: _Percept) -> np.ndarray:
-        """Body-frame formation waypoint ``lookahead_s`` ahead along (21)-(23) (Case 1)."""
-        T = self.config.lookahead_s
-        th = float(p.E_form[2])
-        return p.E_form[:2] + T * p.ob.v_w * np.array([math.cos(th), math.sin(th)])
+    def _centre_guess(self, k: int, g: _Group) -> np.ndarray:
+        """A moving obstacle without a fitted circle: its centre behind the nearest hit by the
+        known radius (or half the group's extent)."""
+        radius = self.specs[self.agents[k]].obstacle_radius
+        pts = g.inter.points
+        if radius is None:
+            radius = max(0.5 * float(np.hypot(*(pts[0] - pts[-1]))), 0.1)
+        j = int(np.argmin(g.inter.ranges))
+        u = pts[j] / max(float(np.hypot(*pts[j])), 1e-9)
+        return pts[j] + radius * u
 
     @staticmethod
-    def _future_waypoint(p: _Percept, T: float) -> np.ndarray:
-        """Body-frame formation waypoint ``T`` (s) ahead along (21)-(23): an arc of speed
-        ``v_w`` and turn rate ``w_w`` from the current waypoint pose ``E_form``."""
-        th, v, w = float(p.E_form[2]), float(p.ob.v_w), float(p.ob.w_w)
-        if abs(w) < 1e-6:
-            step = v * T * np.array([math.cos(th), math.sin(th)])
-        else:
-            step = (v / w) * np.array([math.sin(th + w * T) - math.sin(th),
-                                       -math.cos(th + w * T) + math.cos(th)])
-        return p.E_form[:2] + step
-
-    @staticmethod
-    def _cluster(groups: list[Intersections], seed: int, gap: float) -> list[int]:
+    def _cluster(groups: list[_Group], seed: int, gap: float) -> list[int]:
         """Indices of the groups connected to ``seed`` by point gaps below ``gap`` (3.1.3)."""
         members = [seed]
         todo = [seed]
         while todo:
-            k = todo.pop()
+            i = todo.pop()
+            a = groups[i].inter.points
             for j, g in enumerate(groups):
                 if j in members:
                     continue
-                d = np.min(np.hypot(*(groups[k].points[:, None, :] - g.points[None, :, :]).T))
-                if float(d) < gap:
+                b = g.inter.points
+                d2 = (a[:, None, 0] - b[None, :, 0]) ** 2 + (a[:, None, 1] - b[None, :, 1]) ** 2
+                if float(d2.min()) < gap * gap:
                     members.append(j)
                     todo.append(j)
         return sorted(members)
 
     # ----------------------------------------------------------------------- team rule
-    def _same_obstacle(self, i: str, n: str, pi: _Percept, pn: _Percept) -> bool:
+    def _same_obstacle(self, i: str, n: str, pi: _Plan, pn: _Plan, nb) -> bool:
         spec = self.specs[i]
         if n not in spec.neighbours or pi.inter is None or pn.inter is None:
             return False
-        row = pi.ob.neighbours[spec.neighbours.index(n)]
+        row = nb[spec.neighbours.index(n)]
         if row[3] < 0.5:
             return False
         dx, dy, dth = float(row[0]), float(row[1]), float(row[2])
         cth, sth = math.cos(dth), math.sin(dth)
         pts = pn.inter.points
-        pts_i = np.stack([cth * pts[:, 0] - sth * pts[:, 1] + dx,
-                          sth * pts[:, 0] + cth * pts[:, 1] + dy], axis=-1)
-        d = np.min(np.hypot(*(pi.inter.points[:, None, :] - pts_i[None, :, :]).T))
-        return float(d) < self.config.same_obstacle_tol
+        px = cth * pts[:, 0] - sth * pts[:, 1] + dx
+        py = sth * pts[:, 0] + cth * pts[:, 1] + dy
+        a = pi.inter.points
+        d2 = (a[:, None, 0] - px[None, :]) ** 2 + (a[:, None, 1] - py[None, :]) ** 2
+        return float(d2.min()) < self.config.same_obstacle_tol ** 2
 
-    def _team_rule(self, percepts: dict[str, _Percept]) -> None:
+    def _team_rule(self, plans: dict[str, _Plan], neighbours) -> None:
         forced: dict[str, str] = {}
-        for i, pi in percepts.items():
+        for i, pi in plans.items():
             if not pi.start:
                 continue
             if i in forced:
@@ -500,12 +588,13 @@ class ExpertPolicy(BasePolicy):
             mem_i = self.memory[i]
             if mem_i.avoiding and mem_i.mode == pi.kind and mem_i.use is not None:
                 continue  # already avoiding: keeps its choice
-            for n, pn in percepts.items():
+            for n, pn in plans.items():
                 if n == i or not (self.memory[n].avoiding or pn.start):
                     continue
-                if not self._same_obstacle(i, n, pi, pn):
+                nb = neighbours[pi.k]
+                if not self._same_obstacle(i, n, pi, pn, nb):
                     continue
-                row = pi.ob.neighbours[self.specs[i].neighbours.index(n)]
+                row = nb[self.specs[i].neighbours.index(n)]
                 choice = goacm.team_intersection_choice(
                     np.zeros(2), row[:2], n_needs_avoidance=pn.start,
                     n_avoiding=self.memory[n].avoiding, own_choice_i=pi.own_use,
@@ -515,24 +604,23 @@ class ExpertPolicy(BasePolicy):
                     forced[n] = choice.n
                 break
 
-    # ----------------------------------------------------------------------- acting
-    def _goacm_waypoint(self, agent: str, p: _Percept) -> np.ndarray:
+    # ----------------------------------------------------------------------- waypoint
+    def _goacm_waypoint(self, p: _Plan) -> np.ndarray:
         """GOACM waypoint (14)/(20), body frame, extended along the surface when too close.
 
         (14)/(20) put the waypoint ``S`` at ``r_s`` from the surface point ``A`` on the safe
         line; when the robot itself is already about ``r_s`` from ``A`` (it starts GOACM at the
         shell ``r_p = r_s``), ``S`` lies at the robot and its direction is meaningless (the
-        deadlock of Fig. 6 in general form). If ``|S| < min_step`` the waypoint is moved along
-        the surface direction past ``A`` (static: the line ``A_2 -> A_1``; a single measured
-        line or a circle: the tangent at ``A`` on the side of the +- of (14)/(20)) until it is
-        ``min_step`` away; if it is then still behind the robot (the robot is closer than
-        ``r_s`` to the surface), the waypoint is ``min_step`` along that surface direction from
-        the robot itself, shifted by ``r_s - r_m`` away from the nearest sensed point. Its
-        heading is the direction of ``OS`` as in (14)/(20).
+        deadlock of Fig. 6 in general form). If ``|S| < min_step`` or ``S`` is behind the robot
+        the waypoint is moved along the surface direction past ``A`` (static: the line
+        ``A_2 -> A_1``; a single measured line or a circle: the tangent at ``A`` on the side of
+        the +- of (14)/(20)) until it is ``min_step`` away; if it is then still behind the
+        robot (the robot is closer than ``r_s`` to the surface), the waypoint is ``min_step``
+        along that surface direction from the robot itself, shifted by ``r_s - r_m`` away from
+        the nearest sensed point. Its heading is the direction of ``OS`` as in (14)/(20).
         """
-        spec = self.specs[agent]
         eps = self.config.epsilon
-        _, r_s = self._shells(spec, p.kind)
+        _, r_s = self._shell(p.kind, p.k)
         if p.kind == "goacm_dynamic":
             sol = goacm.dynamic_solution(p.inter, p.centre, p.use, r_s, eps)
             A = p.inter.points[sol.anchor]
@@ -540,7 +628,6 @@ class ExpertPolicy(BasePolicy):
             tangent = np.array([-w[1], w[0]])
             if float(tangent @ A) < 0:
                 tangent = -tangent
-            S = sol.waypoint[:2]
         else:
             sol = goacm.static_solution(p.inter, p.use, r_s, eps)
             A = p.inter.points[sol.anchor]
@@ -548,7 +635,7 @@ class ExpertPolicy(BasePolicy):
                 tangent = A - p.inter.points[sol.neighbour]
             else:
                 tangent = sol.sign * np.array([-math.sin(sol.phi_1), math.cos(sol.phi_1)])
-            S = sol.waypoint[:2]
+        S = sol.waypoint[:2]
         L = r_s if self.config.min_step is None else self.config.min_step
         nt = float(np.hypot(*tangent))
         if nt > 1e-9 and (float(np.hypot(*S)) < L or S[0] < 0.0):
@@ -563,98 +650,197 @@ class ExpertPolicy(BasePolicy):
                     nn = float(np.hypot(*near))
                     if nn > 1e-9:
                         S = S - (r_s - p.r_m) * near / nn
-            return np.array([S[0], S[1], math.atan2(S[1], S[0])])
-        return sol.waypoint.copy()
+        return S
 
-    def _cruise_speed(self, agent: str, p: _Percept) -> float:
-        """GOACM waypoint speed (m/s). Static obstacle: the formation controller's (26) speed
-        demand, clipped to ``[cruise_speed_min, v_cap]``, ``v_cap = min(v_max,
-        cruise_speed_max, k w_max c)`` with ``c = r_m - body_radius`` the clearance and
-        ``k = clearance_speed``: with ``k = 1`` a turn at ``w_max`` has a radius no larger than
-        the clearance. Moving obstacle (15)-(20):
-        ``min(v_max, cruise_speed_max)``: slowing down next to an obstacle that approaches
-        gets the robot hit (the paper moves ``r_wp`` per 0.2 s step, i.e. at its limit)."""
-        spec = self.specs[agent]
+    def _cruise_speed(self, p: _Plan, E_form, v_w, w_w) -> float:
+        """GOACM waypoint speed (m/s). Static obstacle: the formation's catch-up pace
+        (``tracking.cruise_speed``) clipped to ``[cruise_speed_min, v_cap]``, ``v_cap =
+        min(v_max, cruise_speed_max, clearance_speed w_max (r_a - body_radius))`` with ``r_a``
+        the shortest range within ``clearance_sector`` of the heading (no cap without a hit
+        there: a robot passing along or leaving an obstacle need not slow down). Moving
+        obstacle (15)-(20): ``min(v_max, cruise_speed_max)``: slowing down next to an
+        approaching obstacle gets the robot hit (the paper moves ``r_wp`` per 0.2 s step)."""
+        spec = self.specs[self.agents[p.k]]
         c = self.config
         hi = spec.v_max if c.cruise_speed_max is None else min(spec.v_max, c.cruise_speed_max)
         if p.kind == "goacm_dynamic":
-            return hi  # a moving obstacle: get out of its way at full speed (see docs)
+            return hi
         if c.clearance_speed is not None:
-            clear = p.r_m - spec.body_radius
-            hi = min(hi, max(c.clearance_speed * spec.w_max * clear, c.cruise_speed_min))
-        return cruise_speed(p.E_form, p.ob.v_w, p.ob.w_w, c.tracking.kinematic,
-                            c.cruise_speed_min, hi)
+            ahead = [float(g.inter.ranges[np.abs(g.inter.angles) < c.clearance_sector].min())
+                     for g in p.groups if np.any(np.abs(g.inter.angles) < c.clearance_sector)]
+            if ahead:  # an obstacle ahead of the robot: turn radius no larger than its gap
+                clear = min(ahead) - spec.body_radius
+                hi = min(hi, max(c.clearance_speed * spec.w_max * clear, c.cruise_speed_min))
+        return cruise_speed(E_form, v_w, w_w, c.tracking.kinematic, c.cruise_speed_min, hi)
 
-    def _act_one(self, agent: str, p: _Percept) -> tuple[np.ndarray, dict]:
-        spec = self.specs[agent]
-        mem = self.memory[agent]
-        c = self.config
-        odo = mem.stack.odometry
-        if p.start:
-            wp = self._goacm_waypoint(agent, p)
-            xy = odo.to_frame(wp[:2])
-            if mem.avoiding and mem.held is not None and mem.mode == p.kind and c.smooth_s > 0:
-                a = min(1.0, spec.dt / c.smooth_s)
-                xy = (1.0 - a) * mem.held[:2] + a * xy
-            mem.held = np.array([xy[0], xy[1], 0.0])
-            mem.held_steps = 0
-            mem.avoiding, mem.mode, mem.use = True, p.kind, p.use
-        elif mem.avoiding and mem.held is not None and p.decision is not None \
-                and p.decision.reason in ("outside_shell", "nothing_sensed"):
-            mem.held_steps += 1
-            body = odo.to_body(mem.held[:2])
-            reached = (float(np.hypot(*body)) < c.reach_tol or body[0] <= 0.0
-                       or mem.held_steps * spec.dt > c.hold_max_s)
-            if reached:
-                mem.avoiding, mem.mode, mem.use, mem.held = False, "formation", None, None
-        else:
-            mem.avoiding, mem.mode, mem.use, mem.held = False, "formation", None, None
-
-        st = mem.stack
-        if mem.avoiding:
-            body = odo.to_body(mem.held[:2])
-            # (14)/(20): the waypoint heading is the direction of OS from the robot
-            E_q = np.array([body[0], body[1], math.atan2(body[1], body[0])])
-            v_cruise = self._cruise_speed(agent, p)
-            v_w, w_w = pursuit_inputs(body, v_cruise, spec.w_max)
-            action = st.step(E_q, v_w, w_w, p.ob.wheel_vel, v_limit=v_cruise, adapt=False)
-            wp_body = E_q.copy()
-        else:
-            v_cruise = None
-            action = st.track_formation(p.E_form, p.ob.v_w, p.ob.w_w, spec.l, spec.beta,
-                                        p.ob.wheel_vel)
-            wp_body = None
-        obstacle_velocity = None
-        if p.kind == "goacm_dynamic" and p.rel_velocity is not None:
-            obstacle_velocity = np.array([p.v_robot, 0.0]) - p.rel_velocity
-        diag = {
-            "avoiding": bool(mem.avoiding),
-            "mode": mem.mode,
-            "goacm_waypoint": wp_body,
-            "tracking_error": st.E_q.copy(),
-            "velocity_error": st.E_c.copy(),
-            "intersection": mem.use if mem.avoiding else None,
-            "reason": None if p.decision is None else p.decision.reason,
-            "team_case": p.team_case if p.start else None,
-            "r_m": float(p.r_m),
-            "comms": bool(p.ob.comms),
-            "obstacle_velocity": obstacle_velocity,
-            "command": np.array([st.v_f, st.w_f]),
-            "cruise_speed": v_cruise,
-        }
-        return action, diag
-
+    # ----------------------------------------------------------------------- acting
     def act(self, observations, infos=None) -> dict[str, np.ndarray]:
         """One control period for every agent of this policy present in ``observations``."""
-        percepts = {a: self._perceive(a, observations[a]) for a in self.agents
-                    if a in observations}
-        for a, p in percepts.items():
-            self._candidate(a, p)
-        self._team_rule(percepts)
+        present = [a for a in self.agents if a in observations]
+        if not present:
+            return {}
+        c = self.config
+        L = self.layout
+        ob = L.parse(observations)
+        st = self.stack
+        poses = st.observe(ob.wheel_vel)
+        self._poses = poses
+        self._period += 1
+        E_form = (self.predictor.predict(ob.E_q, ob.v_w, ob.w_w, ob.comms)
+                  if c.predict_on_comms_loss else ob.E_q.copy())
+        x, y, labels, plan_labels, vel, moving, centres = self._perceive(ob, poses, E_form)
+        v_robot = 0.5 * st.params.r * (ob.wheel_vel[:, 0] + ob.wheel_vel[:, 1])
+
+        plans: dict[str, _Plan] = {}
+        for k, a in enumerate(self.agents):
+            if a not in observations:
+                continue
+            mem = self.memory[a]
+            if not (mem.avoiding or np.any(plan_labels[k] >= 0) or not ob.comms[k]):
+                continue  # nothing to plan: formation tracking
+            groups = self._groups(k, ob.ranges, plan_labels, x, y, vel, moving, centres, labels)
+            r_m = min((g.r_min for g in groups), default=L.r_d)
+            p = _Plan(k, groups, r_m)
+            self._candidate(p, mem, E_form[k], float(ob.v_w[k]), float(ob.w_w[k]),
+                            float(v_robot[k]), bool(ob.comms[k]))
+            plans[a] = p
+        self._team_rule(plans, ob.neighbours)
+
+        E_q, v_ref, w_ref, v_hi, K2, adapt = st.formation_inputs(E_form, ob.v_w, ob.w_w, L.l,
+                                                                L.beta)
+        cruise = {}
+        for a, p in plans.items():
+            k = p.k
+            mem = self.memory[a]
+            if p.start:
+                S = self._goacm_waypoint(p)
+                ca, sa = math.cos(poses[k, 2]), math.sin(poses[k, 2])
+                xy = np.array([ca * S[0] - sa * S[1] + poses[k, 0],
+                               sa * S[0] + ca * S[1] + poses[k, 1]])
+                if mem.avoiding and mem.held is not None and mem.mode == p.kind \
+                        and c.smooth_s > 0:
+                    al = min(1.0, L.specs[k].dt / c.smooth_s)
+                    xy = (1.0 - al) * mem.held + al * xy
+                mem.held, mem.held_steps = xy, 0
+                if not mem.avoiding:
+                    mem.heading0, mem.turned = float(self._poses[k, 2]), 0.0
+                mem.avoiding, mem.mode, mem.use = True, p.kind, p.use
+                mem.near = self._odom_point(k, p.inter.points[int(np.argmin(p.inter.ranges))])
+            elif mem.avoiding and mem.held is not None and p.decision is not None \
+                    and p.decision.reason in ("outside_shell", "nothing_sensed"):
+                mem.held_steps += 1
+                body = self._to_body(poses[k], mem.held)
+                if (float(np.hypot(*body)) < c.reach_tol or body[0] <= 0.0
+                        or mem.held_steps * L.specs[k].dt > c.hold_max_s):
+                    mem.release(self._period)
+            else:
+                mem.release(self._period)
+            if mem.avoiding:
+                body = self._to_body(poses[k], mem.held)
+                v_c = self._cruise_speed(p, E_form[k], float(ob.v_w[k]), float(ob.w_w[k]))
+                E_q[k] = (body[0], body[1], math.atan2(body[1], body[0]))
+                v_ref[k], w_ref[k] = pursuit_inputs(body, v_c, L.specs[k].w_max)
+                v_hi[k], K2[k], adapt[k] = v_c, c.tracking.kinematic.K2, False
+                cruise[a] = v_c
+        for a, mem in self.memory.items():  # agents without a plan this period
+            if a in observations and a not in plans and mem.avoiding:
+                mem.release(self._period)
+
+        v_f, w_f = st.kinematic(E_q, v_ref, w_ref, v_hi, K2)
+        nominal = (v_f.copy(), w_f.copy())
+        active = np.zeros(len(self.agents), dtype=bool)
+        if self.safety is not None:
+            points = np.stack([x, y], -1)
+            v_f, w_f, active = self.safety.filter(v_f, w_f, v_robot, points, labels >= 0, vel)
+            adapt = adapt & ~active
+            held = active & ~np.array([self.memory[a].avoiding for a in self.agents])
+            self._held_back = np.where(held, self._held_back + 1, 0)
+        actions = st.finish(v_f, w_f, E_q, ob.wheel_vel, K2, adapt)
+
         out: dict[str, np.ndarray] = {}
-        for a, p in percepts.items():
-            out[a], self._diag[a] = self._act_one(a, p)
+        for k, a in enumerate(self.agents):
+            if a not in observations:
+                continue
+            out[a] = actions[k]
+            self._raw[a] = (k, plans.get(a), bool(ob.comms[k]), labels, vel, ob.ranges,
+                            cruise.get(a), nominal, bool(active[k]))
         return out
+
+    def _odom_point(self, k: int, body_xy) -> np.ndarray:
+        """A body-frame point of follower ``k`` in its odometry frame (this period)."""
+        q = self._poses[k]
+        c, s = math.cos(q[2]), math.sin(q[2])
+        return np.array([c * body_xy[0] - s * body_xy[1] + q[0],
+                         s * body_xy[0] + c * body_xy[1] + q[1]])
+
+    @staticmethod
+    def _to_body(pose, xy) -> np.ndarray:
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        dx, dy = xy[0] - pose[0], xy[1] - pose[1]
+        return np.array([c * dx + s * dy, -s * dx + c * dy])
+
+    def _diag_of(self, k, p, comms, labels, vel, ranges, cruise, nominal, active) -> dict:
+        a = self.agents[k]
+        mem = self.memory[a]
+        st = self.stack
+        hit = labels[k] >= 0
+        nearest_velocity = None
+        if np.any(hit):
+            j = int(np.argmin(np.where(hit, ranges[k], np.inf)))
+            nearest_velocity = vel[k, j].copy()
+        obstacle_velocity = None
+        if p is not None and p.kind == "goacm_dynamic" and p.velocity is not None:
+            obstacle_velocity = p.velocity.copy()
+        return {
+            "avoiding": bool(mem.avoiding),
+            "mode": mem.mode,
+            "goacm_waypoint": st.E_q[k].copy() if mem.avoiding else None,
+            "tracking_error": st.E_q[k].copy(),
+            "velocity_error": st.E_c[k].copy(),
+            "intersection": mem.use if mem.avoiding else None,
+            "reason": None if p is None or p.decision is None else p.decision.reason,
+            "team_case": p.team_case if p is not None and p.start else None,
+            "r_m": float(self.layout.r_d if p is None else p.r_m),
+            "comms": comms,
+            "obstacle_velocity": obstacle_velocity,
+            "nearest_velocity": nearest_velocity,
+            "command": np.array([st.v_f[k], st.w_f[k]]),
+            "nominal_command": np.array([nominal[0][k], nominal[1][k]]),
+            "safety_active": active,
+            "cruise_speed": cruise,
+        }
+
+
+def _in_the_way(points, target, clear: float, occupied: float) -> bool:
+    """Whether an obstacle (body-frame ``points`` ``(m, 2)``) is in the straight way from the
+    robot to ``target``: a point ahead along the segment (beyond 2 % of it) within ``clear``
+    (m) of it, while the target itself is more than ``occupied`` (m) from every point (a
+    target on or next to the obstacle cannot be reached anyway: the way is then not
+    "blocked")."""
+    t = np.asarray(target, dtype=float)[:2]
+    L2 = float(t @ t)
+    if L2 < 1e-12:
+        return False
+    dt = points - t
+    if float(np.min(dt[:, 0] ** 2 + dt[:, 1] ** 2)) < occupied * occupied:
+        return False
+    u = (points @ t) / L2
+    d = points - np.minimum(u, 1.0)[:, None] * t
+    ahead = (u > 0.02) & (u <= 1.0)
+    return bool(np.any(ahead & (d[:, 0] ** 2 + d[:, 1] ** 2 < clear * clear)))
+
+
+def _future_waypoint(E_form, v_w: float, w_w: float, T: float) -> np.ndarray:
+    """Body-frame formation waypoint ``T`` (s) ahead along (21)-(23): an arc of speed ``v_w``
+    and turn rate ``w_w`` from the current waypoint pose ``E_form``."""
+    th = float(E_form[2])
+    if abs(w_w) < 1e-6:
+        step = v_w * T * np.array([math.cos(th), math.sin(th)])
+    else:
+        step = (v_w / w_w) * np.array([math.sin(th + w_w * T) - math.sin(th),
+                                       -math.cos(th + w_w * T) + math.cos(th)])
+    return E_form[:2] + step
 
 
 register_policy("expert", ExpertPolicy.from_env)
+register_policy("goacm", lambda env, agents: ExpertPolicy.from_env(env, agents, PAPER_PURE))

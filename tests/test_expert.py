@@ -15,7 +15,7 @@ from expert_obs import cast as cast_circles
 
 from formation_marl.baselines.apfm import APFMPolicy
 from formation_marl.baselines.base import available_policies
-from formation_marl.baselines.expert import ExpertConfig, ExpertPolicy, ObstacleTracker
+from formation_marl.baselines.expert import ExpertConfig, ExpertPolicy
 from formation_marl.baselines.tracking import (
     FormationOnlyPolicy,
     TrackingConfig,
@@ -211,10 +211,10 @@ def test_expert_reset_clears_memory_and_is_deterministic():
 
     pol = ExpertPolicy({"follower_0": spec})
     first = run(pol)
-    assert pol.memory["follower_0"].stack.odometry.pose.any()
+    assert pol.stack.odometry.pose.any()
     pol.reset(1)
     m = pol.memory["follower_0"]
-    assert not m.avoiding and m.held is None and not m.stack.odometry.pose.any()
+    assert not m.avoiding and m.held is None and not pol.stack.odometry.pose.any()
     assert pol.diagnostics() == {}
     second = run(pol)
     third = run(ExpertPolicy({"follower_0": spec}))
@@ -250,17 +250,6 @@ def test_expert_team_rule_case_3_gives_opposite_intersections():
     assert d["a"]["intersection"] == "first" and d["b"]["intersection"] == "last"
     assert d["a"]["team_case"] == 3 and d["b"]["team_case"] == 3
     assert d["a"]["goacm_waypoint"][1] > 0 > d["b"]["goacm_waypoint"][1]
-
-
-def test_obstacle_tracker_estimates_velocity_of_a_moving_centre():
-    tr = ObstacleTracker(dt=0.02, window_s=0.3, gate=0.25, timeout_s=0.5)
-    v = np.array([0.3, -0.2])
-    est = None
-    for k in range(20):
-        est = tr.update([np.array([1.0, 0.5]) + v * 0.02 * k, np.array([-1.0, 0.0])])
-    assert np.allclose(est[0], v, atol=1e-9) and np.allclose(est[1], 0.0, atol=1e-9)
-    tr.reset()
-    assert tr.update([np.array([1.0, 0.5])]) == [None]
 
 
 def test_expert_uses_dynamic_goacm_for_a_moving_circle():

@@ -16,7 +16,6 @@ import pytest
 from expert_obs import (
     DT,
     arc_pose,
-    box_segments,
     cast,
     make_obs,
     make_spec,
@@ -24,7 +23,7 @@ from expert_obs import (
     wheel_speeds,
 )
 
-from formation_marl.baselines.expert import ExpertConfig, ExpertPolicy, ObstacleTracker
+from formation_marl.baselines.expert import ExpertConfig, ExpertPolicy
 
 AGENT = "follower_0"
 AHEAD = (2.0, 0.0, 0.0)  # formation waypoint 2 m straight ahead
@@ -64,7 +63,7 @@ def test_moving_circle_velocity_from_a_moving_turning_robot(v, w, side):
     bearing = end_pose[2] + 0.2 * side
     c_end = np.array(end_pose[:2]) + 0.65 * np.array([math.cos(bearing), math.sin(bearing)])
     obs, poses = [], []
-    for k in range(51):
+    for k in range(61):  # 1.2 s: the tracker confirms a circle after a few scans of 3 hits
         t = k * DT
         pose = arc_pose(v, w, t)
         c = c_end + u * (t - 1.0)
@@ -84,36 +83,45 @@ def test_moving_circle_velocity_from_a_moving_turning_robot(v, w, side):
     assert checked >= 3, sides(diags)
 
 
-def test_tracker_gate_window_and_timeout():
-    """``track_gate``: a centre that jumps farther than the gate starts a new track (no
-    velocity); ``velocity_window_s``: after a velocity step the estimate equals the new velocity
-    once a full window has passed; ``track_timeout_s``: a track unseen for longer is dropped."""
-    dt = 0.02
-    jump = [np.array([0.3 * k, 0.0]) for k in range(10)]  # 0.3 m per scan (15 m/s)
-    narrow = ObstacleTracker(dt, window_s=0.3, gate=0.25, timeout_s=0.5)
-    wide = ObstacleTracker(dt, window_s=0.3, gate=0.5, timeout_s=0.5)
-    assert all(narrow.update([c]) == [None] for c in jump)
-    est = [wide.update([c])[0] for c in jump]
-    np.testing.assert_allclose(est[-1], [15.0, 0.0], atol=1e-9)
+def _circle_run(config, centre_at, steps, spec):
+    """Robot at rest; a circle of the known radius at ``centre_at(k)`` (None = hidden) in
+    period ``k``. Returns the expert and its diagnostics per period."""
+    pol = ExpertPolicy({AGENT: spec}, config)
+    out = []
+    for k in range(steps):
+        c = centre_at(k)
+        ranges = None if c is None else cast([(c[0], c[1], spec.obstacle_radius)])
+        pol.act({AGENT: make_obs(spec, ranges=ranges, E_q=AHEAD)})
+        out.append(pol.diagnostics()[AGENT])
+    return pol, out
 
-    v1, v2 = np.array([0.2, 0.0]), np.array([0.0, -0.2])
-    track = [np.array([1.0, 1.0]) + v1 * dt * k for k in range(30)]
-    track += [track[-1] + v2 * dt * (k + 1) for k in range(16)]
-    short = ObstacleTracker(dt, window_s=0.3, gate=0.25, timeout_s=0.5)
-    long = ObstacleTracker(dt, window_s=1.0, gate=0.25, timeout_s=0.5)
-    e_short = [short.update([c])[0] for c in track][-1]
-    e_long = [long.update([c])[0] for c in track][-1]
-    np.testing.assert_allclose(e_short, v2, atol=1e-9)
-    assert np.hypot(*(e_long - v2)) > 0.05
 
-    for timeout, kept in ((0.5, False), (1.0, True)):
-        tr = ObstacleTracker(dt, window_s=0.3, gate=0.25, timeout_s=timeout)
-        for k in range(20):
-            tr.update([np.array([0.01 * k, 0.0])])
-        for _ in range(40):  # 0.8 s unseen
-            tr.update([])
-        again = tr.update([np.array([0.2, 0.0])])[0]
-        assert (again is not None) == kept
+def test_track_gate_window_and_timeout():
+    """``track_gate``: hits that move farther than the gate between scans start a new track
+    (no velocity ever); ``velocity_window_s``: after a velocity step the estimate equals the
+    new velocity once a window has passed (a longer window still mixes the two);
+    ``track_timeout_s``: a track survives a gap in the scans shorter than the timeout."""
+    spec = make_spec(obstacle_radius=0.2)
+    fast = lambda k: (0.7, -0.36 + 0.06 * k)  # noqa: E731 - 0.06 m per scan (3 m/s)
+    _, wide = _circle_run(ExpertConfig(track_gate=0.15), fast, 12, spec)
+    _, narrow = _circle_run(ExpertConfig(track_gate=0.005), fast, 12, spec)
+    np.testing.assert_allclose(wide[-1]["nearest_velocity"], [0.0, 3.0], atol=1e-6)
+    assert all(not np.any(d["nearest_velocity"]) for d in narrow)
+
+    v1, v2 = np.array([-0.25, 0.0]), np.array([-0.1, 0.2])
+    def turn(k):  # noqa: E306 - v1 for 30 periods, then v2
+        p = np.array([0.85, -0.3]) + v1 * DT * min(k, 30) + v2 * DT * max(k - 30, 0)
+        return tuple(p)
+    _, short = _circle_run(ExpertConfig(velocity_window_s=0.3), turn, 47, spec)
+    _, long = _circle_run(ExpertConfig(velocity_window_s=1.2), turn, 47, spec)
+    np.testing.assert_allclose(short[-1]["nearest_velocity"], v2, atol=1e-6)
+    assert np.hypot(*(long[-1]["nearest_velocity"] - v2)) > 0.05
+
+    for timeout, kept in ((0.5, True), (0.1, False)):
+        def blink(k):  # visible, hidden for 0.2 s, visible again (it moved 2 cm)
+            return None if 20 <= k < 30 else (0.9 - 0.1 * DT * k, 0.3)
+        pol, _ = _circle_run(ExpertConfig(track_timeout_s=timeout), blink, 40, spec)
+        assert (0 in pol.motion.tracks[0]) == kept  # the first track still exists
 
 
 # --------------------------------------------------------------------------- block (A)
@@ -200,10 +208,11 @@ def test_hold_keeps_the_last_waypoint_after_the_obstacle_left_the_shell():
 
 # --------------------------------------------------------------------------- GOACM problem
 def test_cluster_gap_merges_obstacles_the_robot_cannot_pass_between():
-    """Two circles with an 0.18 m gap (narrower than the 0.4 m hull): merged (3.1.3) the
-    waypoint keeps ``r_s`` from both; split (``cluster_gap = 0.1``) it lies between them, closer
-    than ``r_s`` to the far circle."""
-    c1, c2 = (0.65, 0.3, 0.12), (0.6, -0.15, 0.15)
+    """Two circles with a 0.39 m gap (narrower than the 0.4 m hull; wider than a dropped ray,
+    so the scan has two groups): merged (3.1.3, default ``cluster_gap = 2 r_s``) the waypoint
+    keeps ``r_s`` from both; split (``cluster_gap = 0.1``) it lies between them, closer than
+    ``r_s`` to the far circle."""
+    c1, c2 = (0.7, 0.5, 0.12), (0.6, -0.15, 0.15)
     o = make_obs(make_spec(), ranges=cast([c1, c2]), E_q=AHEAD)
     r_s = 0.35 + 0.75 * 0.2
     merged = run(ExpertConfig(), [o])[0]["goacm_waypoint"]
@@ -256,24 +265,33 @@ def test_dynamic_speed_threshold_separates_static_and_moving_circles():
     np.testing.assert_allclose(d["obstacle_velocity"], [-0.03, 0.0], atol=1e-3)
 
 
-def test_circle_fit_tolerance_rejects_a_moving_box_as_a_circle():
-    """A 0.6 m box driving at the robot does not fit a circle of the known radius within 3 cm:
-    no centre, no velocity, static GOACM; a loose tolerance accepts it as a moving circle."""
+def test_circle_fit_tolerance_admits_the_known_circle_through_sensor_noise():
+    """A circle of the known radius drives at the robot, ranges with 1 cm noise: within the
+    default 3 cm tolerance its hits fit the known circle, the tracker follows the centre and
+    dynamic GOACM (15)-(20) starts with the circle's velocity; a 2 mm tolerance rejects the
+    noisy fits, so the circle stays a static obstacle without a velocity."""
     spec = make_spec(obstacle_radius=0.2)
-    seq = [make_obs(spec, ranges=cast(segments=box_segments(0.85 - 0.3 * k * DT, -0.05, 0.6,
-                                                             0.6)), E_q=AHEAD)
-           for k in range(25)]
+    rng = np.random.default_rng(5)
+    seq = []
+    for k in range(47):
+        r = cast([(0.95 - 0.25 * k * DT, -0.05, 0.2)])
+        r = np.where(r < 1.5, r + 0.01 * rng.standard_normal(r.size), r)
+        seq.append(make_obs(spec, ranges=r, E_q=AHEAD))
     d = run(ExpertConfig(), seq, spec)[-1]
-    assert d["mode"] == "goacm_static" and d["obstacle_velocity"] is None
-    assert run(ExpertConfig(circle_fit_tol=1.0), seq, spec)[-1]["mode"] == "goacm_dynamic"
+    assert d["mode"] == "goacm_dynamic"
+    np.testing.assert_allclose(d["obstacle_velocity"], [-0.25, 0.0], atol=0.06)
+    d = run(ExpertConfig(circle_fit_tol=0.002), seq, spec)[-1]
+    assert d["mode"] != "goacm_dynamic" and not np.any(d["nearest_velocity"])
 
 
 def test_switch_hysteresis_stops_head_on_flip_flopping():
-    """A circle coming head-on: A_1 and A_n are equally good by the 3.1.2 rule and the choice
-    flips between them from scan to scan without hysteresis; with it the first choice stays."""
+    """A circle coming head-on with a 1 mm sideways wobble: A_1 and A_n are nearly equally
+    good by the 3.1.2 rule and, without hysteresis, the choice follows the wobble from side to
+    side; with it the first choice stays."""
     spec = make_spec(obstacle_radius=0.2)
-    seq = [make_obs(spec, ranges=cast([(0.72 - 0.1 * k * DT, 0.0, 0.2)]), E_q=AHEAD)
-           for k in range(30)]
+    seq = [make_obs(spec, ranges=cast([(0.72 - 0.1 * k * DT,
+                                        0.001 * math.sin(2 * math.pi * k * DT / 0.6), 0.2)]),
+                    E_q=AHEAD) for k in range(60)]
     kept = sides(run(ExpertConfig(), seq, spec)).strip(".")
     flipping = sides(run(ExpertConfig(switch_hysteresis=0.0), seq, spec)).strip(".")
     assert len(set(kept)) == 1
@@ -302,8 +320,9 @@ def test_same_obstacle_tolerance_decides_the_team_rule():
 
 # --------------------------------------------------------------------------- speed, comms
 def test_clearance_speed_caps_the_static_cruise_speed():
-    """Static GOACM cruise speed: ``min(v_max, clearance_speed w_max (r_m - body_radius))``
-    (``r_m`` the shortest measured range)
+    """Static GOACM cruise speed: ``min(v_max, clearance_speed w_max (r_a - body_radius))``
+    (``r_a`` the shortest range within 60 degrees of the heading; default ``clearance_speed
+    = 1``: a turn at ``w_max`` has a radius no larger than the gap ahead)
     when the formation asks for more; off (None) it is the robot's ``v_max``;
     ``cruise_speed_max`` caps it further."""
     spec = make_spec()
@@ -311,10 +330,11 @@ def test_clearance_speed_caps_the_static_cruise_speed():
         ranges = cast([centre])
         o = make_obs(spec, ranges=ranges, E_q=AHEAD, wheel=(10.0, 10.0))
         r_m = float(np.min(ranges))  # the shortest measured range
-        cap = 2.0 * (math.pi / 2) * (r_m - 0.2)
+        cap = 1.0 * (math.pi / 2) * (r_m - 0.2)
         assert run(ExpertConfig(), [o])[0]["cruise_speed"] == pytest.approx(cap, abs=1e-6)
         assert run(ExpertConfig(clearance_speed=None), [o])[0]["cruise_speed"] == 1.1
-        assert run(ExpertConfig(cruise_speed_max=0.3), [o])[0]["cruise_speed"] == 0.3
+        assert run(ExpertConfig(cruise_speed_max=0.3), [o])[0]["cruise_speed"] == pytest.approx(
+            min(0.3, cap), abs=1e-6)
 
 
 def test_cruise_speed_min_is_the_floor_of_a_slow_formation():

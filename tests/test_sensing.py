@@ -169,7 +169,8 @@ def _brute_partition(ranges, ang, max_range, full, bridge):
             return
         pi = np.array([ranges[i] * math.cos(ang[i]), ranges[i] * math.sin(ang[i])])
         pj = np.array([ranges[j] * math.cos(ang[j]), ranges[j] * math.sin(ang[j])])
-        dphi = abs(math.remainder(ang[j] - ang[i], 2 * math.pi))
+        # the threshold of ONE ray spacing, also across a dropped ray
+        dphi = abs(math.remainder(ang[(i + 1) % n] - ang[i], 2 * math.pi))
         thr = 3.0 * max(ranges[i], ranges[j]) * 2 * math.sin(dphi / 2) + 1e-3
         if np.hypot(*(pi - pj)) < thr:
             parent[find(i)] = find(j)

@@ -41,6 +41,7 @@ DEFAULT_CONTROL_DT = 0.02
 
 _POS = bounds(0.0, None, lo_open=True)
 _NONNEG = bounds(0.0, None)
+_RIGHT_LEFT = np.array([1.0, -1.0])
 
 
 @dataclass(frozen=True)
@@ -167,7 +168,9 @@ def wheel_command(a_hat, v_f, w_f) -> np.ndarray:
     """Eq. (28): ``v_c = [[a1_hat, a2_hat], [a1_hat, -a2_hat]] (v_f, w_f)`` (rad/s), shape
     ``(..., 2)`` for ``a_hat`` of shape ``(..., 2)``."""
     a = np.asarray(a_hat, dtype=float)
-    return np.stack([a[..., 0] * v_f + a[..., 1] * w_f, a[..., 0] * v_f - a[..., 1] * w_f], -1)
+    v = np.asarray(v_f, dtype=float)[..., None] * a[..., :1]
+    w = np.asarray(w_f, dtype=float)[..., None] * a[..., 1:] * _RIGHT_LEFT
+    return v + w
 
 
 def kinematic_adaptation(a_hat, a_hat0, E_q, v_f, w_f, dt: float, gains: KinematicGains,
@@ -179,18 +182,19 @@ def kinematic_adaptation(a_hat, a_hat0, E_q, v_f, w_f, dt: float, gains: Kinemat
     E = np.asarray(E_q, dtype=float)
     a0 = np.asarray(a_hat0, dtype=float)
     K2 = gains.K2 if K2 is None else K2
-    da = np.stack([gains.gamma1 * E[..., 0] * v_f,
-                   gains.gamma2 * w_f * np.sin(E[..., 2]) / K2], -1)
-    a_new = np.asarray(a_hat, dtype=float) + dt * da
+    a_new = np.array(a_hat, dtype=float)  # a copy
+    a_new[..., 0] += dt * gains.gamma1 * E[..., 0] * v_f
+    a_new[..., 1] += dt * gains.gamma2 * w_f * np.sin(E[..., 2]) / K2
     if gains.a_rel_bound is not None:
-        a_new = np.clip(a_new, a0 * (1.0 - gains.a_rel_bound), a0 * (1.0 + gains.a_rel_bound))
+        a_new = np.minimum(np.maximum(a_new, a0 * (1.0 - gains.a_rel_bound)),
+                           a0 * (1.0 + gains.a_rel_bound))
     return np.maximum(a_new, 1e-3 * a0)
 
 
 def robust_switch(E_c, boundary_layer: float) -> np.ndarray:
     """``sgn(E_c)`` (the paper, ``boundary_layer = 0``) or ``sat(E_c / phi)``."""
     if boundary_layer > 0.0:
-        return np.clip(np.asarray(E_c, dtype=float) / boundary_layer, -1.0, 1.0)
+        return np.minimum(np.maximum(np.asarray(E_c, dtype=float) / boundary_layer, -1.0), 1.0)
     return np.sign(E_c)
 
 
@@ -207,7 +211,7 @@ def torque_law(P_hat, c0_hat, c1_hat, wheel_vel, v_c, dv_c, theta_dot, gains: To
     tau = (-np.asarray(gains.K_d) * E_c + (Y @ np.asarray(P_hat)[..., None])[..., 0]
            - np.asarray(A)[..., None] * robust_switch(E_c, gains.boundary_layer))
     if tau_max is not None:
-        tau = np.clip(tau, -tau_max, tau_max)
+        tau = np.minimum(np.maximum(tau, -tau_max), tau_max)
     return tau, E_c, Y
 
 
@@ -221,7 +225,7 @@ def torque_adaptation(P_hat, P_hat0, c0_hat, c1_hat, E_c, Y, wheel_vel, dt: floa
     g = gains
     phi = g.boundary_layer
     E_c = np.asarray(E_c, dtype=float)
-    E_a = E_c - phi * np.clip(E_c / phi, -1.0, 1.0) if phi > 0.0 else E_c
+    E_a = E_c - phi * robust_switch(E_c, phi) if phi > 0.0 else E_c
     e_norm = np.sqrt(E_a[..., 0] ** 2 + E_a[..., 1] ** 2)
     v = np.asarray(wheel_vel, dtype=float)
     v_norm = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
@@ -234,7 +238,7 @@ def torque_adaptation(P_hat, P_hat0, c0_hat, c1_hat, E_c, Y, wheel_vel, dt: floa
     P_new = P_hat + dt * dP
     if g.P_rel_bound is not None:
         span = g.P_rel_bound * np.abs(P0)
-        P_new = np.clip(P_new, P0 - span, P0 + span)
+        P_new = np.minimum(np.maximum(P_new, P0 - span), P0 + span)
     c0_new = np.maximum(0.0, c0_hat + dt * dc0)
     c1_new = np.maximum(0.0, c1_hat + dt * dc1)
     if g.c0_max is not None:

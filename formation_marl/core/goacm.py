@@ -269,18 +269,24 @@ def estimate_circle_center(inter: Intersections, radius: float, iterations: int 
     def solve(B: np.ndarray) -> np.ndarray:
         for _ in range(iterations):
             D = P - B
-            dist = np.hypot(D[:, 0], D[:, 1])
-            dist = np.maximum(dist, 1e-12)
+            dist = np.maximum(np.hypot(D[:, 0], D[:, 1]), 1e-12)
             res = dist - radius
             J = -D / dist[:, None]
-            step, *_ = np.linalg.lstsq(J, -res, rcond=None)
+            # Gauss-Newton step: the 2x2 normal equations J^T J s = -J^T res in closed form
+            a, b, c = J[:, 0] @ J[:, 0], J[:, 0] @ J[:, 1], J[:, 1] @ J[:, 1]
+            g0, g1 = -(J[:, 0] @ res), -(J[:, 1] @ res)
+            det = a * c - b * b
+            if det <= 1e-12 * max(a * c, 1e-300):
+                step, *_ = np.linalg.lstsq(J, -res, rcond=None)  # rank-deficient: min norm
+            else:
+                step = np.array([(c * g0 - b * g1) / det, (a * g1 - b * g0) / det])
             if not np.all(np.isfinite(step)):
                 break
             nstep = float(np.hypot(*step))
             if nstep > radius:  # damp wild steps
                 step *= radius / nstep
             B = B + step
-            if nstep < 1e-12:
+            if nstep < 1e-10:
                 break
         return B
 
@@ -295,6 +301,59 @@ def estimate_circle_center(inter: Intersections, radius: float, iterations: int 
     if not np.all(np.isfinite(B)):
         B = guess
     return B
+
+
+def fit_known_circle(points, radius: float, iterations: int = 3) -> tuple[np.ndarray, float]:
+    """Centre ``B`` (m) and RMS residual (m) of a circle of known ``radius`` through body-frame
+    ``points`` ``(m, 2)``, ``m >= 2``, ordered along the surface (e.g. clockwise ``A_1..A_n``).
+
+    Start: the point at ``radius`` from both extreme points on the far side of their chord (as
+    seen from the robot at the origin; the chord's midpoint pushed back by ``radius`` if the
+    chord is longer than the diameter); then ``iterations`` Gauss-Newton steps of
+    ``min_B sum (|A_i - B| - radius)^2`` (2x2 normal equations). A cheaper sibling of
+    :func:`estimate_circle_center` for tracking candidate circles every period;
+    :func:`fit_known_circles` fits many groups at once.
+    """
+    P = np.asarray(points, dtype=float)[None]
+    B, rms = fit_known_circles(P, np.ones(P.shape[:2], dtype=bool), radius, iterations)
+    return B[0], float(rms[0])
+
+
+def fit_known_circles(points, mask, radius: float, iterations: int = 3
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`fit_known_circle` for ``G`` groups at once: ``points`` ``(G, M, 2)`` padded,
+    ``mask`` ``(G, M)`` marking the real points (each group's first and last real points are
+    its extremes ``A_1``, ``A_n``; at least 2 per group). Returns centres ``(G, 2)`` and RMS
+    residuals ``(G,)``."""
+    P = np.asarray(points, dtype=float)
+    m = np.asarray(mask, dtype=bool)
+    w = m.astype(float)
+    count = np.maximum(w.sum(axis=1), 1.0)
+    first = P[np.arange(P.shape[0]), np.argmax(m, axis=1)]
+    last = P[np.arange(P.shape[0]), m.shape[1] - 1 - np.argmax(m[:, ::-1], axis=1)]
+    mid = 0.5 * (first + last)
+    chord = last - first
+    c = np.hypot(chord[:, 0], chord[:, 1])
+    n = np.stack([-chord[:, 1], chord[:, 0]], -1) / np.maximum(c, 1e-12)[:, None]
+    n = np.where((n[:, 0] * mid[:, 0] + n[:, 1] * mid[:, 1] < 0.0)[:, None], -n, n)
+    nm = np.maximum(np.hypot(mid[:, 0], mid[:, 1]), 1e-12)
+    n = np.where((c > 1e-9)[:, None], n, mid / nm[:, None])
+    B = mid + np.sqrt(np.maximum(radius * radius - 0.25 * c * c, 0.0))[:, None] * n
+    B = np.where(((c > 1e-9) | (nm > 1e-9))[:, None], B, mid)
+    for _ in range(iterations):
+        D = P - B[:, None, :]
+        dist = np.maximum(np.hypot(D[..., 0], D[..., 1]), 1e-12)
+        res = (dist - radius) * w
+        J0, J1 = -D[..., 0] / dist * w, -D[..., 1] / dist * w
+        a11, a12, a22 = (J0 * J0).sum(1), (J0 * J1).sum(1), (J1 * J1).sum(1)
+        g0, g1 = -(J0 * res).sum(1), -(J1 * res).sum(1)
+        det = a11 * a22 - a12 * a12
+        ok = det > 1e-12
+        det = np.where(ok, det, 1.0)
+        step = np.stack([(a22 * g0 - a12 * g1) / det, (a11 * g1 - a12 * g0) / det], -1)
+        B = B + np.where(ok[:, None], step, 0.0)
+    res = (np.hypot(P[..., 0] - B[:, None, 0], P[..., 1] - B[:, None, 1]) - radius) * w
+    return B, np.sqrt((res * res).sum(axis=1) / count)
 
 
 @dataclass(frozen=True, eq=False)

@@ -194,9 +194,12 @@ def regressor(dv_c, v_c, theta_dot: float) -> np.ndarray:
     """
     dv_c = np.asarray(dv_c, dtype=float)
     v_c = np.asarray(v_c, dtype=float)
-    a1, a2 = dv_c[..., 0], dv_c[..., 1]
-    wv1, wv2 = theta_dot * v_c[..., 0], theta_dot * v_c[..., 1]
-    return np.stack([np.stack([a1, a2, wv2], -1), np.stack([a2, a1, -wv1], -1)], -2)
+    Y = np.empty(dv_c.shape[:-1] + (2, 3))
+    Y[..., 0, :2] = dv_c
+    Y[..., 1, 0], Y[..., 1, 1] = dv_c[..., 1], dv_c[..., 0]
+    Y[..., 0, 2] = theta_dot * v_c[..., 1]
+    Y[..., 1, 2] = -theta_dot * v_c[..., 0]
+    return Y
 
 
 def state_derivative(state, tau, params: RobotParams, tau_d=0.0) -> np.ndarray:

@@ -123,6 +123,17 @@ class Intersections:
             object.__setattr__(self, name, arr)
 
     @classmethod
+    def trusted(cls, points, ranges, angles, ray_indices, groups) -> Intersections:
+        """Wrap arrays that are already valid (clockwise, finite, ranges >= 0, angles wrapped;
+        e.g. taken from a scan by :meth:`ScanGeometry.clockwise_rays`) without the checks and
+        copies of the constructor."""
+        self = object.__new__(cls)
+        for name, arr in (("points", points), ("ranges", ranges), ("angles", angles),
+                          ("ray_indices", ray_indices), ("groups", groups)):
+            object.__setattr__(self, name, arr)
+        return self
+
+    @classmethod
     def from_polar(cls, ranges, angles, ray_indices=None, groups=None, order: bool = True,
                    start_angle: float | None = None) -> Intersections:
         """Build from ranges (m) and body angles (rad); ``order=True`` sorts them clockwise
@@ -200,8 +211,9 @@ class ScanGeometry:
         max_range: sensor range ``r_d`` (m).
         gap, gap_factor, gap_floor, full_circle: the grouping rule of :func:`group_hits`.
         bridge: also link two hits separated by exactly ONE no-hit ray when their points are
-            closer than the rule's threshold for two ray spacings (a dropped ray inside one
-            obstacle, Section 2.3 sensor faults); 0 = a no-hit ray always splits.
+            closer than the rule's threshold for ONE ray spacing (a dropped ray inside one
+            surface leaves two hits about two spacings apart, within the rule's factor 3;
+            two obstacles behind the gap are farther apart); 0 = a no-hit ray always splits.
     """
 
     def __init__(self, angles, max_range: float, gap: float | None = None, *,
@@ -224,9 +236,11 @@ class ScanGeometry:
         n = self.n
         self._next = (np.arange(n) + 1) % n
         self._next2 = (np.arange(n) + 2) % n
+        self._prev = (np.arange(n) - 1) % n
+        self._prev2 = (np.arange(n) - 2) % n
         # chord factor 2 sin(|dphi| / 2) between ray i and i+1 (i+2); 0 where no neighbour
         self._chord1 = 2.0 * np.sin(np.abs(wrap_angle(ang[self._next] - ang)) / 2.0)
-        self._chord2 = 2.0 * np.sin(np.abs(wrap_angle(ang[self._next2] - ang)) / 2.0)
+        self._chord2 = self._chord1  # the bridged pair must be as close as adjacent hits
         self._has1 = np.ones(n, dtype=bool)
         self._has2 = np.ones(n, dtype=bool)
         if not self.full_circle:
@@ -236,6 +250,19 @@ class ScanGeometry:
             self._has1[:] = False
         if n < 3:
             self._has2[:] = False
+
+    def clockwise_rays(self, rays) -> np.ndarray:
+        """The ray indices of one group (ascending) in the clockwise numbering ``A_1..A_n`` of
+        :func:`clockwise_order` (for a 360-degree view the sweep starts after the largest
+        empty gap, here the largest index gap around the circle)."""
+        rays = np.asarray(rays)
+        if not self.full_circle or rays.size < 2:
+            return rays[::-1]
+        gaps = np.diff(np.append(rays, rays[0] + self.n))
+        if rays.size == self.n:
+            return rays[clockwise_order(self.angles[rays])]
+        k = int(np.argmax(gaps))  # the empty sector follows rays[k] (counter-clockwise)
+        return np.concatenate((rays[k + 1:], rays[:k + 1]))[::-1]
 
     def points(self, ranges) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame hit coordinates ``(x, y)``, each ``(..., n)`` (m)."""
@@ -251,9 +278,10 @@ class ScanGeometry:
         return hit & hit[..., nxt] & (d < thr) & has
 
     def labels(self, ranges, x=None, y=None) -> np.ndarray:
-        """Obstacle label of every ray, ``(..., n)`` int: -1 for no hit, else ``0, 1, ...`` per
-        scan (row), one label per group of linked hits (the rule of :func:`group_hits`; with
-        ``bridge`` a single no-hit ray inside a group does not split it). Labels are numbered
+        """Obstacle label of every ray, ``(..., n)`` int: -1 for no hit, else ``0, 1, ..., K-1``
+        per scan (row, every value present), one label per group of linked hits (the rule of
+        :func:`group_hits`; with ``bridge`` a single no-hit ray inside a group does not split
+        it). Labels are numbered
         in ascending ray order; a group through the wrap-around of a 360-degree view has the
         label of its part at the last rays."""
         r = np.asarray(ranges, dtype=float)
@@ -261,11 +289,11 @@ class ScanGeometry:
             x, y = self.points(r)
         hit = np.isfinite(r) & (r < self.no_hit)
         link = self._linked(r, x, y, hit, self._next, self._chord1, self._has1)
-        into = np.roll(link, 1, axis=-1)            # ray i is linked from ray i-1
+        into = link[..., self._prev]                # ray i is linked from ray i-1
         if self.bridge:
             two = self._linked(r, x, y, hit, self._next2, self._chord2, self._has2)
             two &= ~hit[..., self._next]             # only across one no-hit ray
-            into |= np.roll(two, 2, axis=-1)
+            into |= two[..., self._prev2]
             link |= two                              # for the wrap-around test below
         start = hit & ~into
         lab = np.cumsum(start, axis=-1) - 1
@@ -301,12 +329,21 @@ def group_hits(ranges, angles, max_range: float, gap: float | None = None, *,
     rng, ang = _check_scan(ranges, angles, max_range)
     geo = ScanGeometry(ang, max_range, gap, gap_factor=gap_factor, gap_floor=gap_floor,
                        full_circle=full_circle, bridge=bridge)
-    lab = geo.labels(rng)
+    return intersections_of(rng, geo.labels(rng), geo)
+
+
+def intersections_of(ranges, labels, geometry: ScanGeometry) -> list[Intersections]:
+    """The groups of one labelled scan (``ranges`` (n,) m, ``labels`` (n,) from
+    :meth:`ScanGeometry.labels`) as :class:`Intersections`, numbered and ordered as
+    :func:`group_hits` returns them."""
+    rng = np.asarray(ranges, dtype=float)
+    lab = np.asarray(labels)
     if not np.any(lab >= 0):
         return []
-    start = None if geo.full_circle else float(ang[-1])
+    ang = geometry.angles
+    start = None if geometry.full_circle else float(ang[-1])
     groups = [Intersections.from_polar(rng[r], ang[r], ray_indices=r, start_angle=start)
-              for r in (np.flatnonzero(lab == k) for k in range(int(lab.max()) + 1))]
+              for r in (np.flatnonzero(lab == k) for k in np.unique(lab[lab >= 0]))]
     order = clockwise_order([g.angles[0] for g in groups], start)
     out = []
     for gid, k in enumerate(order):
@@ -328,3 +365,201 @@ def min_range(ranges, max_range: float | None = None) -> float:
         return float("inf") if max_range is None else float(max_range)
     r = float(np.min(rng))
     return r if max_range is None else min(r, float(max_range))
+
+
+class ScanMotion:
+    """Tracks of the sensed obstacles of ``n`` robots across scans, with the velocity of the
+    circular ones (Section 3.1.2: a moving obstacle is a circle of known radius).
+
+    Every period the hit points of each robot are expressed in its odometry frame (dead
+    reckoning from its wheel speeds, so its own motion cancels). A group of the current scan
+    inherits the track of the last hits (at most ``timeout_s`` old: a dropped ray or a short
+    occlusion does not end a track) on the same or a neighbouring ray (the robot turns less
+    than a ray spacing per period) within ``gate`` m, else it opens a new track.
+    The caller supplies circle-centre candidates per group (``centres`` of :meth:`update`: a
+    circle of the known radius fitted to the group's hits, ``confirmed`` when >= 3 hits fit it
+    within tolerance). A track follows the centre of its confirmed radius; its velocity is the
+    least-squares slope of that centre over the last ``window_s`` seconds (>= 3 centres
+    spanning a quarter of the window), in m/s. It is ``moving`` when that speed exceeds
+    ``moving_speed`` while the track's circle CONFIDENCE (the exponential average, time
+    constant 0.1 s, of "confirmed this period" among its periods with >= 3 hits) is at least
+    ``min_confidence``; it stays moving until the speed drops below half of ``moving_speed``
+    (hysteresis). The confidence rejects a box corner that happens to fit a small circle in a
+    few scans (its centre then slides with the viewpoint). Tracks unseen for ``timeout_s`` are
+    dropped. Groups without a centre (walls, boxes, small distant circles) are static.
+
+    Args:
+        geometry: the range finder (:class:`ScanGeometry`), shared by the ``n`` robots.
+        n: number of robots.
+        dt: control period (s).
+    """
+
+    def __init__(self, geometry: ScanGeometry, n: int, dt: float, gate: float = 0.15,
+                 moving_speed: float = 0.1, timeout_s: float = 0.5, window_s: float = 0.6,
+                 min_confidence: float = 0.6) -> None:
+        self.geo = geometry
+        self.n, self.dt = int(n), float(dt)
+        self.gate = float(gate)
+        self.moving_speed = float(moving_speed)
+        self.timeout = max(1, int(round(timeout_s / dt)))
+        self.window = max(3, int(round(window_s / dt)) + 1)
+        self.alpha = min(1.0, dt / 0.1)  # circle confidence: 0.1 s time constant
+        self.min_confidence = float(min_confidence)
+        self.reset()
+
+    def reset(self) -> None:
+        R = self.geo.n
+        self.k = 0
+        self._xy = np.zeros((self.n, R, 2))
+        self._track = np.full((self.n, R), -1, dtype=np.int64)
+        self._age = np.zeros((self.n, R), dtype=np.int64)
+        self._next_id = 0
+        self.tracks: list[dict[int, _Track]] = [{} for _ in range(self.n)]
+        #: (robot, label) -> the centre candidate used this period (see :meth:`update`)
+        self.chosen: dict[tuple[int, int], tuple] = {}
+
+    def update(self, xy_odom, labels, centres=None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Feed this period's hit points in each robot's odometry frame ``(n, R, 2)`` and their
+        group labels ``(n, R)`` (:meth:`ScanGeometry.labels`, -1 = no hit); ``centres`` maps
+        ``(robot, label)`` to circle-centre candidates ``(radius, x, y, confirmed, body_xy,
+        n_hits)`` (odometry frame; an unconfirmed one, e.g. from 2 hits, is used only by a
+        track an earlier confirmed fit of the same radius made circular; the one used is left
+        in :attr:`chosen`); only groups with candidates are tracked, the others are static.
+        Returns per ray the velocity of its track (odometry frame, m/s, ``(n, R, 2)``; 0 for
+        no hit / not moving), whether the track is moving ``(n, R)`` and its id ``(n, R)``
+        (-1: no hit or untracked)."""
+        R = self.geo.n
+        self.chosen = {}
+        xy = np.asarray(xy_odom, dtype=float)
+        lab = np.asarray(labels)
+        hit = lab >= 0
+        vel = np.zeros((self.n, R, 2))
+        moving = np.zeros((self.n, R), dtype=bool)
+        track_now = np.full((self.n, R), -1, dtype=np.int64)
+        rows = np.flatnonzero(hit.any(axis=1))
+        if rows.size:
+            inherit = self._inherit(xy[rows], hit[rows], rows) if self.k else None
+            for i, f in enumerate(rows):
+                self._update_row(int(f), lab[f], None if inherit is None else inherit[i],
+                                 vel[f], moving[f], track_now[f], centres)
+        for f in range(self.n):  # forget tracks not seen for timeout periods
+            tr = self.tracks[f]
+            if tr:
+                for tid in [t for t, s in tr.items() if self.k - s.seen > self.timeout]:
+                    del tr[tid]
+        tracked = track_now >= 0
+        self._xy = np.where(tracked[..., None], xy, self._xy)
+        self._age = np.where(tracked, 0, self._age + 1)
+        self._track = np.where(tracked, track_now,
+                               np.where(self._age > self.timeout, -1, self._track))
+        self.k += 1
+        return vel, moving, track_now
+
+    def _inherit(self, q, hit, rows) -> np.ndarray:
+        """Per current hit, the track of the last tracked hit (at most ``timeout`` periods old)
+        on the same ray or a neighbouring one within ``gate`` m (the nearest), else -1."""
+        p_xy, p_track = self._xy[rows], self._track[rows]
+        out = np.full(hit.shape, -1, dtype=np.int64)
+        best = np.full(hit.shape, self.gate * self.gate)
+        for idx in (None, self.geo._prev, self.geo._next):
+            pxy = p_xy if idx is None else p_xy[:, idx]
+            ptr = p_track if idx is None else p_track[:, idx]
+            d2 = (q[..., 0] - pxy[..., 0]) ** 2 + (q[..., 1] - pxy[..., 1]) ** 2
+            take = hit & (ptr >= 0) & (d2 < best)
+            out = np.where(take, ptr, out)
+            best = np.where(take, d2, best)
+        return out
+
+    def _update_row(self, f, lab, inherit, vel, moving, track_now, centres) -> None:
+        tracks = self.tracks[f]
+        for g in range(int(lab.max()) + 1):  # labels are 0..max (ScanGeometry.labels)
+            cands = centres.get((f, g)) if centres else None
+            if cands is None:
+                continue  # not a circle candidate: static, untracked
+            rays = lab == g
+            tid = -1
+            if inherit is not None:
+                ids = inherit[rays]
+                ids = ids[ids >= 0]
+                if ids.size:
+                    tid = int(ids[0]) if ids.size == 1 or ids.min() == ids.max() else \
+                        int(np.bincount(ids - ids.min()).argmax() + ids.min())
+            if tid < 0 or tid not in tracks or tracks[tid].seen == self.k:
+                tid = self._next_id          # new, or a second part of a split track
+                self._next_id += 1
+                tracks[tid] = _Track(self.window)
+            tr = tracks[tid]
+            if cands[0][5] >= 3:  # enough hits to test the circle
+                ok = 1.0 if any(c[3] for c in cands) else 0.0
+                tr.confidence += self.alpha * (ok - tr.confidence)
+            cand = tr.pick(cands)
+            slope = None
+            if cand is not None:
+                self.chosen[(f, g)] = cand
+                slope = tr.add(self.k, cand[1], cand[2], self.dt)
+            tr.seen = self.k
+            if slope is not None:
+                tr.vx, tr.vy = slope
+            speed = math.hypot(tr.vx, tr.vy) if slope is not None else 0.0
+            if speed > self.moving_speed and tr.confidence >= self.min_confidence:
+                tr.moving = True
+            elif speed < 0.5 * self.moving_speed or tr.confidence < 0.5 * self.min_confidence:
+                tr.moving = False
+            track_now[rays] = tid
+            if slope is not None and tr.confidence >= self.min_confidence:
+                vel[rays] = (tr.vx, tr.vy)  # also below moving_speed: a slow mover still moves
+            if tr.moving:
+                moving[rays] = True
+
+
+class _Track:
+    """State of one :class:`ScanMotion` track: its circle, confidence and centre history (a
+    ring buffer of ``(period, x, y)``)."""
+
+    __slots__ = ("vx", "vy", "seen", "moving", "radius", "confidence", "_h", "_n", "_i")
+
+    def __init__(self, window: int) -> None:
+        self.vx = self.vy = 0.0
+        self.seen = -1
+        self.moving = False
+        self.radius: float | None = None  # circle radius confirmed by a >= 3-point fit
+        self.confidence = 0.0
+        self._h = np.zeros((window, 3))
+        self._n = 0
+        self._i = 0
+
+    def pick(self, candidates):
+        """The centre candidate ``(radius, x, y, confirmed, ...)`` to track: one of the
+        confirmed radius, else the first confirmed one (which confirms the track)."""
+        if self.radius is not None:
+            for cand in candidates:
+                if cand[0] == self.radius:
+                    return cand
+        for cand in candidates:
+            if cand[3]:
+                self.radius = cand[0]
+                return cand
+        return None
+
+    def add(self, k: int, x: float, y: float, dt: float) -> tuple[float, float] | None:
+        """Append the centre seen in period ``k``; the least-squares velocity (m/s) of the
+        history once it has >= 3 centres spanning a quarter of the window, else None. A gap of
+        more than 2 periods restarts the history."""
+        h, w = self._h, self._h.shape[0]
+        if self._n and k - h[(self._i - 1) % w, 0] > 2:
+            self._n = self._i = 0
+        h[self._i] = (k, x, y)
+        self._i = (self._i + 1) % w
+        self._n = min(self._n + 1, w)
+        if self._n < 3:
+            return None
+        rows = h[:self._n]  # (the regression does not depend on the order of the rows)
+        t = rows[:, 0]
+        if t.max() - t.min() < (w - 1) / 4.0:
+            return None
+        t = (t - t.mean()) * dt
+        den = float(t @ t)
+        if den <= 0.0:
+            return None
+        return float(t @ rows[:, 1]) / den, float(t @ rows[:, 2]) / den

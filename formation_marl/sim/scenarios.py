@@ -300,9 +300,11 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
 
     Static obstacles (circles, or boxes at a random angle; half-size in ``size_range``) are centred
     on a random follower's nominal path at a random time, shifted sideways by up to
-    ``(1 - difficulty)`` m. Moving circles (radius in ``size_range``, speed in ``speed_range``)
-    travel on straight lines that cross a follower's nominal path at a random time, at 45 to
-    ``135 + 45 difficulty`` degrees to it (up to head-on when ``difficulty`` is 1).
+    ``(1 - difficulty)`` m. Moving circles (one radius per world drawn from ``size_range``: the
+    "circle shape with known radius" of Section 3.1.2, which ``AgentSpec.obstacle_radius``
+    reports; speed in ``speed_range``) travel on straight lines that cross a follower's nominal
+    path at a random time, at 45 to ``135 + 45 difficulty`` degrees to it (up to head-on when
+    ``difficulty`` is 1).
 
     Guarantees (rejection sampling; docs/scenarios.md states and tests them): every obstacle
     surface stays ``leader_clearance`` + hull radius away from the leader's path (static) or
@@ -329,6 +331,7 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
     vx = float(rng.uniform(0.25, 0.4))
     amp = float(rng.uniform(0.5, 1.5))
     omega = float(rng.uniform(0.1, 0.25))
+    mover_radius = float(rng.uniform(*p.size_range))  # one known radius (Section 3.1.2)
     leader_traj = {"kind": "sinusoid", "vx": vx, "amplitude": amp, "omega": omega,
                    "x0": 0.0, "y0": -amp, "phase": math.pi / 2}
     control_dt = 0.02
@@ -364,7 +367,7 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
                 x, y, th = paths[name][min(i, len(times) - 1)]
                 nx, ny = -math.sin(th), math.cos(th)
                 off = float(rng.uniform(-1.0, 1.0)) * lateral
-                size = float(rng.uniform(*p.size_range))
+                size = float(rng.uniform(*p.size_range)) if kind == "static" else mover_radius
                 if p.formation == "column" and kind == "static":
                     # the column's paths are the leader's path: keep statics beside the corridor
                     off = math.copysign(p.leader_clearance + body_r + size * math.sqrt(2)

@@ -1,0 +1,177 @@
+"""A last-resort safety layer on the range readings: a sampled velocity-obstacle filter on (v, w).
+
+An EXTENSION beyond the paper (docs/expert.md, "Safety layer"). The expert's planner (GOACM,
+paper Section 3) decides where to go; the kinematic controller (26) turns that into a body
+command ``(v, w)``; this filter checks the command against the current scan before the
+wheel-speed command (28) and the torque loop (37) see it, and replaces it only when it would
+bring the hull closer than ``margin`` to a sensed point within the horizon.
+
+Model (all in the robot's body frame at the current period):
+
+* the robot is a disc of radius ``hull`` centred on the axle midpoint (the sensor origin), so
+  turning in place never changes its clearance; a command ``(v, w)`` is reached with the
+  slew limit ``accel`` (m/s^2) on ``v`` from the measured speed ``v0`` and at once on ``w``,
+  then held: positions on the resulting arc at ``dt_pred`` intervals;
+* every hit point is checked where it is over ``horizon_static`` s; the points of moving
+  obstacles also along the velocity estimated for them
+  (:class:`formation_marl.core.sensing.ScanMotion`) over ``horizon_moving`` s (an estimate can
+  be wrong: a "moving" box must not be predicted out of the robot's way);
+* the clearance of a command is the smallest ``|robot - point| - hull`` over the horizon.
+
+A command is ADMISSIBLE when its clearance stays at or above ``min(margin, c_now - slack)``
+(``c_now`` the clearance now: a robot already inside the margin may keep its distance or move
+away, never close in). The nominal command passes unchanged when admissible; otherwise the
+admissible command of a ``(v, w)`` grid (plus the nominal ``v`` and ``w`` lines) closest to the
+nominal one is taken (cost ``(v - v_n)^2 + w_weight (w - w_n)^2``), and if none is admissible
+the one with the largest clearance. Cost: one ``(horizon samples x points)`` evaluation per
+period for the nominal commands of all robots at once, the grid only where the nominal fails.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from formation_marl.configio import bounds, validate
+
+__all__ = ["SafetyConfig", "SafetyFilter"]
+
+_POS = bounds(0.0, None, lo_open=True)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Parameters of :class:`SafetyFilter` (SI units).
+
+    Attributes:
+        margin: free space (m) kept between the hull and every sensed point.
+        slack: a robot already inside the margin may lose at most this much (m) more.
+        horizon_static, horizon_moving: look-ahead (s) against static / moving points.
+        dt_pred: prediction step (s).
+        accel: slew limit (m/s^2) of the speed in the prediction (the tracking stack's
+            ``accel_max``).
+        reverse_speed: slowest (most negative) speed the filter may command (m/s).
+        n_v, n_w: grid sizes over ``[-reverse_speed, v_max]`` and ``[-w_max, w_max]``.
+        w_weight: weight (m^2 / rad^2) of the turn-rate change in the cost.
+    """
+
+    margin: float = field(default=0.06, metadata=bounds(0.0, None))
+    slack: float = field(default=0.01, metadata=bounds(0.0, None))
+    horizon_static: float = field(default=0.8, metadata=_POS)
+    horizon_moving: float = field(default=2.0, metadata=_POS)
+    dt_pred: float = field(default=0.1, metadata=_POS)
+    accel: float = field(default=3.0, metadata=_POS)
+    reverse_speed: float = field(default=0.3, metadata=bounds(0.0, None))
+    n_v: int = field(default=9, metadata=bounds(2, 64))
+    n_w: int = field(default=9, metadata=bounds(2, 64))
+    w_weight: float = field(default=0.05, metadata=bounds(0.0, None))
+
+    def __post_init__(self) -> None:
+        validate(self, "SafetyConfig")
+
+
+class SafetyFilter:
+    """:class:`SafetyConfig` applied to the commands of ``n`` robots at once (see the module
+    docstring).
+
+    Args:
+        hull: robot hull radii (m), ``(n,)`` (or one value).
+        v_max, w_max: velocity constraints (m/s, rad/s), ``(n,)`` (or one value).
+        config: :class:`SafetyConfig`.
+        margin: per-robot margins (m) replacing ``config.margin`` (e.g. scaled to small
+            robots).
+    """
+
+    def __init__(self, hull, v_max, w_max, config: SafetyConfig | None = None,
+                 margin=None) -> None:
+        self.config = c = config if config is not None else SafetyConfig()
+        self.hull = np.atleast_1d(np.asarray(hull, dtype=float))
+        n = self.hull.size
+        self.margin = np.broadcast_to(np.asarray(c.margin if margin is None else margin,
+                                                 dtype=float), (n,)).copy()
+        self.v_max = np.broadcast_to(np.asarray(v_max, dtype=float), (n,)).copy()
+        self.w_max = np.broadcast_to(np.asarray(w_max, dtype=float), (n,)).copy()
+        horizon = max(c.horizon_static, c.horizon_moving)
+        self.t = c.dt_pred * np.arange(1, int(math.ceil(horizon / c.dt_pred - 1e-9)) + 1)
+        self.static_steps = int(np.searchsorted(self.t, c.horizon_static + 1e-9))
+        self._grids = []
+        for k in range(n):
+            v = np.linspace(-c.reverse_speed, self.v_max[k], c.n_v)
+            w = np.linspace(-self.w_max[k], self.w_max[k], c.n_w)
+            gv, gw = (a.reshape(-1) for a in np.meshgrid(v, w, indexing="ij"))
+            self._grids.append((gv, gw, v, w))
+
+    def _paths(self, v, w, v0) -> tuple[np.ndarray, np.ndarray]:
+        """Robot positions ``(C, S)`` x, y on the arcs of commands ``(v, w)`` (``(C,)``)
+        starting at speed ``v0`` (scalar or ``(C,)``)."""
+        c = self.config
+        dv = v - v0
+        ramp = np.minimum(np.abs(dv)[:, None], c.accel * self.t[None, :])
+        speed = np.asarray(v0)[..., None] + np.sign(dv)[:, None] * ramp  # (C, S) at t_s
+        theta = w[:, None] * (self.t[None, :] - 0.5 * c.dt_pred)          # mid-step heading
+        x = np.cumsum(speed * np.cos(theta), axis=1) * c.dt_pred
+        y = np.cumsum(speed * np.sin(theta), axis=1) * c.dt_pred
+        return x, y
+
+    def _clearance(self, x, y, px, py, ux, uy, moving, hull) -> np.ndarray:
+        """Smallest predicted clearance (m) per command of robot paths ``(C, S)`` against the
+        points ``(C, m)`` (``inf`` padding allowed): every point where it is now over the
+        static horizon (a velocity estimate can be wrong: a "moving" box must not be
+        predicted out of the way), moving ones also along their velocity over the longer
+        horizon."""
+        S = self.static_steps
+        d2 = (x[:, :S, None] - px[:, None, :]) ** 2 + (y[:, :S, None] - py[:, None, :]) ** 2
+        out = np.sqrt(d2.min(axis=(1, 2))) - hull
+        if np.any(moving):
+            t = self.t[None, :, None]
+            mx = np.where(moving, px, np.inf)[:, None, :] + ux[:, None, :] * t
+            my = np.where(moving, py, np.inf)[:, None, :] + uy[:, None, :] * t
+            d2 = (x[:, :, None] - mx) ** 2 + (y[:, :, None] - my) ** 2
+            out = np.minimum(out, np.sqrt(d2.min(axis=(1, 2))) - hull)
+        return out
+
+    def filter(self, v_nom, w_nom, v0, points, hit, velocities
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The commands to use: ``(v, w, changed)`` (``(n,)`` each). ``v_nom``, ``w_nom``: the
+        nominal commands; ``v0``: the measured speeds (m/s); ``points`` ``(n, m, 2)``
+        body-frame hits (m) with ``hit`` ``(n, m)`` marking the real ones; ``velocities``
+        ``(n, m, 2)`` their obstacles' velocities (m/s, body frame; points faster than 2 cm/s
+        count as moving)."""
+        c = self.config
+        v_out = np.array(v_nom, dtype=float)
+        w_out = np.array(w_nom, dtype=float)
+        changed = np.zeros(v_out.shape, dtype=bool)
+        rows = np.flatnonzero(hit.any(axis=1))
+        if not rows.size:
+            return v_out, w_out, changed
+        px = np.where(hit[rows], points[rows, :, 0], np.inf)
+        py = np.where(hit[rows], points[rows, :, 1], np.inf)
+        ux, uy = velocities[rows, :, 0], velocities[rows, :, 1]
+        moving = hit[rows] & (ux * ux + uy * uy > 4e-4)
+        hull = self.hull[rows]
+        c_now = np.sqrt(np.min(px * px + py * py, axis=1)) - hull
+        need = np.minimum(self.margin[rows], c_now - c.slack)
+        x, y = self._paths(v_out[rows], w_out[rows], np.asarray(v0, dtype=float)[rows])
+        ok = self._clearance(x, y, px, py, ux, uy, moving, hull) >= need
+        for i in np.flatnonzero(~ok):
+            k = int(rows[i])
+            gv, gw, v_line, w_line = self._grids[k]
+            v = np.concatenate([gv, np.full(w_line.size, v_out[k]), v_line])
+            w = np.concatenate([gw, w_line, np.full(v_line.size, w_out[k])])
+            xs, ys = self._paths(v, w, float(v0[k]))
+            C = v.size
+            clear = self._clearance(xs, ys, np.broadcast_to(px[i], (C, px.shape[1])),
+                                    np.broadcast_to(py[i], (C, px.shape[1])),
+                                    np.broadcast_to(ux[i], (C, px.shape[1])),
+                                    np.broadcast_to(uy[i], (C, px.shape[1])),
+                                    np.broadcast_to(moving[i], (C, px.shape[1])), hull[i])
+            good = clear >= need[i]
+            if np.any(good):
+                cost = (v - v_out[k]) ** 2 + c.w_weight * (w - w_out[k]) ** 2
+                j = int(np.argmin(np.where(good, cost, np.inf)))
+            else:
+                j = int(np.argmax(clear))
+            v_out[k], w_out[k], changed[k] = v[j], w[j], True
+        return v_out, w_out, changed
