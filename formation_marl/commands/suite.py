@@ -51,8 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated conditions (default: clean,noise+disturbance for "
                              "acceptance; every fault for faults)")
     parser.add_argument("--policies", default=None, metavar="A,B",
-                        help="comma-separated policies (default: expert,goacm,apfm; faults: "
-                             "expert,apfm)")
+                        help="comma-separated policies: registry names, ppo:PATH or rllib:PATH "
+                             "(default: expert,goacm,apfm; faults: expert,apfm)")
     parser.add_argument("--steps", type=int, default=None, metavar="N",
                         help="soak: env steps (default 100000); cost: timed steps per round "
                              "(default 400)")
@@ -66,8 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _names(value: str | None, default: list[str], allowed, option: str) -> list[str]:
     names = default if value is None else [v.strip() for v in value.split(",") if v.strip()]
     for n in names:
-        if n not in allowed:
-            raise ValueError(f"{option}: {n!r} is not one of {sorted(allowed)}")
+        if n not in allowed and not (option == "--policies" and n.startswith(("ppo:", "rllib:"))):
+            raise ValueError(f"{option}: {n!r} is not one of {sorted(allowed)}"
+                             + (" (or ppo:PATH, rllib:PATH)" if option == "--policies" else ""))
     if not names:
         raise ValueError(f"{option}: give at least one name")
     return names
@@ -95,8 +96,8 @@ def _run_table(args, settings, conditions, policies) -> int:
     from formation_marl.evaluation.suites import run_suite, summarise
 
     for option, value, low in (("--worlds", args.worlds, 1), ("--seed", args.seed, 0),
-                               ("--jobs", args.jobs, 1)):
-        if value < low:
+                               ("--jobs", args.jobs, 1), ("--max-cycles", args.max_cycles, 1)):
+        if value is not None and value < low:
             raise ValueError(f"{option}: {value} must be >= {low}")
     seeds = range(args.seed, args.seed + args.worlds)
     total = len(settings) * len(conditions) * len(policies) * args.worlds
@@ -165,6 +166,7 @@ def _run_cost(args) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from formation_marl.baselines.base import available_policies
     from formation_marl.evaluation.suites import CONDITIONS, POLICIES, SETTINGS
 
     if args.suite == "soak":
@@ -175,10 +177,10 @@ def run(args: argparse.Namespace) -> int:
         settings = _names(args.settings, list(SETTINGS), SETTINGS, "--settings")
         conditions = _names(args.conditions, ["clean", "noise+disturbance"], CONDITIONS,
                             "--conditions")
-        policies = _names(args.policies, list(POLICIES), POLICIES, "--policies")
+        policies = _names(args.policies, list(POLICIES), available_policies(), "--policies")
     else:
         settings = _names(args.settings, ["defaults"], SETTINGS, "--settings")
         conditions = _names(args.conditions, ["clean", "noise", "disturbance", "comms",
                                               "combined"], CONDITIONS, "--conditions")
-        policies = _names(args.policies, ["expert", "apfm"], POLICIES, "--policies")
+        policies = _names(args.policies, ["expert", "apfm"], available_policies(), "--policies")
     return _run_table(args, settings, conditions, policies)
