@@ -140,3 +140,36 @@ def test_suite_acceptance_cli_prints_and_writes_rows(tmp_path, capsys):
     assert sorted({e["seed"] for e in data["episodes"]}) == [40, 41]
     assert np.all([e["steps"] == 30 for e in data["episodes"]])
     assert set(CONDITIONS) >= {"clean", "noise+disturbance", "combined"}
+
+
+def test_run_suite_is_world_major_and_log_round_trips(tmp_path, capsys):
+    log = tmp_path / "acc.jsonl"
+    code = main(["suite", "acceptance", "--worlds", "2", "--seed", "50", "--settings",
+                 "defaults", "--conditions", "clean", "--policies", "zero,formation_only",
+                 "--max-cycles", "15", "--quiet", "--log", str(log)])
+    assert code == 0
+    lines = log.read_text().splitlines()
+    # world 50 for every policy before world 51: a run stopped early stays comparable
+    assert [json.loads(x)["seed"] for x in lines] == [50, 50, 51, 51]
+    assert [json.loads(x)["policy"] for x in lines] == ["zero", "formation_only"] * 2
+    printed = capsys.readouterr().out
+    with log.open("a") as f:
+        f.write('{"setting": "def')  # the torn last line of a stopped run
+    assert main(["suite", "table", "--log", str(log)]) == 0
+    table = capsys.readouterr().out
+    assert "4 episodes, worlds 50-51 (2 worlds)" in table
+    # the same rows as the run printed
+    assert table.splitlines()[1:] == printed.splitlines()[1:]
+    assert len(suites.read_log(log)) == 4
+
+
+def test_suite_table_rejects_a_missing_or_foreign_log(tmp_path, capsys):
+    assert main(["suite", "table"]) == 2
+    assert "--log" in capsys.readouterr().err
+    assert main(["suite", "table", "--log", str(tmp_path / "none.jsonl")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    other = tmp_path / "other.jsonl"
+    other.write_text('{"a": 1}\n')
+    assert main(["suite", "table", "--log", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert "line 1" in err and "Traceback" not in err

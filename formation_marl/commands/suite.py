@@ -6,6 +6,8 @@ Examples::
     formation-marl suite faults --worlds 50 --seed 30000 --jobs 2
     formation-marl suite soak --steps 100000 --seed 0
     formation-marl suite cost --steps 600
+    formation-marl suite acceptance --worlds 200 --log out/acc.jsonl   # stop it any time, then
+    formation-marl suite table --log out/acc.jsonl
 
 * ``acceptance``: every setting of issue #10's table (``random_clutter`` parameters,
   :data:`formation_marl.evaluation.suites.SETTINGS`) under ``--conditions`` (default: clean and
@@ -32,12 +34,13 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("suite", choices=["acceptance", "faults", "soak", "cost"],
-                        help="which suite to run")
+    parser.add_argument("suite", choices=["acceptance", "faults", "soak", "cost", "table"],
+                        help="which suite to run ('table': print the table of a --log file)")
     parser.add_argument("--worlds", type=int, default=20, metavar="N",
                         help="world seeds per cell, >= 1 (default: 20)")
     parser.add_argument("--seed", type=int, default=20000, metavar="S",
@@ -60,6 +63,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="steps per episode (default: the worlds' 40 s)")
     parser.add_argument("--json", type=Path, default=None, metavar="FILE",
                         help="also write the rows (and every episode) as JSON")
+    parser.add_argument("--log", type=Path, default=None, metavar="FILE",
+                        help="acceptance / faults: append every episode to FILE as it finishes "
+                             "(JSON lines; episodes run world by world, so a run stopped early "
+                             "still compares every cell on the same worlds); table: the file "
+                             "to summarise")
     parser.add_argument("--quiet", action="store_true", help="no per-episode progress")
 
 
@@ -104,23 +112,33 @@ def _run_table(args, settings, conditions, policies) -> int:
     done = [0]
     t0 = time.time()
 
+    log = None
+    if args.log is not None:
+        args.log.parent.mkdir(parents=True, exist_ok=True)
+        log = args.log.open("a", encoding="utf-8")
+
     def progress(score) -> None:
         done[0] += 1
+        if log is not None:
+            log.write(json.dumps(asdict(score)) + "\n")
+            log.flush()
         if args.quiet:
             return
         flag = "" if score.collisions == 0 else f"  {score.collisions} collision(s)"
         print(f"[{done[0]}/{total} {time.time() - t0:6.0f}s] {score.setting} {score.condition} "
               f"{score.policy} world {score.seed}{flag}", file=sys.stderr, flush=True)
 
-    scores = run_suite(settings, conditions, policies, seeds, jobs=args.jobs,
-                       max_cycles=args.max_cycles, progress=progress)
+    try:
+        scores = run_suite(settings, conditions, policies, seeds, jobs=args.jobs,
+                           max_cycles=args.max_cycles, progress=progress)
+    finally:
+        if log is not None:
+            log.close()
     rows = summarise(scores)
     print(f"{args.suite}: worlds {seeds.start}-{seeds.stop - 1}, {total} episodes, "
           f"{time.time() - t0:.0f} s on {args.jobs} process(es)")
     _print_rows(rows)
     if args.json is not None:
-        from dataclasses import asdict
-
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"rows": rows, "episodes": [asdict(s) for s in scores]},
                                         indent=1), encoding="utf-8")
@@ -165,6 +183,27 @@ def _run_cost(args) -> int:
     return 0
 
 
+def _run_log_table(args) -> int:
+    from formation_marl.evaluation.suites import read_log, summarise
+
+    if args.log is None:
+        raise ValueError("--log: 'table' summarises a log written by acceptance/faults --log")
+    if not args.log.is_file():
+        raise FileNotFoundError(f"--log: {args.log} does not exist")
+    scores = read_log(args.log)
+    if not scores:
+        raise ValueError(f"--log: {args.log} holds no episode")
+    rows = summarise(scores)
+    seeds = sorted({s.seed for s in scores})
+    print(f"{args.log}: {len(scores)} episodes, worlds {seeds[0]}-{seeds[-1]} "
+          f"({len(seeds)} worlds)")
+    _print_rows(rows)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"rows": rows}, indent=1), encoding="utf-8")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from formation_marl.baselines.base import available_policies
     from formation_marl.evaluation.suites import CONDITIONS, POLICIES, SETTINGS
@@ -173,6 +212,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_soak(args)
     if args.suite == "cost":
         return _run_cost(args)
+    if args.suite == "table":
+        return _run_log_table(args)
     if args.suite == "acceptance":
         settings = _names(args.settings, list(SETTINGS), SETTINGS, "--settings")
         conditions = _names(args.conditions, ["clean", "noise+disturbance"], CONDITIONS,

@@ -16,6 +16,7 @@ resampled worlds, :func:`soak`) and ``cost`` (:func:`cost`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing
 import os
@@ -26,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CONDITIONS", "POLICIES", "SETTINGS", "EpisodeScore", "cost", "play", "run_suite",
-           "scenario_for", "soak", "summarise", "wilson"]
+__all__ = ["CONDITIONS", "POLICIES", "SETTINGS", "EpisodeScore", "cost", "play", "read_log",
+           "run_suite", "scenario_for", "soak", "summarise", "wilson"]
 
 #: The settings of issue #10's table (random_clutter parameters; the rest its defaults).
 SETTINGS: dict[str, dict] = {
@@ -169,9 +170,13 @@ def _play_job(job) -> EpisodeScore:
 def run_suite(settings: Iterable[str], conditions: Iterable[str], policies: Iterable[str],
               seeds: Iterable[int], jobs: int = 1, max_cycles: int | None = None,
               progress=None) -> list[EpisodeScore]:
-    """Every (setting, condition, policy, seed) episode, on ``jobs`` worker processes."""
-    grid = [(s, c, p, int(k), max_cycles) for s in settings for c in conditions
-            for p in policies for k in seeds]
+    """Every (setting, condition, policy, seed) episode, on ``jobs`` worker processes.
+
+    Seed-major order: every cell of world ``s`` is played before world ``s + 1``, so a run
+    stopped early (see ``formation-marl suite --log``) leaves every cell with the same worlds
+    (within one world) and every policy compared on the same ones."""
+    grid = [(s, c, p, int(k), max_cycles) for k in seeds for s in settings for c in conditions
+            for p in policies]
     out: list[EpisodeScore] = []
     if jobs <= 1:
         for job in grid:
@@ -186,6 +191,28 @@ def run_suite(settings: Iterable[str], conditions: Iterable[str], policies: Iter
             if progress is not None:
                 progress(score)
     return out
+
+
+def read_log(path) -> list[EpisodeScore]:
+    """The episodes of a ``formation-marl suite --log`` file (JSON lines, one episode each; a
+    torn last line of a run that was stopped is skipped)."""
+    import json
+    from pathlib import Path
+
+    scores = []
+    names = {f.name for f in dataclasses.fields(EpisodeScore)}
+    for n, line in enumerate(Path(path).read_text(encoding="utf-8").splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if not isinstance(row, dict) or set(row) != names:
+            raise ValueError(f"{path}: line {n} is not an episode of formation-marl suite "
+                             f"(expected the keys {sorted(names)})")
+        scores.append(EpisodeScore(**row))
+    return scores
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
