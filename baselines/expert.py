@@ -92,6 +92,13 @@ class ExpertConfig:
         held_back_s: a robot that the safety layer has held back for this long (s) while
             tracking its formation waypoint starts GOACM on the nearest obstacle even outside
             the shell (the waypoint is behind an obstacle the shell has not reached yet).
+        closing_horizon_s: Case 1 does not start GOACM when the formation waypoint lies away
+            from the obstacle (``|phi_wd| >= pi/2``: the robot is taken to move away from it);
+            a MOVING obstacle inside the shell that closes in on the robot (relative velocity
+            toward its nearest hit) with a time to contact ``(r_m - body_radius) / closing
+            speed`` below this (s) starts dynamic GOACM all the same and keeps it while it
+            closes in (reason ``"closing_in"``, ours; the paper's premise fails when the
+            obstacle comes at the robot); 0 = the paper's Case 1.
         lookahead_s: Case 1 measures ``phi_wd`` to the formation waypoint moved this far ahead
             (s) along (21)-(23) (a follower ON its waypoint has no direction to it); 0 = the
             paper's current waypoint.
@@ -151,6 +158,7 @@ class ExpertConfig:
     encounter_memory_s: float = field(default=3.0, metadata=_NONNEG)
     max_turn: float = field(default=1.5 * math.pi, metadata=_POS)
     held_back_s: float = field(default=0.3, metadata=_NONNEG)
+    closing_horizon_s: float = field(default=2.0, metadata=_NONNEG)
     lookahead_s: float = field(default=1.0, metadata=_NONNEG)
     cluster_gap: float | None = field(default=None, metadata=_POS)
     side_tie: float = field(default=0.35, metadata=bounds(0.0, math.pi))
@@ -305,6 +313,8 @@ class ExpertPolicy(BasePolicy):
         self.stack.reset()
         self.predictor.reset()
         self.motion.reset()
+        if self.safety is not None:
+            self.safety.reset()
         self._held_back[:] = 0
         for m in self.memory.values():
             m.forget()
@@ -503,6 +513,9 @@ class ExpertPolicy(BasePolicy):
             # the shell: the obstacle is in the way, GOACM plans around it (ours)
             r_p = max(r_p, p.r_m + 1e-6)
         p.decision = goacm.block_a(p.r_m, r_d, min(r_p, r_d), phi, comms)
+        closing = self._closing_in(p)
+        if closing and p.decision.reason == "moving_away":
+            p.decision = goacm.BlockADecision(True, False, "closing_in")
         p.start = bool(p.decision.start and p.inter is not None)
         if mem.avoiding and comms and p.inter is not None:
             # release (ours): an avoiding robot keeps GOACM while the obstacle is within
@@ -516,20 +529,34 @@ class ExpertPolicy(BasePolicy):
             if abs(mem.turned) > c.max_turn:
                 p.start = False  # circling the obstacle: give up this encounter
                 p.decision = goacm.BlockADecision(False, False, "orbit")
-            elif p.r_m < r_p + c.release_margin and (blocked or abs(phi) < math.pi / 2):
+            elif p.r_m < r_p + c.release_margin and (blocked or closing
+                                                      or abs(phi) < math.pi / 2):
                 if not p.start:
                     p.decision = goacm.BlockADecision(True, False, "in_the_way")
                 p.start = True
             elif p.start or p.decision.reason == "moving_away":
                 p.start = False
                 p.decision = goacm.BlockADecision(False, False, "way_clear")
-        if (p.start and not mem.avoiding and p.decision.reason == "in_shell"
+        if (p.start and not mem.avoiding and p.decision.reason == "in_shell" and not closing
                 and (abs(phi) > math.pi / 2 - c.phi_hysteresis or (recent and not blocked_start))):
             # Case 1 with hysteresis; an obstacle released moments ago (the same encounter)
             # restarts GOACM only while it is in the straight way to the formation waypoint
             p.start = False
             p.decision = goacm.BlockADecision(False, False, "moving_away")
         p.use = p.own_use
+
+    def _closing_in(self, p: _Plan) -> bool:
+        """A moving GOACM obstacle closes in on the robot with a time to contact below
+        ``closing_horizon_s`` (see :class:`ExpertConfig`)."""
+        horizon = self.config.closing_horizon_s
+        if horizon <= 0 or p.kind != "goacm_dynamic" or p.rel_velocity is None:
+            return False
+        pts = p.inter.points
+        near = pts[int(np.argmin(p.inter.ranges))]
+        dist = float(np.hypot(near[0], near[1]))
+        speed = float(p.rel_velocity @ near) / max(dist, 1e-9)  # robot toward the hit
+        gap = max(p.r_m - float(self.hull[p.k]), 0.0)
+        return speed > 0.0 and gap < horizon * speed
 
     def _centre_guess(self, k: int, g: _Group) -> np.ndarray:
         """A moving obstacle without a fitted circle: its centre behind the nearest hit by the

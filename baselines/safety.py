@@ -22,9 +22,14 @@ A command is ADMISSIBLE when its clearance stays at or above ``min(margin, c_now
 (``c_now`` the clearance now: a robot already inside the margin may keep its distance or move
 away, never close in). The nominal command passes unchanged when admissible; otherwise the
 admissible command of a ``(v, w)`` grid (plus the nominal ``v`` and ``w`` lines) closest to the
-nominal one is taken (cost ``(v - v_n)^2 + w_weight (w - w_n)^2``), and if none is admissible
-the one with the largest clearance. Cost: one ``(horizon samples x points)`` evaluation per
-period for the nominal commands of all robots at once, the grid only where the nominal fails.
+nominal one is taken (cost ``(v - v_n)^2 + w_weight (w - w_n)^2``, plus ``hold_weight`` times
+the same distance to the command the filter chose in the previous period if it replaced that
+one too: with noisy ranges the admissible set flickers from one scan to the next, and a filter
+that jumps between far-apart commands -- left turn, right turn, reverse -- leaves the wheels
+(which follow with a slew limit) going nowhere), and if none is admissible the one with the
+largest clearance. :meth:`SafetyFilter.reset` forgets the previous period (episode start).
+Cost: one ``(horizon samples x points)`` evaluation per period for the nominal commands of all
+robots at once, the grid only where the nominal fails.
 """
 
 from __future__ import annotations
@@ -55,6 +60,8 @@ class SafetyConfig:
         reverse_speed: slowest (most negative) speed the filter may command (m/s).
         n_v, n_w: grid sizes over ``[-reverse_speed, v_max]`` and ``[-w_max, w_max]``.
         w_weight: weight (m^2 / rad^2) of the turn-rate change in the cost.
+        hold_weight: weight of the distance to the previous period's replacement command
+            (0 = memoryless).
     """
 
     margin: float = field(default=0.06, metadata=bounds(0.0, None))
@@ -67,6 +74,7 @@ class SafetyConfig:
     n_v: int = field(default=9, metadata=bounds(2, 64))
     n_w: int = field(default=9, metadata=bounds(2, 64))
     w_weight: float = field(default=0.05, metadata=bounds(0.0, None))
+    hold_weight: float = field(default=1.0, metadata=bounds(0.0, None))
 
     def __post_init__(self) -> None:
         validate(self, "SafetyConfig")
@@ -102,6 +110,13 @@ class SafetyFilter:
             w = np.linspace(-self.w_max[k], self.w_max[k], c.n_w)
             gv, gw = (a.reshape(-1) for a in np.meshgrid(v, w, indexing="ij"))
             self._grids.append((gv, gw, v, w))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous period's replacement commands (call at an episode start)."""
+        n = self.hull.size
+        self._last = np.zeros((n, 2))
+        self._replaced = np.zeros(n, dtype=bool)
 
     def _paths(self, v, w, v0) -> tuple[np.ndarray, np.ndarray]:
         """Robot positions ``(C, S)`` x, y on the arcs of commands ``(v, w)`` (``(C,)``)
@@ -170,8 +185,13 @@ class SafetyFilter:
             good = clear >= need[i]
             if np.any(good):
                 cost = (v - v_out[k]) ** 2 + c.w_weight * (w - w_out[k]) ** 2
+                if self._replaced[k] and c.hold_weight > 0:
+                    vl, wl = self._last[k]
+                    cost = cost + c.hold_weight * ((v - vl) ** 2 + c.w_weight * (w - wl) ** 2)
                 j = int(np.argmin(np.where(good, cost, np.inf)))
             else:
                 j = int(np.argmax(clear))
             v_out[k], w_out[k], changed[k] = v[j], w[j], True
+        self._replaced = changed.copy()
+        self._last = np.stack([v_out, w_out], -1)
         return v_out, w_out, changed
