@@ -393,8 +393,10 @@ def test_compare_reports_tolerances_and_verdicts():
     cut = snap.split("## All scenarios")[0]
     assert any("All scenarios" in d for d in compare_reports(cut, snap).differences)
     # versions: listed when they differ, as the likely cause of drift
+    # (the snapshot's own packages line, written by reproduce since provenance, is dropped)
+    base = "\n".join(ln for ln in snap.splitlines() if not ln.startswith("- packages: "))
     v = "- packages: numpy 2.0.0, pymunk 7.0.0"
-    a = compare_reports(snap + "\n" + v, snap + "\n" + v.replace("2.0.0", "1.26.4"))
+    a = compare_reports(base + "\n" + v, base + "\n" + v.replace("2.0.0", "1.26.4"))
     assert a.version_changes == ["numpy 1.26.4 -> 2.0.0"]
 
 
