@@ -448,7 +448,10 @@ def test_agent_metrics_keys_and_avoiding_statistics():
         "n_steps", "desired_distance_m", "r_p_m", "avoidance_source", "regained",
         "tracking_error_rms", "tracking_error_max", "tracking_error_source",
         "velocity_error_rms", "velocity_error_max", "segments", "path_length_by_obstacle_m",
-        "flag_path_length_by_obstacle_m", "segments_by_obstacle"}
+        "flag_path_length_by_obstacle_m", "segments_by_obstacle",
+        "avoidance_switches_by_obstacle"}
+    # one on-period (samples 10..12): one switch on, one off
+    assert m["avoidance_switches"] == 2
     assert m["desired_distance_m"] == 1.2 and m["avoidance_source"] == "policy"
     assert m["avoidance_path_length_m"] == pytest.approx(4 * DT)
     # samples 10..13 of the segment: bearing errors 0.3, -0.4, 0, 0

@@ -224,11 +224,18 @@ def regressor(dv_c, v_c, theta_dot: float) -> np.ndarray:
     """``Y_c`` of eq. (36) (2x3), with ``Mbar dv_c + Vbar v_c = Y_c P``:
 
     ``Y_c = [[dv_1c, dv_2c, thetadot v_2c], [dv_2c, dv_1c, -thetadot v_1c]]``.
+
+    Broadcasts over leading dimensions: ``dv_c``, ``v_c`` of shape ``(..., 2)`` and
+    ``theta_dot`` of shape ``(...)`` give ``(..., 2, 3)`` (one regressor per robot).
     """
-    a1, a2 = float(dv_c[0]), float(dv_c[1])
-    v1, v2 = float(v_c[0]), float(v_c[1])
-    w = float(theta_dot)
-    return np.array([[a1, a2, w * v2], [a2, a1, -w * v1]])
+    dv_c = np.asarray(dv_c, dtype=float)
+    v_c = np.asarray(v_c, dtype=float)
+    Y = np.empty(dv_c.shape[:-1] + (2, 3))
+    Y[..., 0, :2] = dv_c
+    Y[..., 1, 0], Y[..., 1, 1] = dv_c[..., 1], dv_c[..., 0]
+    Y[..., 0, 2] = theta_dot * v_c[..., 1]
+    Y[..., 1, 2] = -theta_dot * v_c[..., 0]
+    return Y
 
 
 def state_derivative(state, tau, params: RobotParams, tau_d=0.0) -> np.ndarray:
