@@ -6,18 +6,28 @@ shipped name) it evaluates, with deterministic actions and the project's evaluat
 team, the expert team and optionally the mixed teams (expert + learned follower) on the SAME
 evaluation worlds: generator worlds ``--seed .. --seed + --episodes - 1`` of the model's
 training task (its config's scenario and ``env_overrides``, without the training-only
-overrides). It prints per entry the collision-free episodes, the formation distance RMS (mean
-over episodes and followers of ``distance_error_rms_m``) and its ratio to the expert's, and
-whether the bar (>= 95 % collision-free, RMS <= 1.5x expert) holds; ``--json`` writes it all.
+overrides). The classical baselines (``--baselines``, default the expert and APFM) are
+measured on the same worlds in the same run. It prints per entry the collision-free episodes,
+the formation distance RMS (mean over episodes and followers of ``distance_error_rms_m``) and
+its ratio to the expert's, and whether the bar (>= 95 % collision-free, RMS <= 1.5x expert)
+holds; ``--json`` writes it all.
 
-    python scripts/acceptance_ppo.py runs/ppo_s0 runs/ppo_s1 runs/ppo_s2 --episodes 50 --mixed
+``--scenario NAME`` (repeatable) adds a fixed scenario that is NOT the training task (e.g.
+``paper_dynamic``, never trained on): every team again, episodes ``--seed ..`` (the seed draws
+the scenario's disturbance / noise), ``--scenario-episodes`` of them. Its "passes" column is
+informative only; the acceptance bar is defined on the procedural task's held-out worlds.
+
+    python scripts/acceptance_ppo.py runs/ppo_s0 runs/ppo_s1 runs/ppo_s2 --episodes 50 --mixed \
+        --scenario paper_dynamic
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -36,14 +46,46 @@ def _model_path(item: str) -> Path | str:
     return item
 
 
-def _score(result) -> dict:
-    docs = result.documents
-    free = [d["metrics"]["team"]["collisions"] == 0 for d in docs]
-    rms = [np.mean([m["distance_error_rms_m"] for m in d["metrics"]["agents"].values()])
-           for d in docs]
-    return {"episodes": len(docs), "collision_free": float(np.mean(free)),
-            "distance_rms": float(np.mean(rms)),
-            "collisions_total": int(sum(d["metrics"]["team"]["collisions"] for d in docs))}
+def _episode_scores(result) -> list[tuple[int, float]]:
+    """(team collisions, distance RMS mean over followers) of every episode."""
+    return [(int(d["metrics"]["team"]["collisions"]),
+             float(np.mean([m["distance_error_rms_m"]
+                            for m in d["metrics"]["agents"].values()])))
+            for d in result.documents]
+
+
+def _score(episodes: list[tuple[int, float]]) -> dict:
+    return {"episodes": len(episodes),
+            "collision_free": float(np.mean([c == 0 for c, _ in episodes])),
+            "distance_rms": float(np.mean([r for _, r in episodes])),
+            "collisions_total": int(sum(c for c, _ in episodes))}
+
+
+def _run_chunk(scenario: str, overrides: tuple, generated: bool, spec, seed: int,
+               episodes: int, max_cycles: int | None) -> tuple[list, float]:
+    """Episodes ``seed .. seed + episodes - 1`` of one team (one process of ``--jobs``)."""
+    import torch
+
+    torch.set_num_threads(1)
+    from formation_marl.evaluation.runner import evaluate
+    from formation_marl.train.worlds import GeneratedWorlds
+
+    def factory(cfg, max_cycles):
+        return GeneratedWorlds(scenario, pool=None, max_cycles=max_cycles,
+                               overrides=dict(overrides))
+
+    t = time.process_time()
+    res = evaluate(scenario, spec, episodes=episodes, seed=seed,
+                   env_factory=factory if generated else None, max_cycles=max_cycles,
+                   save_timeseries=False, make_plots=False, quiet=True, n_resamples=100)
+    return _episode_scores(res), time.process_time() - t
+
+
+def _parse_baselines(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if "expert" not in names:
+        raise SystemExit(f"--baselines: {text!r} must include 'expert' (the RMS reference)")
+    return ["expert"] + [n for n in names if n != "expert"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -52,15 +94,31 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=0, help="first evaluation world (0-999)")
     p.add_argument("--mixed", action="store_true", help="also expert + learned follower")
+    p.add_argument("--baselines", default="expert,apfm",
+                   help="comma-separated classical teams on the same worlds (must include "
+                        "expert; default: expert,apfm)")
+    p.add_argument("--scenario", action="append", default=[], metavar="NAME",
+                   help="also evaluate every team on this fixed scenario (repeatable)")
+    p.add_argument("--scenario-episodes", type=int, default=20,
+                   help="episodes on each --scenario (default 20)")
+    p.add_argument("--max-cycles", type=int, default=None,
+                   help="episode step limit (default: the scenario's; for quick checks)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="evaluation processes (chunks of episodes in parallel; default 1)")
+    p.add_argument("--chunk", type=int, default=10, help="episodes per job (default 10)")
     p.add_argument("--json", type=Path, default=None, help="write the results here")
     args = p.parse_args(argv)
+    for name in ("episodes", "scenario_episodes", "jobs", "chunk"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')}: {getattr(args, name)} must be >= 1")
+    if not 0 <= args.seed <= 999:
+        p.error(f"--seed: {args.seed} must be in 0..999 (the evaluation worlds)")
+    baselines = _parse_baselines(args.baselines)
 
     import torch
 
     torch.set_num_threads(1)
     from formation_marl.baselines.ppo_policy import PPOPolicy
-    from formation_marl.evaluation.runner import evaluate
-    from formation_marl.train.worlds import GeneratedWorlds
 
     entries = []
     tasks: dict[str, tuple] = {}
@@ -73,50 +131,90 @@ def main(argv: list[str] | None = None) -> int:
         tasks.setdefault(repr(task), task)
         entries.append((str(item), str(path), repr(task), meta.get("training", {})))
 
-    out = {"seeds": [args.seed, args.seed + args.episodes - 1], "entries": []}
+    # blocks: (scenario, overrides, generated worlds?, episodes, acceptance task?, rows)
+    blocks = []
     for key, (scenario, overrides) in tasks.items():
-        def factory(cfg, max_cycles, scenario=scenario, overrides=overrides):
-            return GeneratedWorlds(scenario, pool=None, max_cycles=max_cycles,
-                                   overrides=dict(overrides))
+        blocks.append((scenario, overrides, True, args.episodes, True, key))
+    for name in args.scenario:
+        blocks.append((name, (), False, args.scenario_episodes, False, None))
 
-        def run(spec, label, scenario=scenario, overrides=overrides, factory=factory):
-            t = time.time()
-            res = evaluate(scenario, spec, episodes=args.episodes, seed=args.seed,
-                           env_factory=factory, save_timeseries=False, make_plots=False,
-                           quiet=True, n_resamples=100)
-            s = {"entry": label, "task": {"scenario": scenario, "env_overrides": dict(overrides)},
-                 **_score(res), "eval_s": round(time.time() - t, 1)}
-            print(json.dumps(s), flush=True)
-            return s
-
-        expert = run("expert", "expert")
-        out["entries"].append(expert)
+    # every (block, team) row, each split in chunks of episodes for the --jobs processes
+    rows = []
+    for b, block in enumerate(blocks):
+        key = block[-1]
+        for name in baselines:
+            rows.append({"block": b, "label": name, "spec": name, "baseline": True})
         for item, path, task_key, training in entries:
-            if task_key != key:
+            if key is not None and task_key != key:
                 continue
-            rows = [("learned", f"ppo:{path}")]
+            teams = [("learned", f"ppo:{path}")]
             if args.mixed:
-                rows += [("mixed follower_0=expert", {"default": f"ppo:{path}",
-                                                       "follower_0": "expert"}),
-                         ("mixed follower_1=expert", {"default": f"ppo:{path}",
-                                                       "follower_1": "expert"})]
-            for kind, spec in rows:
-                s = run(spec, f"{item} ({kind})")
-                s["rms_vs_expert"] = s["distance_rms"] / expert["distance_rms"]
+                teams += [("mixed follower_0=expert", {"default": f"ppo:{path}",
+                                                        "follower_0": "expert"}),
+                          ("mixed follower_1=expert", {"default": f"ppo:{path}",
+                                                        "follower_1": "expert"})]
+            for kind, spec in teams:
+                rows.append({"block": b, "label": f"{item} ({kind})", "spec": spec,
+                             "baseline": False, "training": training})
+    chunk = max(1, args.chunk)
+    jobs = []
+    for r, row in enumerate(rows):
+        scenario, overrides, generated, episodes, _, _ = blocks[row["block"]]
+        for first in range(0, episodes, chunk):
+            jobs.append((r, (scenario, overrides, generated, row["spec"], args.seed + first,
+                             min(chunk, episodes - first), args.max_cycles)))
+
+    t0 = time.time()
+    results: dict[int, list] = {}
+    if args.jobs == 1:
+        done = ((r, _run_chunk(*a)) for r, a in jobs)
+        for k, (r, res) in enumerate(done):
+            results.setdefault(r, []).append((jobs[k][1][4], res))
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
+            futures = {pool.submit(_run_chunk, *a): (r, a[4]) for r, a in jobs}
+            for fut in as_completed(futures):
+                r, first = futures[fut]
+                results.setdefault(r, []).append((first, fut.result()))
+
+    out = {"seeds": [args.seed, args.seed + args.episodes - 1], "max_cycles": args.max_cycles,
+           "scenario_seeds": [args.seed, args.seed + args.scenario_episodes - 1],
+           "jobs": args.jobs, "wall_s": round(time.time() - t0, 1), "entries": []}
+    for b, (scenario, overrides, generated, episodes, acceptance, _) in enumerate(blocks):
+        rows_here = []
+        for r, row in enumerate(rows):
+            if row["block"] != b:
+                continue
+            parts = sorted(results[r], key=lambda x: x[0])
+            s = {"entry": row["label"],
+                 "task": {"scenario": scenario, "env_overrides": dict(overrides),
+                          "generated_worlds": generated, "acceptance_task": acceptance},
+                 **_score([e for _, (eps, _) in parts for e in eps]),
+                 "eval_cpu_s": round(sum(cpu for _, (_, cpu) in parts), 1)}
+            if not row["baseline"]:
+                s["training"] = {k: row["training"].get(k) for k in (
+                    "seed", "ppo_agent_steps", "demonstration_agent_steps", "env_agent_steps",
+                    "num_timesteps", "wall_time_s", "loadavg_start", "loadavg_end")}
+            rows_here.append(s)
+        expert = rows_here[0]
+        for s in rows_here[1:]:
+            s["rms_vs_expert"] = s["distance_rms"] / expert["distance_rms"]
+            if "training" in s:
                 s["passes"] = bool(s["collision_free"] >= BAR_COLLISION_FREE
                                    and s["rms_vs_expert"] <= BAR_RMS_RATIO)
-                s["training"] = {k: training.get(k) for k in (
-                    "seed", "ppo_agent_steps", "demonstration_agent_steps", "env_agent_steps",
-                    "wall_time_s")}
-                out["entries"].append(s)
-    print()
-    print("| entry | collision-free | distance RMS (m) | x expert | passes |")
-    print("|---|---|---|---|---|")
-    for s in out["entries"]:
-        ratio = s.get("rms_vs_expert")
-        print(f"| {s['entry']} | {100 * s['collision_free']:.0f} % of {s['episodes']} | "
-              f"{s['distance_rms']:.3f} | {'' if ratio is None else f'{ratio:.2f}'} | "
-              f"{'' if 'passes' not in s else ('yes' if s['passes'] else 'no')} |")
+        out["entries"] += rows_here
+        tag = "" if acceptance else " (not the training task: 'passes' is informative)"
+        print()
+        print(f"{scenario}, {episodes} episodes from seed {args.seed}{tag}")
+        print("| entry | collision-free | distance RMS (m) | x expert | passes |")
+        print("|---|---|---|---|---|")
+        for s in rows_here:
+            ratio = s.get("rms_vs_expert")
+            print(f"| {s['entry']} | {100 * s['collision_free']:.0f} % of {s['episodes']} | "
+                  f"{s['distance_rms']:.3f} | {'' if ratio is None else f'{ratio:.2f}'} | "
+                  f"{'' if 'passes' not in s else ('yes' if s['passes'] else 'no')} |")
+    print(f"\n{len(jobs)} chunks on {args.jobs} process(es), {out['wall_s']} s wall")
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
     return 0

@@ -1,0 +1,76 @@
+"""scripts/acceptance_ppo.py: chunked evaluation merges to the same numbers as one pass, every
+team plays the same worlds, and bad arguments are refused with the field named."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "acceptance_ppo.py"
+
+
+@pytest.fixture(scope="module")
+def acceptance():
+    spec = importlib.util.spec_from_file_location("acceptance_ppo", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(acceptance, tmp_path, name, *extra):
+    out = tmp_path / f"{name}.json"
+    assert acceptance.main(["clutter", "--episodes", "3", "--max-cycles", "15",
+                            "--json", str(out), *extra]) == 0
+    return json.loads(out.read_text())
+
+
+def test_chunks_merge_to_the_numbers_of_one_pass(acceptance, tmp_path):
+    whole = _run(acceptance, tmp_path, "whole", "--chunk", "3", "--baselines", "expert,apfm",
+                 "--mixed")
+    split = _run(acceptance, tmp_path, "split", "--chunk", "1", "--baselines", "expert,apfm",
+                 "--mixed")
+    keys = ("entry", "episodes", "collision_free", "distance_rms", "collisions_total")
+    assert ([{k: e[k] for k in keys} for e in whole["entries"]]
+            == [{k: e[k] for k in keys} for e in split["entries"]])
+    labels = [e["entry"] for e in whole["entries"]]
+    assert labels == ["expert", "apfm", "clutter (learned)",
+                      "clutter (mixed follower_0=expert)", "clutter (mixed follower_1=expert)"]
+    assert all(e["episodes"] == 3 for e in whole["entries"])
+    assert whole["seeds"] == [0, 2]
+    expert = whole["entries"][0]
+    for e in whole["entries"][1:]:
+        assert e["rms_vs_expert"] == pytest.approx(e["distance_rms"] / expert["distance_rms"])
+        # the bar is judged for learned entries only, from the two numbers it is made of
+        assert ("passes" in e) == (e["entry"] != "apfm")
+        if "passes" in e:
+            assert e["passes"] == (e["collision_free"] >= 0.95 and e["rms_vs_expert"] <= 1.5)
+            assert e["training"]["seed"] == 0
+    # different teams on the same worlds do differ (a shared result would hide a wiring bug)
+    assert len({e["distance_rms"] for e in whole["entries"]}) > 1
+
+
+def test_a_fixed_scenario_is_reported_as_not_the_acceptance_task(acceptance, tmp_path):
+    res = _run(acceptance, tmp_path, "dyn", "--baselines", "expert", "--scenario",
+               "paper_dynamic", "--scenario-episodes", "1")
+    tasks = [(e["task"]["scenario"], e["task"]["acceptance_task"], e["episodes"])
+             for e in res["entries"]]
+    assert tasks == [("random_clutter", True, 3)] * 2 + [("paper_dynamic", False, 1)] * 2
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--episodes", "0"], "--episodes"),
+    (["--jobs", "0"], "--jobs"),
+    (["--seed", "1000"], "--seed"),
+])
+def test_bad_arguments_name_the_field(acceptance, args, field, capsys):
+    with pytest.raises(SystemExit):
+        acceptance.main(["clutter", *args])
+    assert field in capsys.readouterr().err
+
+
+def test_baselines_must_include_the_expert(acceptance):
+    with pytest.raises(SystemExit, match="--baselines"):
+        acceptance.main(["clutter", "--baselines", "apfm"])
