@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from formation_marl.baselines.ppo_policy import PPOPolicy
+
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "acceptance_ppo.py"
 
 
@@ -40,6 +42,7 @@ def test_chunks_merge_to_the_numbers_of_one_pass(acceptance, tmp_path):
                       "clutter (mixed follower_0=expert)", "clutter (mixed follower_1=expert)"]
     assert all(e["episodes"] == 3 for e in whole["entries"])
     assert whole["seeds"] == [0, 2]
+    shipped_seed = PPOPolicy.load("clutter").metadata["training"]["seed"]
     expert = whole["entries"][0]
     for e in whole["entries"][1:]:
         assert e["rms_vs_expert"] == pytest.approx(e["distance_rms"] / expert["distance_rms"])
@@ -47,7 +50,7 @@ def test_chunks_merge_to_the_numbers_of_one_pass(acceptance, tmp_path):
         assert ("passes" in e) == (e["entry"] != "apfm")
         if "passes" in e:
             assert e["passes"] == (e["collision_free"] >= 0.95 and e["rms_vs_expert"] <= 1.5)
-            assert e["training"]["seed"] == 0
+            assert e["training"]["seed"] == shipped_seed
     # different teams on the same worlds do differ (a shared result would hide a wiring bug)
     assert len({e["distance_rms"] for e in whole["entries"]}) > 1
 
