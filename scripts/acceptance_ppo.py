@@ -157,26 +157,41 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append({"block": b, "label": f"{item} ({kind})", "spec": spec,
                              "baseline": False, "training": training})
     chunk = max(1, args.chunk)
+    # baselines first, then the learned teams, then the mixed ones (the most expensive):
+    # a run stopped early has printed the complete rows it finished (one JSON line each)
+    def priority(row):
+        return 0 if row["baseline"] else 2 if "mixed" in row["label"] else 1
+
     jobs = []
-    for r, row in enumerate(rows):
+    for r in sorted(range(len(rows)), key=lambda r: (priority(rows[r]), r)):
+        row = rows[r]
         scenario, overrides, generated, episodes, _, _ = blocks[row["block"]]
+        row["chunks"] = len(range(0, episodes, chunk))
         for first in range(0, episodes, chunk):
             jobs.append((r, (scenario, overrides, generated, row["spec"], args.seed + first,
                              min(chunk, episodes - first), args.max_cycles)))
 
     t0 = time.time()
     results: dict[int, list] = {}
+
+    def collect(r, first, res):
+        results.setdefault(r, []).append((first, res))
+        if len(results[r]) == rows[r]["chunks"]:
+            eps = [e for _, (ep, _) in sorted(results[r], key=lambda x: x[0]) for e in ep]
+            print(json.dumps({"entry": rows[r]["label"],
+                              "scenario": blocks[rows[r]["block"]][0], **_score(eps),
+                              "wall_s": round(time.time() - t0, 1)}), flush=True)
+
     if args.jobs == 1:
-        done = ((r, _run_chunk(*a)) for r, a in jobs)
-        for k, (r, res) in enumerate(done):
-            results.setdefault(r, []).append((jobs[k][1][4], res))
+        for r, a in jobs:
+            collect(r, a[4], _run_chunk(*a))
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
             futures = {pool.submit(_run_chunk, *a): (r, a[4]) for r, a in jobs}
             for fut in as_completed(futures):
                 r, first = futures[fut]
-                results.setdefault(r, []).append((first, fut.result()))
+                collect(r, first, fut.result())
 
     out = {"seeds": [args.seed, args.seed + args.episodes - 1], "max_cycles": args.max_cycles,
            "scenario_seeds": [args.seed, args.seed + args.scenario_episodes - 1],
