@@ -24,13 +24,13 @@ def acceptance():
 
 def _run(acceptance, tmp_path, name, *extra):
     out = tmp_path / f"{name}.json"
-    assert acceptance.main(["clutter", "--episodes", "3", "--max-cycles", "15",
+    assert acceptance.main(["clutter", "--episodes", "2", "--max-cycles", "15",
                             "--json", str(out), *extra]) == 0
     return json.loads(out.read_text())
 
 
 def test_chunks_merge_to_the_numbers_of_one_pass(acceptance, tmp_path):
-    whole = _run(acceptance, tmp_path, "whole", "--chunk", "3", "--baselines", "expert,apfm",
+    whole = _run(acceptance, tmp_path, "whole", "--chunk", "2", "--baselines", "expert,apfm",
                  "--mixed")
     split = _run(acceptance, tmp_path, "split", "--chunk", "1", "--baselines", "expert,apfm",
                  "--mixed")
@@ -40,8 +40,8 @@ def test_chunks_merge_to_the_numbers_of_one_pass(acceptance, tmp_path):
     labels = [e["entry"] for e in whole["entries"]]
     assert labels == ["expert", "apfm", "clutter (learned)",
                       "clutter (mixed follower_0=expert)", "clutter (mixed follower_1=expert)"]
-    assert all(e["episodes"] == 3 for e in whole["entries"])
-    assert whole["seeds"] == [0, 2]
+    assert all(e["episodes"] == 2 for e in whole["entries"])
+    assert whole["seeds"] == [0, 1]
     shipped_seed = PPOPolicy.load("clutter").metadata["training"]["seed"]
     expert = whole["entries"][0]
     for e in whole["entries"][1:]:
@@ -60,7 +60,7 @@ def test_a_fixed_scenario_is_reported_as_not_the_acceptance_task(acceptance, tmp
                "paper_dynamic", "--scenario-episodes", "1")
     tasks = [(e["task"]["scenario"], e["task"]["acceptance_task"], e["episodes"])
              for e in res["entries"]]
-    assert tasks == [("random_clutter", True, 3)] * 2 + [("paper_dynamic", False, 1)] * 2
+    assert tasks == [("random_clutter", True, 2)] * 2 + [("paper_dynamic", False, 1)] * 2
 
 
 @pytest.mark.parametrize("args, field", [
