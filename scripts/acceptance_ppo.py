@@ -88,15 +88,41 @@ def _parse_baselines(text: str) -> list[str]:
     return ["expert"] + [n for n in names if n != "expert"]
 
 
+def _read_reference(path: Path) -> dict:
+    try:
+        ref = json.loads(path.read_text(encoding="utf-8"))
+        ref["entries"]  # noqa: B018 (shape check)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SystemExit(f"--reference: {path}: not an acceptance_ppo --json result ({exc})"
+                         ) from None
+    return ref
+
+
+def _commit() -> str | None:
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                              cwd=Path(__file__).parent, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("models", nargs="+", help="run directories, model zips or shipped names")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=0, help="first evaluation world (0-999)")
     p.add_argument("--mixed", action="store_true", help="also expert + learned follower")
+    p.add_argument("--mixed-episodes", type=int, default=None,
+                   help="mixed teams on the first N worlds only (default: all)")
     p.add_argument("--baselines", default="expert,apfm",
                    help="comma-separated classical teams on the same worlds (must include "
-                        "expert; default: expert,apfm)")
+                        "expert; default: expert,apfm); 'none' with --reference")
+    p.add_argument("--reference", type=Path, default=None,
+                   help="with --baselines none: take the baselines from this earlier --json "
+                        "result on the same worlds (checked: task, seeds, episodes, "
+                        "max_cycles); the rows say where they come from")
     p.add_argument("--scenario", action="append", default=[], metavar="NAME",
                    help="also evaluate every team on this fixed scenario (repeatable)")
     p.add_argument("--scenario-episodes", type=int, default=20,
@@ -108,12 +134,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--chunk", type=int, default=10, help="episodes per job (default 10)")
     p.add_argument("--json", type=Path, default=None, help="write the results here")
     args = p.parse_args(argv)
-    for name in ("episodes", "scenario_episodes", "jobs", "chunk"):
-        if getattr(args, name) < 1:
+    for name in ("episodes", "scenario_episodes", "jobs", "chunk", "mixed_episodes"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')}: {getattr(args, name)} must be >= 1")
     if not 0 <= args.seed <= 999:
         p.error(f"--seed: {args.seed} must be in 0..999 (the evaluation worlds)")
-    baselines = _parse_baselines(args.baselines)
+    if (args.baselines == "none") != (args.reference is not None):
+        p.error("--reference: give it together with --baselines none (and only then)")
+    baselines = [] if args.baselines == "none" else _parse_baselines(args.baselines)
+    reference = _read_reference(args.reference) if args.reference is not None else None
 
     import torch
 
@@ -143,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     for b, block in enumerate(blocks):
         key = block[-1]
         for name in baselines:
-            rows.append({"block": b, "label": name, "spec": name, "baseline": True})
+            rows.append({"block": b, "label": name, "spec": name, "baseline": True,
+                         "episodes": block[3]})
         for item, path, task_key, training in entries:
             if key is not None and task_key != key:
                 continue
@@ -154,18 +184,24 @@ def main(argv: list[str] | None = None) -> int:
                           ("mixed follower_1=expert", {"default": f"ppo:{path}",
                                                         "follower_1": "expert"})]
             for kind, spec in teams:
+                episodes = block[3]
+                if kind != "learned" and args.mixed_episodes is not None:
+                    episodes = min(episodes, args.mixed_episodes)
                 rows.append({"block": b, "label": f"{item} ({kind})", "spec": spec,
-                             "baseline": False, "training": training})
+                             "baseline": False, "training": training, "episodes": episodes})
     chunk = max(1, args.chunk)
-    # baselines first, then the learned teams, then the mixed ones (the most expensive):
-    # a run stopped early has printed the complete rows it finished (one JSON line each)
+    # the expert first, then the learned teams, the mixed ones, the other baselines: a run
+    # stopped early has printed (and written to --json) the complete rows it finished
     def priority(row):
-        return 0 if row["baseline"] else 2 if "mixed" in row["label"] else 1
+        if row["baseline"]:
+            return 0 if row["label"] == "expert" else 3
+        return 2 if "mixed" in row["label"] else 1
 
     jobs = []
     for r in sorted(range(len(rows)), key=lambda r: (priority(rows[r]), r)):
         row = rows[r]
-        scenario, overrides, generated, episodes, _, _ = blocks[row["block"]]
+        scenario, overrides, generated, _, _, _ = blocks[row["block"]]
+        episodes = row["episodes"]
         row["chunks"] = len(range(0, episodes, chunk))
         for first in range(0, episodes, chunk):
             jobs.append((r, (scenario, overrides, generated, row["spec"], args.seed + first,
@@ -173,6 +209,56 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.time()
     results: dict[int, list] = {}
+    head = {"seeds": [args.seed, args.seed + args.episodes - 1], "max_cycles": args.max_cycles,
+            "scenario_seeds": [args.seed, args.seed + args.scenario_episodes - 1],
+            "mixed_episodes": args.mixed_episodes, "jobs": args.jobs, "commit": _commit(),
+            "reference": None if args.reference is None else str(args.reference)}
+    if reference is not None:
+        for k in ("seeds", "max_cycles", "scenario_seeds"):
+            if reference.get(k) != head[k]:
+                raise SystemExit(f"--reference: {args.reference}: {k} {reference.get(k)!r} "
+                                 f"differs from this run's {head[k]!r}")
+
+    def task_of(block):
+        scenario, overrides, generated, _, acceptance, _ = block
+        return {"scenario": scenario, "env_overrides": dict(overrides),
+                "generated_worlds": generated, "acceptance_task": acceptance}
+
+    def assemble(final: bool) -> dict:
+        out = {**head, "complete": final, "wall_s": round(time.time() - t0, 1),
+               "entries": []}
+        for b, block in enumerate(blocks):
+            rows_here = []
+            if reference is not None:
+                for e in reference["entries"]:
+                    if "training" not in e and e["task"] == task_of(block):
+                        if e["episodes"] != block[3]:
+                            raise SystemExit(f"--reference: {args.reference}: {e['entry']} "
+                                             f"has {e['episodes']} episodes, not {block[3]}")
+                        rows_here.append({**e, "from": str(args.reference)})
+            for r, row in enumerate(rows):
+                if row["block"] != b or len(results.get(r, ())) != row["chunks"]:
+                    continue
+                parts = sorted(results[r], key=lambda x: x[0])
+                s = {"entry": row["label"], "task": task_of(block),
+                     **_score([e for _, (eps, _) in parts for e in eps]),
+                     "eval_cpu_s": round(sum(cpu for _, (_, cpu) in parts), 1)}
+                if not row["baseline"]:
+                    s["training"] = {k: row["training"].get(k) for k in (
+                        "seed", "ppo_agent_steps", "demonstration_agent_steps",
+                        "env_agent_steps", "num_timesteps", "wall_time_s", "loadavg_start",
+                        "loadavg_end")}
+                rows_here.append(s)
+            expert = next((s for s in rows_here if s["entry"] == "expert"), None)
+            for s in rows_here:
+                if expert is None or s is expert:
+                    continue
+                s["rms_vs_expert"] = s["distance_rms"] / expert["distance_rms"]
+                if "training" in s:
+                    s["passes"] = bool(s["collision_free"] >= BAR_COLLISION_FREE
+                                       and s["rms_vs_expert"] <= BAR_RMS_RATIO)
+            out["entries"] += rows_here
+        return out
 
     def collect(r, first, res):
         results.setdefault(r, []).append((first, res))
@@ -181,6 +267,9 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({"entry": rows[r]["label"],
                               "scenario": blocks[rows[r]["block"]][0], **_score(eps),
                               "wall_s": round(time.time() - t0, 1)}), flush=True)
+            if args.json is not None:
+                args.json.write_text(json.dumps(assemble(False), indent=2) + "\n",
+                                     encoding="utf-8")
 
     if args.jobs == 1:
         for r, a in jobs:
@@ -193,40 +282,20 @@ def main(argv: list[str] | None = None) -> int:
                 r, first = futures[fut]
                 collect(r, first, fut.result())
 
-    out = {"seeds": [args.seed, args.seed + args.episodes - 1], "max_cycles": args.max_cycles,
-           "scenario_seeds": [args.seed, args.seed + args.scenario_episodes - 1],
-           "jobs": args.jobs, "wall_s": round(time.time() - t0, 1), "entries": []}
-    for b, (scenario, overrides, generated, episodes, acceptance, _) in enumerate(blocks):
-        rows_here = []
-        for r, row in enumerate(rows):
-            if row["block"] != b:
-                continue
-            parts = sorted(results[r], key=lambda x: x[0])
-            s = {"entry": row["label"],
-                 "task": {"scenario": scenario, "env_overrides": dict(overrides),
-                          "generated_worlds": generated, "acceptance_task": acceptance},
-                 **_score([e for _, (eps, _) in parts for e in eps]),
-                 "eval_cpu_s": round(sum(cpu for _, (_, cpu) in parts), 1)}
-            if not row["baseline"]:
-                s["training"] = {k: row["training"].get(k) for k in (
-                    "seed", "ppo_agent_steps", "demonstration_agent_steps", "env_agent_steps",
-                    "num_timesteps", "wall_time_s", "loadavg_start", "loadavg_end")}
-            rows_here.append(s)
-        expert = rows_here[0]
-        for s in rows_here[1:]:
-            s["rms_vs_expert"] = s["distance_rms"] / expert["distance_rms"]
-            if "training" in s:
-                s["passes"] = bool(s["collision_free"] >= BAR_COLLISION_FREE
-                                   and s["rms_vs_expert"] <= BAR_RMS_RATIO)
-        out["entries"] += rows_here
+    out = assemble(True)
+    for block in blocks:
+        scenario, _, _, episodes, acceptance, _ = block
         tag = "" if acceptance else " (not the training task: 'passes' is informative)"
         print()
         print(f"{scenario}, {episodes} episodes from seed {args.seed}{tag}")
         print("| entry | collision-free | distance RMS (m) | x expert | passes |")
         print("|---|---|---|---|---|")
-        for s in rows_here:
+        for s in out["entries"]:
+            if s["task"] != task_of(block):
+                continue
             ratio = s.get("rms_vs_expert")
-            print(f"| {s['entry']} | {100 * s['collision_free']:.0f} % of {s['episodes']} | "
+            print(f"| {s['entry']}{' (reference)' if 'from' in s else ''} | "
+                  f"{100 * s['collision_free']:.0f} % of {s['episodes']} | "
                   f"{s['distance_rms']:.3f} | {'' if ratio is None else f'{ratio:.2f}'} | "
                   f"{'' if 'passes' not in s else ('yes' if s['passes'] else 'no')} |")
     print(f"\n{len(jobs)} chunks on {args.jobs} process(es), {out['wall_s']} s wall")

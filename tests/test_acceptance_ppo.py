@@ -54,6 +54,19 @@ def test_chunks_merge_to_the_numbers_of_one_pass(acceptance, tmp_path):
     # different teams on the same worlds do differ (a shared result would hide a wiring bug)
     assert len({e["distance_rms"] for e in whole["entries"]}) > 1
 
+    # a later run takes the baselines from this one (same worlds) and gets the same numbers
+    later = _run(acceptance, tmp_path, "later", "--baselines", "none", "--reference",
+                 str(tmp_path / "whole.json"), "--mixed", "--mixed-episodes", "1")
+    assert [e["entry"] for e in later["entries"]] == labels
+    assert [e.get("from") for e in later["entries"]][:2] == [str(tmp_path / "whole.json")] * 2
+    assert later["entries"][2] == {**whole["entries"][2], "eval_cpu_s":
+                                   later["entries"][2]["eval_cpu_s"]}
+    assert [e["episodes"] for e in later["entries"]] == [2, 2, 2, 1, 1]
+    # ... and refuses a reference measured on other worlds
+    with pytest.raises(SystemExit, match="--reference.*seeds"):
+        acceptance.main(["clutter", "--episodes", "3", "--max-cycles", "15", "--baselines",
+                         "none", "--reference", str(tmp_path / "whole.json")])
+
 
 def test_a_fixed_scenario_is_reported_as_not_the_acceptance_task(acceptance, tmp_path):
     res = _run(acceptance, tmp_path, "dyn", "--baselines", "expert", "--scenario",
@@ -77,3 +90,9 @@ def test_bad_arguments_name_the_field(acceptance, args, field, capsys):
 def test_baselines_must_include_the_expert(acceptance):
     with pytest.raises(SystemExit, match="--baselines"):
         acceptance.main(["clutter", "--baselines", "apfm"])
+
+
+def test_no_baselines_only_with_a_reference(acceptance, capsys):
+    with pytest.raises(SystemExit):
+        acceptance.main(["clutter", "--baselines", "none"])
+    assert "--reference" in capsys.readouterr().err
