@@ -12,6 +12,10 @@ the formation distance RMS (mean over episodes and followers of ``distance_error
 its ratio to the expert's, and whether the bar (>= 95 % collision-free, RMS <= 1.5x expert)
 holds; ``--json`` writes it all.
 
+``--baselines none --reference FILE`` takes the baselines from an earlier ``--json`` result on the
+same worlds (checked; it is read again at the end, so it may still be running); each such row
+says where it comes from.
+
 ``--scenario NAME`` (repeatable) adds a fixed scenario that is NOT the training task (e.g.
 ``paper_dynamic``, never trained on): every team again, episodes ``--seed ..`` (the seed draws
 the scenario's disturbance / noise), ``--scenario-episodes`` of them. Its "passes" column is
@@ -213,11 +217,15 @@ def main(argv: list[str] | None = None) -> int:
             "scenario_seeds": [args.seed, args.seed + args.scenario_episodes - 1],
             "mixed_episodes": args.mixed_episodes, "jobs": args.jobs, "commit": _commit(),
             "reference": None if args.reference is None else str(args.reference)}
-    if reference is not None:
+    def check_reference(ref):
         for k in ("seeds", "max_cycles", "scenario_seeds"):
-            if reference.get(k) != head[k]:
-                raise SystemExit(f"--reference: {args.reference}: {k} {reference.get(k)!r} "
+            if ref.get(k) != head[k]:
+                raise SystemExit(f"--reference: {args.reference}: {k} {ref.get(k)!r} "
                                  f"differs from this run's {head[k]!r}")
+        return ref
+
+    if reference is not None:
+        check_reference(reference)
 
     def task_of(block):
         scenario, overrides, generated, _, acceptance, _ = block
@@ -225,8 +233,14 @@ def main(argv: list[str] | None = None) -> int:
                 "generated_worlds": generated, "acceptance_task": acceptance}
 
     def assemble(final: bool) -> dict:
+        nonlocal reference
+        if final and reference is not None:
+            # read again: the reference run may still have been writing rows when this began
+            reference = check_reference(_read_reference(args.reference))
         out = {**head, "complete": final, "wall_s": round(time.time() - t0, 1),
                "entries": []}
+        if reference is not None:
+            out["reference_complete"] = reference.get("complete")
         for b, block in enumerate(blocks):
             rows_here = []
             if reference is not None:
