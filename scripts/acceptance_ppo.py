@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -146,7 +147,13 @@ def main(argv: list[str] | None = None) -> int:
     if (args.baselines == "none") != (args.reference is not None):
         p.error("--reference: give it together with --baselines none (and only then)")
     baselines = [] if args.baselines == "none" else _parse_baselines(args.baselines)
-    reference = _read_reference(args.reference) if args.reference is not None else None
+    reference = None
+    if args.reference is not None:
+        if args.reference.exists():
+            reference = _read_reference(args.reference)
+        else:  # an earlier run that has not written its first row yet: read at the end
+            print(f"--reference: {args.reference} does not exist yet; it is read at the end",
+                  file=sys.stderr)
 
     import torch
 
@@ -234,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def assemble(final: bool) -> dict:
         nonlocal reference
-        if final and reference is not None:
+        if final and args.reference is not None:
             # read again: the reference run may still have been writing rows when this began
             reference = check_reference(_read_reference(args.reference))
         out = {**head, "complete": final, "wall_s": round(time.time() - t0, 1),

@@ -96,3 +96,10 @@ def test_no_baselines_only_with_a_reference(acceptance, capsys):
     with pytest.raises(SystemExit):
         acceptance.main(["clutter", "--baselines", "none"])
     assert "--reference" in capsys.readouterr().err
+
+
+def test_a_reference_that_never_appears_is_an_error_naming_it(acceptance, tmp_path):
+    missing = tmp_path / "not_yet.json"
+    with pytest.raises(SystemExit, match="--reference.*not_yet.json"):
+        acceptance.main(["clutter", "--episodes", "1", "--max-cycles", "5", "--baselines",
+                         "none", "--reference", str(missing)])
