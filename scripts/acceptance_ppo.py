@@ -63,7 +63,8 @@ def _score(episodes: list[tuple[int, float]]) -> dict:
     return {"episodes": len(episodes),
             "collision_free": float(np.mean([c == 0 for c, _ in episodes])),
             "distance_rms": float(np.mean([r for _, r in episodes])),
-            "collisions_total": int(sum(c for c, _ in episodes))}
+            "collisions_total": int(sum(c for c, _ in episodes)),
+            "episode_rms": [round(r, 6) for _, r in episodes]}
 
 
 def _run_chunk(scenario: str, overrides: tuple, generated: bool, spec, seed: int,
@@ -274,7 +275,14 @@ def main(argv: list[str] | None = None) -> int:
             for s in rows_here:
                 if expert is None or s is expert:
                     continue
-                s["rms_vs_expert"] = s["distance_rms"] / expert["distance_rms"]
+                # against the expert on the SAME worlds (mixed teams may play only the first N)
+                ref_rms = expert["distance_rms"]
+                if s["episodes"] != expert["episodes"]:
+                    if len(expert.get("episode_rms", ())) < s["episodes"]:
+                        continue  # no per-world expert numbers: no ratio
+                    ref_rms = float(np.mean(expert["episode_rms"][:s["episodes"]]))
+                    s["expert_rms_same_worlds"] = ref_rms
+                s["rms_vs_expert"] = s["distance_rms"] / ref_rms
                 if "training" in s:
                     s["passes"] = bool(s["collision_free"] >= BAR_COLLISION_FREE
                                        and s["rms_vs_expert"] <= BAR_RMS_RATIO)

@@ -62,6 +62,11 @@ def test_chunks_merge_to_the_numbers_of_one_pass(acceptance, tmp_path):
     assert later["entries"][2] == {**whole["entries"][2], "eval_cpu_s":
                                    later["entries"][2]["eval_cpu_s"]}
     assert [e["episodes"] for e in later["entries"]] == [2, 2, 2, 1, 1]
+    # mixed teams on the first world only are compared with the expert on that world
+    first_world = whole["entries"][0]["episode_rms"][0]
+    for e in later["entries"][3:]:
+        assert e["expert_rms_same_worlds"] == first_world
+        assert e["rms_vs_expert"] == pytest.approx(e["distance_rms"] / first_world)
     # ... and refuses a reference measured on other worlds
     with pytest.raises(SystemExit, match="--reference.*seeds"):
         acceptance.main(["clutter", "--episodes", "3", "--max-cycles", "15", "--baselines",
