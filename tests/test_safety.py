@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from world_facts import contacts
 
 from formation_marl.baselines.base import make_policy
 from formation_marl.baselines.expert import ExpertConfig, ExpertPolicy
@@ -137,7 +138,7 @@ def _play(scenario, config):
         actions = pol.act(obs, infos)
         reasons.add(pol.diagnostics()["follower_0"]["reason"])
         obs, _, _, _, infos = env.step(actions)
-    return env.world.collision_count("follower_0"), reasons
+    return sum(contacts(env.world, "follower_0").values()), reasons
 
 
 @pytest.mark.parametrize("side", [1.0, -1.0])

@@ -419,3 +419,25 @@ def test_random_clutter_bad_params():
         random_clutter(0, size_range=(0.5, 0.1))
     with pytest.raises(ConfigError, match=r"params\.formation"):
         load_scenario("random_clutter", formation="blob")
+
+
+def test_sampler_accepts_parameters_whose_own_seed_cannot_be_built():
+    # a short horizon leaves few mover placements: some seeds have no world, others do; the
+    # sampler must not reject valid parameters because the file's own seed is one of the former
+    from formation_marl.sim.scenarios import UnbuildableWorld, random_clutter, scenario_sampler
+
+    params = dict(n_followers=2, formation="wedge", n_static=4, n_moving=1, difficulty=0.5,
+                  horizon_s=10.0)
+    built, failed = [], []
+    for seed in (0, 300001):  # the file's own seed (0) has no world here, 300001 has
+        try:
+            random_clutter(seed=seed, **params)
+            built.append(seed)
+        except UnbuildableWorld as exc:
+            assert f"seed={seed}" in str(exc) and "could not place" in str(exc)
+            failed.append(seed)
+    assert failed == [0] and built == [300001]
+    sample = scenario_sampler("random_clutter", **params)
+    assert sample(built[0]).obstacles
+    with pytest.raises(UnbuildableWorld, match=f"seed={failed[0]}"):
+        sample(failed[0])

@@ -157,7 +157,10 @@ def scenario_sampler(name_or_path: str | Path, **overrides: Any):
     if not (isinstance(data, dict) and "generator" in data):
         return None
     overrides = {k: v for k, v in overrides.items() if k != "seed"}
-    _from_generator(data, overrides)  # validate once, with the file's own seed
+    try:  # validate the parameters once, with the file's own seed
+        _from_generator(data, overrides)
+    except UnbuildableWorld:
+        pass  # valid parameters; only that seed's world cannot be placed
 
     def sample(seed: int) -> ScenarioConfig:
         return _from_generator(data, {**overrides, "seed": int(seed)})
@@ -186,6 +189,11 @@ def _from_generator(data: dict, overrides: dict[str, Any]) -> ScenarioConfig:
 
 
 # --------------------------------------------------------------------------- random clutter
+class UnbuildableWorld(ValueError):
+    """``random_clutter`` found no placement for an obstacle with this seed (the parameters are
+    valid; another seed may build)."""
+
+
 @dataclass(frozen=True)
 class RandomClutterParams:
     """Parameters of :func:`random_clutter` (the ``params`` block of ``random_clutter.yaml``)."""
@@ -347,7 +355,8 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
     ``column`` the followers' nominal paths are the leader's own path, so static obstacles go
     just outside the leader's clearance corridor (only moving ones cross the column). Walls, if
     requested, enclose everything with a 1.5 m margin. Raises ``ValueError`` if an obstacle
-    cannot be placed in 2000 attempts.
+    cannot be placed in 2000 attempts (:class:`UnbuildableWorld`: this seed has no world with
+    these parameters; other seeds may).
     """
     p = RandomClutterParams(seed=seed, n_followers=n_followers, formation=formation,
                             n_static=n_static, n_moving=n_moving, size_range=tuple(size_range),
@@ -425,7 +434,7 @@ def random_clutter(seed: int = 0, n_followers: int = 2, formation: str = "wedge"
                     place.placed.append((oc, place.centres(oc)))
                     break
             else:
-                raise ValueError(f"random_clutter(seed={p.seed}): could not place a {kind} "
+                raise UnbuildableWorld(f"random_clutter(seed={p.seed}): could not place a {kind} "
                                  f"obstacle after 2000 attempts; lower n_static/n_moving or "
                                  f"size_range")
     placed = [oc for oc, _ in place.placed]
