@@ -366,6 +366,20 @@ def _imitation(config: TrainConfig, model, norm, env_fn: EnvFn) -> dict[str, Any
 
 
 # ---------------------------------------------------------------------------- train
+def check_additional_timesteps(additional_timesteps: int | None, resume) -> None:
+    """``additional_timesteps`` (train N more steps) needs ``resume`` and is an integer >= 1;
+    shared by both training backends."""
+    if additional_timesteps is None:
+        return
+    if resume is None:
+        raise ValueError("additional_timesteps: needs resume (a checkpoint to continue); "
+                         "without it use total_timesteps")
+    if isinstance(additional_timesteps, bool) or not isinstance(additional_timesteps, int) \
+            or additional_timesteps < 1:
+        raise ValueError(f"additional_timesteps: {additional_timesteps!r} must be an "
+                         "integer >= 1")
+
+
 def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = None, *,
           additional_timesteps: int | None = None, env_fn: EnvFn | None = None,
           validation_env_fn: EnvFn | None = None) -> Path:
@@ -391,14 +405,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
     from formation_marl.train.validation import run_episodes, summarize_episodes
 
     configio.validate(config)
-    if additional_timesteps is not None:
-        if resume is None:
-            raise ValueError("additional_timesteps: needs resume (a model to continue); "
-                             "without it use total_timesteps")
-        if isinstance(additional_timesteps, bool) or not isinstance(additional_timesteps, int) \
-                or additional_timesteps < 1:
-            raise ValueError(f"additional_timesteps: {additional_timesteps!r} must be an "
-                             "integer >= 1")
+    check_additional_timesteps(additional_timesteps, resume)
     out = Path(out_dir)
     if resume is not None and not Path(resume).is_file():
         raise FileNotFoundError(f"resume: checkpoint {str(resume)!r} does not exist")

@@ -684,19 +684,13 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
         _commit,
         _loadavg,
         _tensorboard_dir,
+        check_additional_timesteps,
         check_env_config,
         evaluate,
         make_env_fn,
     )
 
-    if additional_timesteps is not None:
-        if resume is None:
-            raise ValueError("additional_timesteps: needs resume (a checkpoint to continue); "
-                             "without it use total_timesteps")
-        if isinstance(additional_timesteps, bool) or not isinstance(additional_timesteps, int) \
-                or additional_timesteps < 1:
-            raise ValueError(f"additional_timesteps: {additional_timesteps!r} must be an "
-                             "integer >= 1")
+    check_additional_timesteps(additional_timesteps, resume)
     out = Path(out_dir)
     start_steps = 0 if resume is None else _resume_steps(Path(resume))
     seed = config.seed if resume is None else (config.seed + start_steps) % _SEED_MAX
