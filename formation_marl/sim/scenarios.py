@@ -270,7 +270,11 @@ class _Placement:
         self.placed: list[tuple[ObstacleConfig, np.ndarray]] = []        # (config, centres)
 
     def centres(self, oc: ObstacleConfig) -> np.ndarray:
-        return np.array([oc.centre(float(t)) for t in self.times])
+        """``oc``'s centre (m) at every grid time, shape (T, 2) (``ObstacleConfig.centre``)."""
+        if not oc.is_moving:
+            return np.tile(oc.centre(), (len(self.times), 1))
+        path = oc.motion.build()  # once, not once per grid time
+        return np.array([path.position_xy(t) for t in self.times.tolist()], dtype=float)
 
     def _gap_over_time(self, oc, c_oc, other, c_other) -> np.ndarray:
         """Surface gap (m) between two obstacles at every grid time (one of them moving)."""
