@@ -1,6 +1,7 @@
 """Policies acting through formation_v0's observation/action interface.
 
-``make_policy(name, env, agents)`` builds one by name (see :func:`available_policies`);
+``make_policy(spec, env, agents)`` builds one from a name (see :func:`available_policies`),
+``PREFIX:PATH`` of a registered loader (``ppo:PATH``) or a plug-in ``package.module:factory``;
 :class:`Team` combines several into a mixed team.
 """
 
@@ -11,8 +12,10 @@ from formation_marl.baselines.base import (
     Team,
     ZeroPolicy,
     available_policies,
+    check_policy_spec,
     make_policy,
     register_policy,
+    register_policy_loader,
 )
 
 __all__ = [
@@ -22,6 +25,8 @@ __all__ = [
     "Team",
     "ZeroPolicy",
     "available_policies",
+    "check_policy_spec",
     "make_policy",
     "register_policy",
+    "register_policy_loader",
 ]

@@ -89,9 +89,92 @@ _REGISTRY: dict[str, PolicyFactory] = {
 }
 
 
+# prefix -> loader(rest, env, agents) -> Policy, for specs "prefix:REST" (``ppo:PATH``; other
+# backends register theirs, e.g. ``rllib:PATH``). Any other "a.b:c" is a plug-in factory.
+PolicyLoader = Callable[[str, Any, Sequence[str]], Policy]
+_LOADERS: dict[str, PolicyLoader] = {}
+
+
 def register_policy(name: str, factory: PolicyFactory) -> None:
     """Make ``make_policy(name, ...)`` build a policy with ``factory(env, agents)``."""
     _REGISTRY[name] = factory
+
+
+def register_policy_loader(prefix: str, loader: PolicyLoader) -> None:
+    """Make ``make_policy("prefix:REST", ...)`` build ``loader(REST, env, agents)``."""
+    if not prefix.isidentifier():
+        raise ValueError(f"policy loader prefix {prefix!r} must be an identifier")
+    _LOADERS[prefix] = loader
+
+
+def _load_ppo(path: str, env: Any, agents: Sequence[str]) -> Policy:
+    from formation_marl.baselines.ppo_policy import PPOPolicy
+
+    return PPOPolicy.load(path, agents=agents)
+
+
+register_policy_loader("ppo", _load_ppo)
+
+_SPEC_FORMS = "'NAME', 'PREFIX:PATH' or 'package.module:factory'"
+
+
+def check_policy_spec(spec: Any) -> None:
+    """Raise ValueError (naming the allowed forms) unless ``spec`` is a policy spec
+    :func:`make_policy` accepts: a registered name, ``PREFIX:PATH`` of a registered loader
+    (``ppo:PATH``), or a plug-in ``package.module:factory``. Nothing is imported or loaded."""
+    _load_builtin()
+    if not isinstance(spec, str) or not spec.strip():
+        raise ValueError(f"policy: expected a non-empty string ({_SPEC_FORMS}), got {spec!r}")
+    if ":" not in spec:
+        if spec not in _REGISTRY:
+            raise ValueError(f"policy: unknown name {spec!r}; allowed: {sorted(_REGISTRY)}, "
+                             f"or {sorted(p + ':PATH' for p in _LOADERS)}, or a plug-in "
+                             "'package.module:factory' (factory(env, agents) -> policy)")
+        return
+    prefix, rest = spec.split(":", 1)
+    if prefix in _LOADERS:
+        if not rest:
+            raise ValueError(f"policy: {spec!r} needs a path after '{prefix}:', "
+                             f"e.g. {prefix}:runs/x/model.zip")
+        return
+    if not (all(part.isidentifier() for part in prefix.split("."))
+            and all(part.isidentifier() for part in rest.split("."))):
+        raise ValueError(f"policy: {spec!r} is neither a loader spec "
+                         f"{sorted(p + ':PATH' for p in _LOADERS)} nor a plug-in "
+                         "'package.module:factory'")
+
+
+def plugin_factory(spec: str) -> Callable[[Any, Sequence[str]], Policy]:
+    """Import the factory of a plug-in spec ``package.module:factory`` (attribute paths allowed,
+    ``module:Class.make``); ValueError naming the spec if the module or attribute is missing or
+    not callable."""
+    import importlib
+
+    module_name, attr = spec.split(":", 1)
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"policy {spec!r}: cannot import module {module_name!r} "
+                         f"({type(exc).__name__}: {exc})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"policy {spec!r}: module {module_name!r} has no attribute "
+                             f"{attr!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise ValueError(f"policy {spec!r}: {attr!r} is not callable; expected "
+                         "factory(env, agents) -> policy")
+    return obj
+
+
+def _plugin_policy(spec: str, env: Any, agents: Sequence[str]) -> Policy:
+    """``package.module:factory`` -> ``factory(env, agents)``, checked to be a policy."""
+    policy = plugin_factory(spec)(env, list(agents))
+    for meth in ("reset", "act"):
+        if not callable(getattr(policy, meth, None)):
+            raise ValueError(f"policy {spec!r}: the factory returned {type(policy).__name__}, "
+                             f"which has no {meth}() method (see docs/architecture.md)")
+    return policy
 
 
 def available_policies() -> list[str]:
@@ -103,19 +186,17 @@ def available_policies() -> list[str]:
 def make_policy(name: str, env: Any, agents: Sequence[str]) -> Policy:
     """Build the policy called ``name`` for ``agents`` of ``env`` (a formation_v0 env).
 
-    ``name`` may also be ``ppo:PATH`` to load a trained SB3 model.
+    ``name`` is a registered name (:func:`available_policies`), ``PREFIX:PATH`` of a registered
+    loader (``ppo:PATH`` loads a trained SB3 model), or a plug-in ``package.module:factory``
+    called as ``factory(env, agents)``. Anything else is a ValueError naming the allowed forms.
     """
-    _load_builtin()
-    if name.startswith("ppo:"):
-        from formation_marl.baselines.ppo_policy import PPOPolicy
-
-        return PPOPolicy.load(name[4:], agents=agents)
-    try:
-        factory = _REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"policy: unknown name {name!r}; allowed: "
-                         f"{sorted(_REGISTRY) + ['ppo:PATH']}") from None
-    return factory(env, list(agents))
+    check_policy_spec(name)
+    if ":" in name:
+        prefix, rest = name.split(":", 1)
+        if prefix in _LOADERS:
+            return _LOADERS[prefix](rest, env, agents)
+        return _plugin_policy(name, env, agents)
+    return _REGISTRY[name](env, list(agents))
 
 
 def _load_builtin() -> None:

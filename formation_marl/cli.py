@@ -31,6 +31,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
               "env throughput (env-steps/s, agent-steps/s) against the bare pymunk floor"),
     "render": ("formation_marl.commands.render",
                "roll out a policy and save the episode as a GIF or PNG frames"),
+    "leaderboard": ("formation_marl.commands.leaderboard",
+                    "benchmark leaderboard: run entries on the tasks, render, references"),
 }
 
 

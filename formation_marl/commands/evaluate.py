@@ -57,9 +57,13 @@ def parse_policy_for(items: list[str]) -> dict[str, str]:
 def check_policy_names(names, allowed: list[str], option: str = "--policy") -> None:
     """Raise ValueError naming the allowed policies for any unknown name (``ppo:PATH`` ok)."""
     for name in names:
-        if name.startswith("ppo:"):
-            if len(name) == 4:
-                raise ValueError(f"{option}: 'ppo:' needs a model path, e.g. ppo:runs/x/model.zip")
+        if ":" in name:  # ppo:PATH and other loaders, or a plug-in package.module:factory
+            from formation_marl.baselines.base import check_policy_spec
+
+            try:
+                check_policy_spec(name)
+            except ValueError as exc:
+                raise ValueError(f"{option}: {exc}") from None
             continue
         if name not in allowed:
             raise ValueError(f"{option}: unknown policy {name!r}; allowed: "

@@ -1,0 +1,1 @@
+"""Leaderboard task files (``formation_marl.leaderboard.tasks``)."""

@@ -1,0 +1,275 @@
+"""Leaderboard end to end: two tiny tasks x three seeds through the CLI (references, run with
+``--jobs 2``, render), determinism across ``--jobs`` and re-runs, faults, and the HTML page in a
+real headless browser (Debian's ``chromium``; CI installs it, see ``.ci/run``)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formation_marl.cli import main
+
+PLUGIN = '''
+import numpy as np
+
+
+class Nan:
+    def __init__(self, agents):
+        self.agents = tuple(agents)
+
+    def reset(self, seed=None):
+        pass
+
+    def act(self, observations, infos=None):
+        return {a: np.array([np.nan, 0.0], np.float32) for a in observations}
+
+
+def nan(env, agents):
+    return Nan(agents)
+'''
+
+TASK = """\
+name: {name}
+description: "tiny test task {name}"
+scenario: random_clutter
+overrides: {{horizon_s: 10.0, seed: {world}, n_static: 2, n_moving: 1, disturbance: 1.0}}
+max_cycles: 30
+eval_seeds: [900, 901, 902]
+train_seeds: {{start: 0, stop: 900}}
+"""
+
+ENTRIES = ["expert", "zero", "random", "nan=lb_e2e_plugin:nan"]
+
+
+def episode_files(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes()
+            for p in sorted(out.rglob("seed_*.json"))}
+
+
+@pytest.fixture(scope="module")
+def lb(tmp_path_factory):
+    root = tmp_path_factory.mktemp("leaderboard")
+    tasks = []
+    for name, world in (("tiny_a", 3), ("tiny_b", 4)):
+        p = root / f"{name}.yaml"
+        p.write_text(TASK.format(name=name, world=world))
+        tasks.append(str(p))
+    (root / "lb_e2e_plugin.py").write_text(PLUGIN)
+    sys.path.insert(0, str(root))  # spawned workers inherit sys.path
+    task_args = [a for t in tasks for a in ("--task", t)]
+    entry_args = [a for e in ENTRIES for a in ("--entry", e)]
+    assert main(["leaderboard", "references", *task_args, "--quiet"]) == 0
+    out2 = root / "out_jobs2"
+    site = root / "docs" / "leaderboard"
+    md = root / "docs" / "leaderboard.md"
+    argv = ["leaderboard", "run", *task_args, *entry_args, "--out", str(out2), "--md", str(md),
+            "--site", str(site), "--n-resamples", "300", "--quiet"]
+    assert main([*argv, "--jobs", "2"]) == 0
+    yield {"root": root, "tasks": tasks, "task_args": task_args, "entry_args": entry_args,
+           "out2": out2, "md": md, "site": site, "argv": argv}
+    sys.path.remove(str(root))
+    sys.modules.pop("lb_e2e_plugin", None)
+
+
+def test_references_are_written_into_the_task_files(lb):
+    from formation_marl.leaderboard.tasks import load_task, task_hash
+
+    for path in lb["tasks"]:
+        task = load_task(path)
+        refs = task.references
+        assert refs.task_hash == task_hash(task)
+        assert len(refs.expert.scores) == 3 and refs.expert.mean > refs.random.mean
+        assert Path(path).read_text().startswith("name: ")  # the settings above are kept
+
+
+def test_tiny_run_writes_markdown_html_and_marl_eval_json(lb):
+    md = lb["md"].read_text()
+    assert "## Ranked table" in md and "| rank | entry | IQM [95 % CI]" in md
+    ranked = [line.split("|")[2].strip() for line in md.splitlines()
+              if re.match(r"^\| [1-3] \|", line)]
+    assert ranked[0] == "expert" and set(ranked) == {"expert", "zero", "random"}
+    assert re.search(r"^\| - \| nan \| failed", md, re.M)
+    assert "contains NaN or inf" in md
+    for png in ("intervals.png", "profile.png"):
+        assert (lb["site"] / png).stat().st_size > 5000
+        assert f"leaderboard/{png}" in md
+    page = (lb["site"] / "index.html").read_text()
+    assert '<table class="ranked sortable">' in page and page.count("<svg") >= 2
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:)?//""", page)  # no network
+    data = json.loads((lb["site"] / "marl_eval.json").read_text())
+    assert set(data) == {"formation_v0"} and set(data["formation_v0"]) == {"tiny_a", "tiny_b"}
+    expert = data["formation_v0"]["tiny_a"]["expert"]
+    assert set(expert) == {"run_0"} and set(expert["run_0"]) == {"step_0", "absolute_metrics"}
+    step = expert["run_0"]["step_0"]
+    assert step["step_count"] == 0 and len(step["normalised_score"]) == 3
+    assert step["success"] == [float(v) for v in step["success"]]
+    assert "nan" not in data["formation_v0"]["tiny_a"]  # failed entries are not exported
+
+
+def test_scores_are_recomputed_from_the_episode_files(lb):
+    from formation_marl.leaderboard.tasks import load_task
+
+    summary = json.loads((lb["site"] / "summary.json").read_text())
+    rows = {r["entry"]: r for r in summary["rows"]}
+    assert rows["nan"]["status"] == "failed" and rows["nan"]["rank"] is None
+    for path in lb["tasks"]:
+        task = load_task(path)
+        refs = task.references
+        for entry in ("expert", "zero", "random"):
+            files = sorted((lb["out2"] / "formation_v0" / task.name / entry / "run_0").glob(
+                "seed_*.json"))
+            raw = [json.loads(p.read_text())["scores"]["formation_score"] for p in files]
+            norm = (np.array(raw) - refs.random.mean) / (refs.expert.mean - refs.random.mean)
+            cell = rows[entry]["tasks"][task.name]
+            assert cell["normalised"]["value"] == pytest.approx(norm.mean())
+            assert cell["episodes"] == 3
+        # the reference policies are 1 and 0 by construction: same seeds, fixed references
+        assert rows["expert"]["tasks"][task.name]["normalised"]["value"] == pytest.approx(1.0)
+        assert rows["random"]["tasks"][task.name]["normalised"]["value"] == pytest.approx(
+            0.0, abs=1e-12)
+    assert rows["expert"]["iqm"]["value"] == pytest.approx(1.0)
+
+
+def test_results_are_identical_for_any_jobs_and_on_re_runs(lb):
+    out1 = lb["root"] / "out_jobs1"
+    argv = [a if a != str(lb["out2"]) else str(out1) for a in lb["argv"]]
+    assert main([*argv, "--jobs", "1", "--no-render"]) == 0
+    a, b = episode_files(lb["out2"]), episode_files(out1)
+    assert len(a) == 2 * 4 * 3 and a == b
+    # a forced re-run rewrites the same bytes; a plain re-run keeps the good files
+    assert main([*argv, "--jobs", "1", "--no-render", "--force"]) == 0
+    assert episode_files(out1) == a
+    before = {p: p.stat().st_mtime_ns for p in out1.rglob("seed_*.json")}
+    assert main([*argv, "--jobs", "1", "--no-render"]) == 0
+    after = {p: p.stat().st_mtime_ns for p in out1.rglob("seed_*.json")}
+    changed = {p.parent.parent.name for p in before if before[p] != after[p]}
+    assert changed == {"nan"}  # only the failed episodes are played again
+    run = json.loads((out1 / "last_run.json").read_text())
+    assert run["episodes_kept"] == 2 * 3 * 3 and run["episodes_played"] == 2 * 3
+
+
+def test_interrupted_run_leaves_only_whole_files(lb, tmp_path):
+    from formation_marl.leaderboard.entries import parse_entry
+    from formation_marl.leaderboard.runner import run_leaderboard
+    from formation_marl.leaderboard.tasks import load_task
+
+    seen = []
+
+    def interrupt(doc):
+        seen.append(doc)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_leaderboard([load_task(p) for p in lb["tasks"]],
+                        [parse_entry("zero"), parse_entry("random")], tmp_path, jobs=1,
+                        quiet=True, on_document=interrupt)
+    files = list(tmp_path.rglob("*"))
+    episodes = [p for p in files if p.name.startswith("seed_")]
+    assert len(episodes) == 3
+    for p in episodes:
+        json.loads(p.read_text())
+    assert not [p for p in files if p.name.endswith(".tmp")]
+    assert not (tmp_path / "last_run.json").exists()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--task", "no_such_task"], "task 'no_such_task' is unknown; available"),
+    (["--entry", "no_such_policy"], "unknown name 'no_such_policy'"),
+    (["--entry", "ppo:/no/such/model.zip"], "model file '/no/such/model.zip' does not exist"),
+    (["--jobs", "0"], "--jobs: 0 must be >= 1"),
+])
+def test_unknown_task_or_policy_is_a_clear_error(extra, message, capsys, tmp_path):
+    argv = ["leaderboard", "run", "--out", str(tmp_path), "--quiet"]
+    if "--task" not in extra:
+        argv += ["--task", "paper_dynamic"]
+    assert main(argv + extra) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("formation-marl leaderboard: error:") and message in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_render_needs_results_and_current_references(lb, tmp_path, capsys):
+    from formation_marl.configio import ConfigError
+    from formation_marl.leaderboard.results import build_leaderboard, load_results
+    from formation_marl.leaderboard.tasks import load_task
+
+    assert main(["leaderboard", "render", *lb["task_args"], "--out", str(tmp_path)]) == 2
+    assert "no leaderboard results" in capsys.readouterr().err
+    # a task edited after its results and references: old episodes are stale (left out, with
+    # a warning) and the stored references no longer apply
+    task = lb["root"] / "stale" / "tiny_a.yaml"
+    task.parent.mkdir()
+    task.write_text(Path(lb["tasks"][0]).read_text().replace("max_cycles: 30", "max_cycles: 31"))
+    edited = load_task(task)
+    cells, warnings = load_results(lb["out2"], [edited])
+    assert cells == {"tiny_a": {}}
+    assert any("older version of the task" in w for w in warnings)
+    with pytest.raises(ConfigError, match="re-measure them with 'formation-marl leaderboard "
+                                          "references --task tiny_a'"):
+        build_leaderboard([edited], cells)
+
+
+# --------------------------------------------------------------------------- browser
+def _browser() -> str | None:
+    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def test_html_page_in_a_headless_browser(lb, tmp_path):
+    browser = _browser()
+    if browser is None:
+        if os.environ.get("FORMATION_MARL_REQUIRE_BROWSER") == "1":
+            pytest.fail("no chromium on PATH (CI installs it: apt-get install -y chromium)")
+        pytest.skip("no headless browser on PATH (apt-get install -y chromium)")
+    page = (lb["site"] / "index.html").resolve()
+    common = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+              "--no-first-run", "--disable-extensions", "--window-size=1400,2200",
+              "--host-resolver-rules=MAP * ~NOTFOUND",  # any network access would fail
+              f"--user-data-dir={tmp_path / 'profile'}"]
+    dom = subprocess.run([*common, "--dump-dom", page.as_uri()], capture_output=True,
+                         text=True, timeout=120)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    html = dom.stdout
+    # the page's script ran and found the ranked table rows and two drawn plots
+    assert 'data-ranked-rows="4"' in html, html[:500]
+    assert 'data-plots-drawn="2"' in html
+    assert re.search(r'<tr data-entry="expert"><td>1</td>', html)
+    shot = tmp_path / "leaderboard.png"
+    res = subprocess.run([*common, f"--screenshot={shot}", page.as_uri()], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 20000
+    keep = os.environ.get("FORMATION_MARL_ARTIFACTS")
+    if keep:  # CI / a developer can keep the screenshot outside pytest's tmp dir
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        shutil.copy(shot, Path(keep) / "leaderboard.png")
+    print(f"screenshot: {shot}")
+
+
+def test_leaderboard_help_lists_the_subcommands(capsys):
+    with pytest.raises(SystemExit):
+        main(["leaderboard", "--help"])
+    out = capsys.readouterr().out
+    for sub in ("run", "render", "references", "tasks"):
+        assert sub in out
+    assert main(["leaderboard"]) == 2
+
+
+def test_protocol_is_part_of_the_rendered_page(lb):
+    text = lb["md"].read_text()
+    assert "## Protocol" in text
+    for phrase in ("formation_score", "stratified bootstrap", "bumps the env version",
+                   "marl-eval"):
+        assert phrase in text
