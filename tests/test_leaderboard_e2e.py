@@ -273,3 +273,85 @@ def test_protocol_is_part_of_the_rendered_page(lb):
     for phrase in ("formation_score", "stratified bootstrap", "bumps the env version",
                    "marl-eval"):
         assert phrase in text
+
+
+# --------------------------------------------------------------------------- learned entries
+def _untrained_ppo(path: Path, obs_dim: int, seed: int, steps: int) -> str:
+    """An SB3 PPO model of the formation_v0 spaces with seeded random weights, saved like
+    ``formation-marl train`` does (model.zip + run.json with the training budget)."""
+    import gymnasium
+    from stable_baselines3 import PPO
+
+    class Spaces(gymnasium.Env):
+        observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
+        action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    model = PPO("MlpPolicy", Spaces(), seed=seed, n_steps=64, batch_size=64,
+                policy_kwargs={"net_arch": [8]}, device="cpu")
+    path.mkdir(parents=True)
+    model.save(path / "model.zip")
+    (path / "run.json").write_text(json.dumps({"seed": seed, "num_timesteps": steps,
+                                               "wall_time_s": 12.5, "scenario": "toy"}))
+    return str(path / "model.zip")
+
+
+def test_learned_entry_over_training_seeds(lb, tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from formation_marl.leaderboard.tasks import load_task, make_env
+
+    task = load_task(lb["tasks"][0])
+    env = make_env(task, task.eval_seeds[0])
+    dim = env.observation_space(env.possible_agents[0]).shape[0]
+    models = [_untrained_ppo(tmp_path / f"s{s}", dim, s, 5000 * (s + 1)) for s in (0, 1)]
+    entry = "ppo_toy=" + ",".join(f"ppo:{m}" for m in models)
+    out, site, md = tmp_path / "out", tmp_path / "site", tmp_path / "lb.md"
+    argv = ["leaderboard", "run", "--task", lb["tasks"][0], "--entry", entry, "--entry",
+            "zero", "--out", str(out), "--md", str(md), "--site", str(site),
+            "--n-resamples", "200", "--quiet", "--jobs", "1"]
+    assert main(argv) == 0
+    first = episode_files(out)
+    assert len([k for k in first if "ppo_toy" in k]) == 2 * 3
+    assert main([*argv, "--force", "--no-render"]) == 0
+    assert episode_files(out) == first  # deterministic actions (--jobs: see the test above)
+    text = md.read_text()
+    assert "2 training seed(s): seed 0: 5 k steps, 12 s; seed 1: 10 k steps, 12 s" in text
+    assert "(per seed: " in text
+    data = json.loads((site / "marl_eval.json").read_text())
+    runs = data["formation_v0"]["tiny_a"]["ppo_toy"]
+    assert sorted(runs) == ["seed_0", "seed_1"]
+    assert runs["seed_1"]["step_0"]["step_count"] == 10000
+    assert data["formation_v0"]["tiny_a"]["zero"]["run_0"]["step_0"]["step_count"] == 0
+
+
+def test_an_entry_redefined_under_the_same_name_drops_its_old_runs(lb, tmp_path):
+    from formation_marl.leaderboard.results import load_results
+    from formation_marl.leaderboard.tasks import load_task
+
+    task = lb["tasks"][1]
+    base = ["leaderboard", "run", "--task", task, "--out", str(tmp_path), "--no-render",
+            "--quiet"]
+    assert main([*base, "--entry", "two=zero,random"]) == 0
+    assert main([*base, "--entry", "two=random"]) == 0
+    cells, _ = load_results(tmp_path, [load_task(task)])
+    cell = cells["tiny_b"]["two"]
+    assert cell.n_runs == 1 and sorted(cell.runs) == [0] and cell.complete
+    assert {d["entry"]["policy"] for d in cell.docs} == {"random"}
+
+
+def test_references_from_the_results_equal_the_measured_ones(lb, capsys, monkeypatch):
+    """'references --results DIR' reuses the expert/random episodes of a run instead of playing
+    them again: the same numbers as the measurement by play (deterministic episodes)."""
+    from formation_marl.leaderboard import references as refmod
+    from formation_marl.leaderboard.tasks import load_task
+
+    def no_play(*a, **k):
+        raise AssertionError("the episodes should have been reused")
+
+    monkeypatch.setattr(refmod, "run_leaderboard", no_play)
+    for path in lb["tasks"]:
+        task = load_task(path)
+        refs, written = refmod.measure_references(task, write=False, results=lb["out2"])
+        assert written is None
+        assert refs.random.scores == task.references.random.scores
+        assert refs.expert.scores == task.references.expert.scores
+        assert refs.task_hash == task.references.task_hash

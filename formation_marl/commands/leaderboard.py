@@ -92,7 +92,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _tasks(names: list[str]):
     from formation_marl.leaderboard.tasks import list_tasks, load_task
 
-    return [load_task(n) for n in (names or list_tasks())]
+    tasks = [load_task(n) for n in (names or list_tasks())]
+    ids = [t.id for t in tasks]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    if dup:
+        raise ValueError(f"--task: {dup} given more than once")
+    return tasks
 
 
 def _entries(args):

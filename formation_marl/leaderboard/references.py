@@ -46,12 +46,14 @@ def measure_references(task: Task, *, jobs: int = 1, write: bool = True, quiet: 
 
     by_label: dict[str, dict[int, float]] = {label: {} for label in REFERENCE_POLICIES}
     todo = []
+    reused: list[dict] = []
     for label, spec in REFERENCE_POLICIES.items():
         found = _from_results(task, spec, results) if results is not None else None
         if found is None:
             todo.append(Entry(label, (spec,)))
         else:
-            by_label[label] = found
+            by_label[label], meta = found
+            reused.append(meta or {})
     if todo:
         summary = run_leaderboard([task], todo, Path("."), jobs=jobs, quiet=quiet, write=False)
         for doc in summary.documents:
@@ -66,9 +68,14 @@ def measure_references(task: Task, *, jobs: int = 1, write: bool = True, quiet: 
         vals = tuple(by_label[label][s] for s in task.eval_seeds)
         scores[label] = ReferenceScores(policy=spec, mean=math.fsum(vals) / len(vals),
                                         scores=vals)
-    commit = prov["commit"] + ("+dirty" if prov["dirty"] else "")
+    # the provenance of the episodes: this checkout, or the runs whose results were reused
+    sources = [prov] * bool(todo) + reused
+    commits = sorted({m.get("commit", "unknown") + ("+dirty" if m.get("dirty") else "")
+                      for m in sources})
+    commit = ",".join(commits)
+    date = max(str(m.get("date", prov["date"])) for m in sources)
     refs = References(random=scores["random"], expert=scores["expert"],
-                      task_hash=task_hash(task), commit=commit, date=prov["date"],
+                      task_hash=task_hash(task), commit=commit, date=date,
                       package_version=prov["versions"]["formation_marl"])
     if not refs.expert.mean > refs.random.mean:
         raise ConfigError(f"task {task.id}: expert mean {refs.expert.mean:.6f} does not exceed "
@@ -82,8 +89,10 @@ def measure_references(task: Task, *, jobs: int = 1, write: bool = True, quiet: 
     return refs, path
 
 
-def _from_results(task: Task, spec: str, results: str | Path) -> dict[int, float] | None:
-    """Scores of ``spec`` on every seed of ``task`` from a results folder, or None."""
+def _from_results(task: Task, spec: str, results: str | Path
+                  ) -> tuple[dict[int, float], dict | None] | None:
+    """Scores of ``spec`` on every seed of ``task`` from a results folder and the provenance
+    of that entry (``entry.json``), or None."""
     from formation_marl.leaderboard.results import load_results
 
     cells, _ = load_results(results, [task])
@@ -92,5 +101,6 @@ def _from_results(task: Task, spec: str, results: str | Path) -> dict[int, float
         if (cell.n_runs == 1 and set(docs) >= set(task.eval_seeds)
                 and all(docs[s]["status"] == "ok" and docs[s]["entry"]["policy"] == spec
                         for s in task.eval_seeds)):
-            return {s: float(docs[s]["scores"][task.metrics.score]) for s in task.eval_seeds}
+            scores = {s: float(docs[s]["scores"][task.metrics.score]) for s in task.eval_seeds}
+            return scores, cell.meta
     return None

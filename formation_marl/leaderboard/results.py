@@ -123,6 +123,14 @@ def _read(path: Path) -> dict[str, Any] | None:
     return doc if isinstance(doc, dict) and doc.get("kind") == EPISODE_KIND else None
 
 
+def _matches_meta(meta: dict[str, Any] | None, doc: dict[str, Any]) -> bool:
+    if meta is None:
+        return True
+    runs = meta.get("entry", {}).get("runs") or []
+    run = int(doc["entry"]["run"])
+    return run < len(runs) and runs[run] == doc["entry"]["policy"]
+
+
 def load_results(out: str | Path, tasks: list[Task], entries: list[str] | None = None
                  ) -> tuple[dict[str, dict[str, Cell]], list[str]]:
     """``({task name: {entry name: Cell}}, warnings)`` from the results folder ``out``."""
@@ -158,6 +166,8 @@ def load_results(out: str | Path, tasks: list[Task], entries: list[str] | None =
                             continue
                         if doc["seed"] not in task.eval_seeds:
                             continue
+                        if not _matches_meta(cell.meta, doc):
+                            continue  # an older spec of this entry name, or a dropped run
                         cell.runs.setdefault(int(doc["entry"]["run"]), {})[int(doc["seed"])] = doc
                 if stale:
                     warnings.append(f"{task.id} / {entry_dir.name}: {stale} episode(s) from an "

@@ -190,12 +190,16 @@ class _Progress:
         self.started = time.perf_counter()
         self.bars: dict[str, Any] = {}
         if not quiet and sys.stderr.isatty():
+            import shutil
+
             from tqdm import tqdm
 
+            cols = shutil.get_terminal_size((100, 24)).columns
             width = max(len(t) for t in totals) if totals else 10
             for i, (name, total) in enumerate(totals.items()):
                 self.bars[name] = tqdm(total=total, desc=name.ljust(width), unit="ep",
-                                       position=i, leave=True, dynamic_ncols=True)
+                                       position=i, leave=True,
+                                       ncols=cols if cols >= 40 else 100)
 
     def update(self, task: str, n: int, failed: int) -> None:
         self.done[task] += n
@@ -293,6 +297,27 @@ def run_leaderboard(tasks: Sequence[Task], entries: Sequence[Entry], out: str | 
         if load:
             loads.append(load[0])
 
+    def write_entry_meta(played_only: bool) -> None:
+        """``entry.json`` of every (task, entry) played: written before the episodes (so an
+        interrupted run keeps its provenance) and again at the end with the times."""
+        for task in tasks:
+            for entry in entries:
+                key = (task.id, entry.name)
+                path = out / task.env / task.name / entry.name / "entry.json"
+                if played_only and key not in entry_time:
+                    continue
+                if not played_only and totals.get(task.name, 0) == 0 and path.exists():
+                    continue
+                dump_json({"kind": "formation_marl.leaderboard_entry", "task": task.id,
+                           "task_hash": hashes[task.id], "entry": entry.to_dict(),
+                           "policies": [spec_text(s) for s in entry.runs],
+                           "training": entry.training(),
+                           "episodes_per_run": len(task.eval_seeds),
+                           "episode_time_s": round(entry_time.get(key, 0.0), 3),
+                           "episode_cpu_s": round(entry_cpu.get(key, 0.0), 3), **prov}, path)
+
+    if write:
+        write_entry_meta(played_only=False)
     try:
         if jobs == 1 or len(work) <= 1:
             _init_worker_env_only()
@@ -325,18 +350,7 @@ def run_leaderboard(tasks: Sequence[Task], entries: Sequence[Entry], out: str | 
                 prev, first_done[task.name]), 3)
             prev = last_done[task.name]
     if write:
-        for task in tasks:
-            for entry in entries:
-                meta = {"kind": "formation_marl.leaderboard_entry", "task": task.id,
-                        "task_hash": hashes[task.id], "entry": entry.to_dict(),
-                        "policies": [spec_text(s) for s in entry.runs],
-                        "training": entry.training(), "episodes_per_run": len(task.eval_seeds),
-                        "episode_time_s": round(entry_time.get((task.id, entry.name), 0.0), 3),
-                        "episode_cpu_s": round(entry_cpu.get((task.id, entry.name), 0.0), 3),
-                        **prov}
-                path = out / task.env / task.name / entry.name / "entry.json"
-                if (task.id, entry.name) in entry_time or not path.exists():
-                    dump_json(meta, path)
+        write_entry_meta(played_only=True)
         dump_json({"kind": "formation_marl.leaderboard_run", **prov, "jobs": jobs,
                    "tasks": [t.id for t in tasks], "entries": [e.name for e in entries],
                    "episodes_played": summary.episodes, "episodes_kept": skipped,
