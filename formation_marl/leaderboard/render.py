@@ -92,12 +92,15 @@ def _row_status(row) -> str:
 # --------------------------------------------------------------------------- tables
 def _ranked_rows(board: Leaderboard) -> tuple[list[str], list[list[str]]]:
     head = (["rank", "entry", "IQM [95 % CI]", "mean [95 % CI]", "success", "collision-free"]
-            + [t.name for t in board.tasks] + ["episodes", "results of", "training budget"])
+            + [t.name for t in board.tasks]
+            + ["episodes", "env, package", "commit, date", "training budget"])
+    envs = ", ".join(sorted({t.env for t in board.tasks}))
     rows = []
     for r in board.rows:
         meta = r.meta or {}
-        when = (f"{meta.get('commit', '?')} {str(meta.get('date', '?'))[:10]}"
-                if meta else "?")
+        version = (meta.get("versions") or {}).get("formation_marl", "?")
+        when = (f"{meta.get('commit', '?')}{'+dirty' if meta.get('dirty') else ''} "
+                f"{str(meta.get('date', '?'))[:10]}" if meta else "?")
         cells = []
         for t in board.tasks:
             c = r.cells.get(t.name)
@@ -114,7 +117,8 @@ def _ranked_rows(board: Leaderboard) -> tuple[list[str], list[list[str]]]:
         rows.append([str(r.rank) if r.rank else "-", r.name,
                      _ci(r.iqm) if r.iqm else status or "n/a", _ci(r.mean) if r.mean else "",
                      _pct(r.success_rate), _pct(r.collision_free_rate), *cells,
-                     str(r.episodes), when, training_text(meta)])
+                     str(r.episodes), f"{envs}, formation-marl {version}", when,
+                     training_text(meta)])
     return head, rows
 
 
@@ -178,14 +182,14 @@ def _md_table(head, rows) -> str:
 
 
 def _html_table(head, rows, cls: str, row_ids: list[str] | None = None) -> str:
-    out = [f'<table class="{cls}"><thead><tr>']
+    out = [f'<div class="scroll"><table class="{cls}"><thead><tr>']
     out += [f"<th>{html.escape(str(h))}</th>" for h in head]
     out.append("</tr></thead><tbody>")
     for i, row in enumerate(rows):
         rid = f' data-entry="{html.escape(row_ids[i])}"' if row_ids else ""
         out.append(f"<tr{rid}>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row)
                    + "</tr>")
-    out.append("</tbody></table>")
+    out.append("</tbody></table></div>")
     return "".join(out)
 
 

@@ -217,7 +217,8 @@ class Task:
     def require_references(self) -> References:
         if self.references is None:
             raise ConfigError(f"task {self.id}: no reference scores yet; measure them with "
-                              f"'formation-marl leaderboard references --task {self.name}'")
+                              f"'formation-marl leaderboard references --task {self.name}' "
+                              "(--results DIR reuses the expert and random episodes of a run)")
         return self.references
 
 
