@@ -7,6 +7,8 @@ Not part of CI (CPU-heavy: minutes to an hour per module on this 2-core machine)
     python scripts/mutation.py core.angles metrics     # run two targets
     python scripts/mutation.py core                    # every core.* target, one after another
     python scripts/mutation.py --summary               # table of the last results
+    python scripts/mutation.py --survivors metrics     # after adding tests: re-run survivors
+    python scripts/mutation.py env --only "*_read_world*"   # a partial pass (name globs)
     python scripts/mutation.py --source envs/formation_env.py \\
         --tests tests/test_rewards.py tests/test_env_behaviour.py --name env   # ad hoc target
 
@@ -70,16 +72,25 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
                           ["tests/test_trajectories.py", "tests/test_controllers.py",
                            "tests/test_world_fastpaths.py"]),
     "metrics": (["formation_marl/evaluation/metrics.py"],
-                ["tests/test_metrics.py", "tests/test_metrics_aggregates.py"]),
-    # the env's task / observation / reward code (envs/ is being restructured: update the path)
-    "env": (["formation_marl/envs/formation_env.py"],
-            ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_behaviour.py",
-             "tests/test_env_api.py", "tests/test_env_docs.py"]),
+                ["tests/test_metrics.py", "tests/test_metrics_aggregates.py",
+                 "tests/test_metrics_edges.py"]),
+    # the env's task: observations, rewards, episode end (envs/task.py since the restructure)
+    "env": (["formation_marl/envs/task.py"],
+            ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_observations.py",
+             "tests/test_env_behaviour.py", "tests/test_env_api.py", "tests/test_env_docs.py"]),
     # the expert's perception and decision code
-    "expert": (["formation_marl/baselines/expert.py"], ["tests/test_expert.py"]),
+    "expert": (["formation_marl/baselines/expert.py"],
+               ["tests/test_expert.py", "tests/test_expert_switches.py"]),
 }
 
+# every core target also runs the mutation-found edge cases of tests/test_core_edges.py
+for _name, (_src, _tests) in TARGETS.items():
+    if _name.startswith("core."):
+        _tests.append("tests/test_core_edges.py")
+
 STATUS_KILLED = {"killed", "timeout"}
+#: copied beside the package and tests (and into mutmut's mutants/ by also_copy)
+EXTRA_FILES = ("docs", "README.md", "configs")
 
 
 def installed_path(repo_path: str) -> str:
@@ -88,9 +99,9 @@ def installed_path(repo_path: str) -> str:
     return f"formation_marl/{repo_path}" if first in MAPPED else repo_path
 
 
-def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Path:
-    """Fresh staging folder for one target: installed layout + tests + mutmut config."""
-    dest = workdir / name
+def copy_layout(dest: Path) -> Path:
+    """A fresh ``dest`` holding the installed layout (``formation_marl/`` with the mapped
+    folders inside it) and a copy of ``tests/``."""
     if dest.exists():
         shutil.rmtree(dest)
     dest.mkdir(parents=True)
@@ -100,8 +111,28 @@ def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Pat
         if not (dest / "formation_marl" / folder).exists():
             shutil.copytree(ROOT / folder, dest / "formation_marl" / folder, ignore=ignore)
     shutil.copytree(ROOT / "tests", dest / "tests", ignore=ignore)
-    pytest_ini = _pytest_section(ROOT / "pyproject.toml")
+    for extra in EXTRA_FILES:  # read by some tests (docs tables, README examples)
+        src = ROOT / extra
+        if src.is_dir():
+            shutil.copytree(src, dest / extra, ignore=ignore)
+        elif src.exists():
+            shutil.copy2(src, dest / extra)
+    return dest
 
+
+def pytest_section() -> str:
+    """pyproject's ``[tool.pytest.ini_options]`` section (markers, addopts)."""
+    return _pytest_section(ROOT / "pyproject.toml")
+
+
+def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Path:
+    """Fresh staging folder for one target: installed layout + tests + mutmut config."""
+    dest = copy_layout(workdir / name)
+    _write_config(dest, sources, tests)
+    return dest
+
+
+def _write_config(dest: Path, sources: list[str], tests: list[str]) -> None:
     def toml_list(items):
         return "[" + ", ".join(json.dumps(i) for i in items) + "]"
 
@@ -110,10 +141,10 @@ def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Pat
         'source_paths = ["formation_marl"]\n'
         f"only_mutate = {toml_list(sources)}\n"
         f"pytest_add_cli_args_test_selection = {toml_list(tests)}\n"
+        f"also_copy = {toml_list(EXTRA_FILES)}\n"
         'pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"]\n'
-        "timeout_multiplier = 5.0\n"
-        "timeout_constant = 20.0\n\n" + pytest_ini, encoding="utf-8")
-    return dest
+        "timeout_multiplier = 3.0\n"
+        "timeout_constant = 5.0\n\n" + pytest_section(), encoding="utf-8")
 
 
 def _pytest_section(pyproject: Path) -> str:
@@ -129,23 +160,43 @@ def mutmut(args: list[str], cwd: Path, log=None) -> subprocess.CompletedProcess:
                           stdout=log or subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def statuses(dest: Path) -> dict[str, str]:
-    out = mutmut(["results", "--all", "true"], dest).stdout
-    res = {}
-    for line in out.splitlines():
-        m = re.match(r"\s*(\S+__mutmut_\d+): (.+)$", line)
-        if m:
-            res[m.group(1)] = m.group(2).strip()
-    return res
+#: run in the staging folder: every mutant's status, and the diff of each one not killed
+_RESULTS_SNIPPET = """
+import json, sys
+import mutmut.__main__ as mm
+out = {}
+for path in mm.walk_mutatable_files():
+    data = mm.SourceFileMutationData(path=path)
+    data.load()
+    for key, code in data.exit_code_by_key.items():
+        status = mm.status_by_exit_code[code]
+        out[key] = {"status": status}
+        if status not in KILLED:
+            out[key]["diff"] = mm.get_diff_for_mutant(key, path=path)
+json.dump(out, sys.stdout)
+"""
 
 
-def diff_of(dest: Path, mutant: str) -> str:
-    out = mutmut(["show", mutant], dest).stdout
-    return "\n".join(ln for ln in out.splitlines() if ln.startswith(("-", "+", "@")))
+def results(dest: Path) -> dict[str, dict]:
+    """mutant -> {"status", "diff" (not killed only)}, from mutmut's stored results (one
+    process: ``mutmut show`` per mutant costs a second each)."""
+    code = f"KILLED = {sorted(STATUS_KILLED)!r}\n" + _RESULTS_SNIPPET
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=dest, env=env, text=True,
+                          capture_output=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"reading mutmut results in {dest} failed:\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout)
 
 
 def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
-               jobs: int) -> dict:
+               jobs: int, survivors_only: bool = False, only: list[str] | None = None) -> dict:
+    """Mutate ``sources`` against ``tests`` and write the report. ``survivors_only``: keep
+    the previous staging folder and its results, refresh its tests and re-run only the
+    mutants not killed last time (after adding tests; the sources must be unchanged).
+    ``only``: mutant-name globs (e.g. ``*FormationEnv*_read_world*``): a partial first pass;
+    the other mutants stay "not checked" and are left out of the counts."""
     sources = [installed_path(s) for s in sources]
     missing = [s for s in sources if not (ROOT / _repo_path(s)).exists()]
     if missing:
@@ -155,32 +206,62 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
         print(f"  warning: {name}: test file {t} not found, skipped", flush=True)
     if not present:
         raise SystemExit(f"{name}: none of its test files exist: {tests}")
-    dest = stage(name, sources, present, workdir)
-    print(f"== {name}: mutating {', '.join(sources)} against {len(present)} test file(s) "
-          f"(staging {dest})", flush=True)
+    dest = workdir / name
+    rerun: list[str] = []
+    if survivors_only:
+        rerun = _previous_survivors(dest, sources)
+        if not rerun:
+            print(f"== {name}: no survivors to re-run", flush=True)
+            return json.loads((dest / "report.json").read_text(encoding="utf-8"))
+        shutil.rmtree(dest / "tests")
+        shutil.copytree(ROOT / "tests", dest / "tests",
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        _write_config(dest, sources, present)
+        (dest / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)  # new tests: re-map
+        print(f"== {name}: re-running {len(rerun)} surviving mutants against {len(present)} "
+              f"test file(s) (staging {dest})", flush=True)
+    else:
+        dest = stage(name, sources, present, workdir)
+        rerun = list(only or [])
+        print(f"== {name}: mutating {', '.join(sources)} against {len(present)} test file(s) "
+              f"(staging {dest}){' only ' + ' '.join(rerun) if rerun else ''}", flush=True)
     started = time.time()
-    with open(dest / "mutmut.log", "w", encoding="utf-8") as log:
-        proc = mutmut(["run", "--max-children", str(jobs)], dest, log)
+    with open(dest / "mutmut.log", "a" if rerun else "w", encoding="utf-8") as log:
+        proc = mutmut(["run", "--max-children", str(jobs), *rerun], dest, log)
     wall = time.time() - started
-    res = statuses(dest)
-    if proc.returncode != 0 or not res:
+    res = results(dest) if proc.returncode == 0 else {}
+    if not res:
         tail = (dest / "mutmut.log").read_text(encoding="utf-8", errors="replace")[-3000:]
         raise SystemExit(f"{name}: mutmut run failed (exit {proc.returncode}); log tail:\n{tail}")
+    unchecked = [m for m, r in res.items() if r["status"] == "not checked"]
+    for m in unchecked:
+        del res[m]
     counts: dict[str, int] = {}
-    for st in res.values():
-        counts[st] = counts.get(st, 0) + 1
+    for r in res.values():
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
     killed = sum(n for st, n in counts.items() if st in STATUS_KILLED)
-    survivors = {m: {"status": st, "diff": diff_of(dest, m)}
-                 for m, st in sorted(res.items(), key=lambda kv: _mutant_key(kv[0]))
-                 if st not in STATUS_KILLED}
+    survivors = {m: r for m, r in sorted(res.items(), key=lambda kv: _mutant_key(kv[0]))
+                 if r["status"] not in STATUS_KILLED}
     report = {"target": name, "sources": sources, "tests": present, "total": len(res),
               "killed": killed, "killed_frac": killed / len(res), "counts": counts,
-              "wall_s": round(wall, 1), "commit": _commit(), "survivors": survivors}
+              "wall_s": round(wall, 1), "commit": _commit(), "only": only or None,
+              "not_checked": len(unchecked), "survivors": survivors}
     (dest / "report.json").write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
     (dest / "report.md").write_text(_markdown(report), encoding="utf-8")
     print(f"   {killed}/{len(res)} killed ({100 * killed / len(res):.1f} %), {counts}, "
           f"{wall:.0f} s; survivors in {dest / 'report.md'}", flush=True)
     return report
+
+
+def _previous_survivors(dest: Path, sources: list[str]) -> list[str]:
+    if not (dest / "mutants").is_dir():
+        raise SystemExit(f"--survivors: no previous run in {dest}; run the target first")
+    for s in sources:
+        if (dest / s).read_bytes() != (ROOT / _repo_path(s)).read_bytes():
+            raise SystemExit(f"--survivors: {s} changed since the last run (mutant numbers "
+                             "would not match); run the target again in full")
+    return [m for m, r in results(dest).items()
+            if r["status"] not in STATUS_KILLED | {"not checked"}]
 
 
 def _repo_path(installed: str) -> str:
@@ -251,6 +332,10 @@ def main(argv=None) -> int:
     ap.add_argument("-j", "--jobs", type=int, default=1, help="mutmut --max-children")
     ap.add_argument("--workdir", type=Path, default=ROOT / "out" / "mutation")
     ap.add_argument("--install", action="store_true", help=f"pip install {MUTMUT_SPEC}")
+    ap.add_argument("--only", nargs="+", metavar="GLOB",
+                    help="only the mutants whose names match (partial first pass)")
+    ap.add_argument("--survivors", action="store_true",
+                    help="re-run only the mutants the last run of each target did not kill")
     a = ap.parse_args(argv)
     if a.list:
         for name, (src, tests) in TARGETS.items():
@@ -273,7 +358,8 @@ def main(argv=None) -> int:
         ap.error("name at least one target (or --list / --summary / --source)")
     ensure_mutmut(a.install)
     for name, src, tests in jobs:
-        run_target(name, src, tests, a.workdir, a.jobs)
+        run_target(name, src, tests, a.workdir, a.jobs, survivors_only=a.survivors,
+                   only=a.only)
     summary(a.workdir)
     return 0
 
