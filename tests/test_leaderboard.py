@@ -20,6 +20,7 @@ from formation_marl.leaderboard.entries import BUILTIN_ENTRIES, Entry, load_entr
 from formation_marl.leaderboard.io import atomic_write_text
 from formation_marl.leaderboard.runner import Job, play_job
 from formation_marl.leaderboard.tasks import (
+    MIN_PROCEDURAL_SEEDS,
     list_tasks,
     load_task,
     task_hash,
@@ -40,6 +41,20 @@ def test_the_issue_s_task_suite_is_packaged():
     for name in ("paper_static", "paper_dynamic", "clutter_wedge2", "clutter_line4",
                  "clutter_column3", "crossing_movers", "noisy_sensors", "comms_loss"):
         assert name in TASK_NAMES
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_packaged_task_files_validate(name):
+    task = load_task(name)
+    assert task.id == f"formation_v0/{name}"
+    assert load_task(task.id) == task
+    assert task.env == "formation_v0" and task.version >= 1 and task.description
+    if task.procedural:
+        assert len(task.eval_seeds) >= MIN_PROCEDURAL_SEEDS
+    assert not any(s in task.train_seeds for s in task.eval_seeds)
+    # the world of every listed seed can be built (the first one at least here)
+    cfg = world_config(task, task.eval_seeds[0])
+    assert cfg.max_cycles == task.max_cycles
 
 
 def test_procedural_worlds_follow_the_seed():
@@ -492,3 +507,39 @@ def test_atomic_write_leaves_old_or_new_never_a_part(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]  # no temporary left behind
 
 
+# --------------------------------------------------------------------------- chain scoring
+def _trace(dist_err, leader):
+    from formation_marl.evaluation.metrics import AgentTrace
+
+    n = len(dist_err)
+    z3 = np.zeros((n, 3))
+    return AgentTrace(time=0.2 * (np.arange(n) + 1), pose=z3, leader_pose=z3, waypoint=z3,
+                      distance_error=np.asarray(dist_err, float), bearing_error=np.zeros(n),
+                      min_clearance=np.full(n, np.inf), collision=np.zeros(n, bool),
+                      torque=np.zeros((n, 2)), avoiding=np.zeros(n, bool),
+                      path_length=np.zeros(n), nearest_obstacle=np.full(n, -1),
+                      desired_distance=1.0, leader=leader, reward=np.full(n, -1.0))
+
+
+def test_time_in_formation_follows_the_chain_of_leaders():
+    """A column (follower_1 follows follower_0): when follower_0 falls out of formation,
+    follower_1 is out of formation with the team too, however well it keeps its own link."""
+    from formation_marl.evaluation.metrics import EpisodeRecord, Thresholds, episode_metrics
+    from formation_marl.leaderboard.scoring import chain_in_formation, episode_scores
+
+    th = Thresholds(distance_frac=0.05, bearing_tol_rad=0.1, hold_s=0.4)
+    f0 = _trace([0.5] * 6 + [0.0] * 4, "leader")     # out for 6 of 10 samples
+    f1 = _trace([0.0] * 10, "follower_0")             # its own link is always exact
+    rec = EpisodeRecord(agents={"follower_0": f0, "follower_1": f1}, dt=0.2)
+    masks = chain_in_formation(rec, th)
+    assert masks["follower_0"].tolist() == [False] * 6 + [True] * 4
+    assert masks["follower_1"].tolist() == masks["follower_0"].tolist()
+    scores = episode_scores(rec, episode_metrics(rec, th), th)
+    assert scores["time_in_formation"] == pytest.approx(0.4)
+    assert scores["formation_score"] == pytest.approx(0.4)
+    assert scores["held_at_end"] and scores["success"] and scores["return"] == -10.0
+    # a wedge (both link to the root leader): each follower on its own
+    wedge = EpisodeRecord(agents={"follower_0": f0, "follower_1": _trace([0.0] * 10, "leader")},
+                          dt=0.2)
+    assert episode_scores(wedge, episode_metrics(wedge, th), th)["time_in_formation"] == \
+        pytest.approx(0.7)

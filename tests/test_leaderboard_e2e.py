@@ -267,6 +267,15 @@ def test_leaderboard_help_lists_the_subcommands(capsys):
     assert main(["leaderboard"]) == 2
 
 
+def test_tasks_subcommand_lists_every_packaged_task(capsys):
+    from formation_marl.leaderboard.tasks import list_tasks
+
+    assert main(["leaderboard", "tasks"]) == 0
+    out = capsys.readouterr().out
+    for name in list_tasks():
+        assert f"formation_v0/{name}" in out
+
+
 def test_protocol_is_part_of_the_rendered_page(lb):
     text = lb["md"].read_text()
     assert "## Protocol" in text

@@ -6,8 +6,11 @@ tabulates. They are stored in the per-episode JSON next to the episode document,
 is recomputed from those files alone.
 
 * ``collision_free``: no contact of any follower with an obstacle, a wall or a robot.
-* ``time_in_formation``: the followers' mean fraction of samples in formation
-  (``|distance_error| < distance_frac l`` and ``|bearing_error| < bearing_tol_rad``).
+* ``time_in_formation``: the followers' mean fraction of samples in formation with the
+  whole team: a follower counts at a sample when it and every follower on its chain of
+  formation leaders up to the root leader satisfy ``|distance_error| < distance_frac l`` and
+  ``|bearing_error| < bearing_tol_rad`` (in a column, a follower whose leader has fallen
+  behind is not in formation however well it keeps its own link).
 * ``formation_score`` (the ranked score): ``time_in_formation`` in a collision-free episode,
   else 0 -- a success-weighted measure in the spirit of SPL (Anderson et al., 2018).
 * ``held_at_end``: every follower in formation and not avoiding over the last ``hold_s``.
@@ -28,7 +31,7 @@ import numpy as np
 
 from formation_marl.evaluation.metrics import EpisodeRecord, Thresholds, in_formation
 
-__all__ = ["SCORE_KEYS", "episode_scores"]
+__all__ = ["SCORE_KEYS", "chain_in_formation", "episode_scores"]
 
 #: keys of :func:`episode_scores`, in order
 SCORE_KEYS = ("formation_score", "success", "collision_free", "time_in_formation",
@@ -41,14 +44,39 @@ def _mean(values) -> float | None:
     return math.fsum(vals) / len(vals) if vals else None
 
 
-def _held_at_end(record: EpisodeRecord, thresholds: Thresholds) -> bool:
+def chain_in_formation(record: EpisodeRecord, thresholds: Thresholds) -> dict[str, np.ndarray]:
+    """Per follower, (T,) bool: it and every follower on its chain of formation leaders (up to
+    the root leader, which is not a follower) are in formation at that sample."""
+    own = {name: in_formation(tr, thresholds) for name, tr in record.agents.items()}
+    out: dict[str, np.ndarray] = {}
+
+    def chain(name: str, seen: tuple[str, ...]) -> np.ndarray:
+        if name in out:
+            return out[name]
+        mask = own[name]
+        leader = record.agents[name].leader
+        if leader in own and leader not in seen:
+            up = chain(leader, (*seen, name))
+            n = min(len(mask), len(up))
+            mask = mask[:n] & up[:n]
+        out[name] = mask
+        return mask
+
+    for name in record.agents:
+        chain(name, ())
+    return out
+
+
+def _held_at_end(record: EpisodeRecord, masks: Mapping[str, np.ndarray],
+                 thresholds: Thresholds) -> bool:
     if not record.agents:
         return False
-    for trace in record.agents.values():
-        if len(trace) == 0:
+    for name, trace in record.agents.items():
+        n = len(masks[name])
+        if n == 0:
             return False
-        ok = in_formation(trace, thresholds) & ~trace.avoiding
-        window = trace.time >= trace.time[-1] - thresholds.hold_s - 1e-9
+        ok = masks[name] & ~trace.avoiding[:n]
+        window = trace.time[:n] >= trace.time[n - 1] - thresholds.hold_s - 1e-9
         if not bool(np.all(ok[window])):
             return False
     return True
@@ -61,8 +89,9 @@ def episode_scores(record: EpisodeRecord, metrics: Mapping[str, Any],
     team = metrics["team"]
     collisions = int(team["collisions"])
     collision_free = collisions == 0
-    tif = _mean(a["time_in_formation_frac"] for a in agents.values()) or 0.0
-    held = _held_at_end(record, thresholds)
+    masks = chain_in_formation(record, thresholds)
+    tif = _mean(float(np.mean(m)) if m.size else 0.0 for m in masks.values()) or 0.0
+    held = _held_at_end(record, masks, thresholds)
     rewards = [float(np.sum(tr.reward)) for tr in record.agents.values()
                if tr.reward is not None]
     return {
