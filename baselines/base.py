@@ -113,7 +113,14 @@ def _load_ppo(path: str, env: Any, agents: Sequence[str]) -> Policy:
     return PPOPolicy.load(path, agents=agents)
 
 
+def _load_rllib(path: str, env: Any, agents: Sequence[str]) -> Policy:
+    from formation_marl.baselines.rllib_policy import RLlibPolicy
+
+    return RLlibPolicy.load(path, agents=agents)
+
+
 register_policy_loader("ppo", _load_ppo)
+register_policy_loader("rllib", _load_rllib)
 
 _SPEC_FORMS = "'NAME', 'PREFIX:PATH' or 'package.module:factory'"
 
@@ -134,8 +141,9 @@ def check_policy_spec(spec: Any) -> None:
     prefix, rest = spec.split(":", 1)
     if prefix in _LOADERS:
         if not rest:
-            raise ValueError(f"policy: {spec!r} needs a path after '{prefix}:', "
-                             f"e.g. {prefix}:runs/x/model.zip")
+            example = "runs/x/model.zip" if prefix == "ppo" else "runs/x"
+            raise ValueError(f"policy: {spec!r} needs a model path after '{prefix}:', "
+                             f"e.g. {prefix}:{example}")
         return
     if not (all(part.isidentifier() for part in prefix.split("."))
             and all(part.isidentifier() for part in rest.split("."))):
@@ -187,8 +195,10 @@ def make_policy(name: str, env: Any, agents: Sequence[str]) -> Policy:
     """Build the policy called ``name`` for ``agents`` of ``env`` (a formation_v0 env).
 
     ``name`` is a registered name (:func:`available_policies`), ``PREFIX:PATH`` of a registered
-    loader (``ppo:PATH`` loads a trained SB3 model), or a plug-in ``package.module:factory``
-    called as ``factory(env, agents)``. Anything else is a ValueError naming the allowed forms.
+    loader (``ppo:PATH`` loads a trained SB3 model, ``rllib:PATH`` a policy trained with Ray
+    RLlib: a run directory, its ``policy.pt`` or a checkpoint), or a plug-in
+    ``package.module:factory`` called as ``factory(env, agents)``. Anything else is a
+    ValueError naming the allowed forms.
     """
     check_policy_spec(name)
     if ":" in name:

@@ -381,9 +381,9 @@ def test_make_policy_plugin_form_and_clear_errors(plugin):
     pol = make_policy(f"{plugin}:forward", env, env.possible_agents)
     assert pol.act({"follower_0": None})["follower_0"].tolist() == pytest.approx([0.3, 0.3])
     with pytest.raises(ValueError, match=r"unknown name 'nope'; allowed: \[.*'zero'\], or "
-                                         r"\['ppo:PATH'\], or a plug-in"):
+                                         r"\['ppo:PATH', 'rllib:PATH'\], or a plug-in"):
         make_policy("nope", env, env.possible_agents)
-    with pytest.raises(ValueError, match=r"'ppo:' needs a path after 'ppo:'"):
+    with pytest.raises(ValueError, match=r"'ppo:' needs a model path after 'ppo:'"):
         check_policy_spec("ppo:")
     with pytest.raises(ValueError, match=r"'a b:c' is neither a loader spec"):
         check_policy_spec("a b:c")
@@ -419,7 +419,7 @@ def test_evaluate_command_accepts_plugin_specs(plugin):
     from formation_marl.commands.evaluate import check_policy_names
 
     check_policy_names([f"{plugin}:forward", "ppo:x.zip"], ["zero"])
-    with pytest.raises(ValueError, match=r"--policy: policy: 'ppo:' needs a path"):
+    with pytest.raises(ValueError, match=r"--policy: policy: 'ppo:' needs a model path"):
         check_policy_names(["ppo:"], ["zero"])
 
 

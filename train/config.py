@@ -15,7 +15,7 @@ from typing import Any, Literal
 from formation_marl import configio
 from formation_marl.configio import ConfigError, bounds
 
-__all__ = ["ImitationConfig", "TrainConfig", "ValidationConfig", "config_path",
+__all__ = ["ImitationConfig", "RLlibConfig", "TrainConfig", "ValidationConfig", "config_path",
            "default_config_path", "list_train_configs", "load_train_config", "with_overrides"]
 
 #: First generator seed of the training world pool: training worlds are seeds >= 10**6, far
@@ -57,6 +57,21 @@ class ImitationConfig:
     learning_rate: float = field(default=1e-3, metadata=bounds(0.0, 1.0, lo_open=True))
     log_std: float = field(default=-1.6, metadata=bounds(-20.0, 2.0))  # exploration after BC
     critic_epochs: int = field(default=10, metadata=bounds(0, 10_000))  # value warm-up on MC
+
+
+@dataclass(frozen=True)
+class RLlibConfig:
+    """Settings read only by the Ray RLlib backend (``formation-marl train --backend rllib``,
+    :mod:`formation_marl.train.rllib_backend`); the SB3 path ignores them.
+
+    The env copies are ``max(num_env_runners, 1) * envs_per_runner``; they replace the SB3
+    path's ``n_envs`` / ``n_workers``. The PPO hyperparameters apply to both backends.
+    """
+
+    # Ray actors sampling in parallel (one process each, anywhere on the cluster);
+    # 0 = sample in the driver process
+    num_env_runners: int = field(default=2, metadata=bounds(0, 1024))
+    envs_per_runner: int = field(default=2, metadata=bounds(1, 256))  # env copies per runner
 
 
 @dataclass(frozen=True)
@@ -135,6 +150,7 @@ class TrainConfig:
     progress_bar: bool = True  # live bar on stderr (only when stderr is a terminal)
     validation: ValidationConfig = field(default_factory=ValidationConfig)
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
+    rllib: RLlibConfig = field(default_factory=RLlibConfig)  # --backend rllib only
 
     def __post_init__(self) -> None:
         if not self.scenario:

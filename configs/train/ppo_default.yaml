@@ -64,3 +64,6 @@ imitation:
   learning_rate: 0.001
   log_std: -1.6
   critic_epochs: 10
+rllib:                    # train --backend rllib only (Ray RLlib; pip install ".[distributed]")
+  num_env_runners: 2      # sampling actors (processes, anywhere on the cluster); 0 = in the driver
+  envs_per_runner: 2      # env copies per runner; copies = max(num_env_runners, 1) * this

@@ -21,7 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scenario name (see list_scenarios()) or a scenario YAML file")
     parser.add_argument("--policy", default="expert", metavar="NAME",
                         help="policy for every follower not named in --policy-for "
-                             "(default: expert); 'ppo:PATH' loads a trained model")
+                             "(default: expert); 'ppo:PATH' loads a trained SB3 model, "
+                             "'rllib:PATH' an RLlib run, policy.pt or checkpoint")
     parser.add_argument("--policy-for", action="append", default=[], metavar="AGENT=NAME",
                         help="policy of one follower, e.g. follower_1=apfm (repeatable)")
     parser.add_argument("--episodes", type=int, default=1, metavar="N",
@@ -55,7 +56,8 @@ def parse_policy_for(items: list[str]) -> dict[str, str]:
 
 
 def check_policy_names(names, allowed: list[str], option: str = "--policy") -> None:
-    """Raise ValueError naming the allowed policies for any unknown name (``ppo:PATH`` ok)."""
+    """Raise ValueError naming the allowed policies for any unknown name (``ppo:PATH``,
+    ``rllib:PATH`` and plug-in ``package.module:factory`` ok)."""
     for name in names:
         if ":" in name:  # ppo:PATH and other loaders, or a plug-in package.module:factory
             from formation_marl.baselines.base import check_policy_spec
@@ -67,7 +69,8 @@ def check_policy_names(names, allowed: list[str], option: str = "--policy") -> N
             continue
         if name not in allowed:
             raise ValueError(f"{option}: unknown policy {name!r}; allowed: "
-                             f"{sorted(allowed) + ['ppo:PATH']}")
+                             f"{sorted(allowed) + ['ppo:PATH', 'rllib:PATH']}, or a plug-in "
+                             "'package.module:factory'")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "obstacles)")
     parser.add_argument("--policy", default=DEFAULT_POLICY, metavar="NAME",
                         help="policy of every follower: expert, apfm, formation_only, random, "
-                             "zero, or ppo:PATH (default: %(default)s)")
+                             "zero, ppo:PATH or rllib:PATH (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="reset / policy seed, >= 0 (default: %(default)s)")
     parser.add_argument("--out", default="formation.gif", metavar="PATH",
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     if args.fps is not None and not (math.isfinite(args.fps) and 0.0 < args.fps <= 1000.0):
         raise ValueError(f"--fps: {args.fps} must be a number in (0, 1000]")
     names = available_policies()
-    if args.policy not in names and not args.policy.startswith("ppo:"):
+    if args.policy not in names and not args.policy.startswith(("ppo:", "rllib:")):
         raise ValueError(f"--policy: {args.policy!r} is not one of {names}")
     out = Path(args.out)
     kind = output_kind(out)
