@@ -309,6 +309,20 @@ def test_training_budget_comes_from_run_json(tmp_path):
                              "wall_time_s": 61.5, "scenario": "x"}, None]
 
 
+def test_shipped_model_names_pass_preflight_and_carry_their_budget():
+    from formation_marl.baselines.ppo_policy import read_model_metadata, resolve_model_path
+    from formation_marl.leaderboard.entries import preflight
+
+    entry = parse_entry("ppo:clutter")
+    preflight([entry])
+    record = read_model_metadata(resolve_model_path("clutter"))["training"]
+    budget, = entry.training()
+    assert budget["steps"] == record["num_timesteps"] > 0
+    assert budget["seed"] == record["seed"] and budget["wall_time_s"] == record["wall_time_s"]
+    with pytest.raises(ConfigError, match=r"'ppo:no_such_model': .*neither a shipped model"):
+        preflight([parse_entry("ppo:no_such_model")])
+
+
 def test_preflight_rejects_what_can_never_run(tmp_path):
     from formation_marl.leaderboard.entries import preflight
 

@@ -364,3 +364,59 @@ def test_references_from_the_results_equal_the_measured_ones(lb, capsys, monkeyp
         assert refs.random.scores == task.references.random.scores
         assert refs.expert.scores == task.references.expert.scores
         assert refs.task_hash == task.references.task_hash
+
+
+def _rllib_run(path: Path, dim: int, steps: int) -> str:
+    """An RLlib run directory as ``train --backend rllib`` leaves it: the exported actor
+    (``policy.pt``, plain torch) and ``run.json``; the weights are an untrained MLP."""
+    torch = pytest.importorskip("torch")
+    from formation_marl.baselines.rllib_policy import EXPORT_FILE, actor_payload
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(dim, 8), torch.nn.Tanh(), torch.nn.Linear(8, 2))
+    payload = actor_payload(net, obs_shape=(dim,), action_low=np.full(2, -1.0, np.float32),
+                            action_high=np.full(2, 1.0, np.float32),
+                            log_std=torch.zeros(2), log_std_clip=20.0)
+    path.mkdir(parents=True)
+    torch.save(payload, path / EXPORT_FILE)
+    (path / "run.json").write_text(json.dumps({"backend": "rllib", "seed": 7,
+                                               "num_timesteps": steps, "wall_time_s": 75.0}))
+    return str(path)
+
+
+def test_shipped_and_rllib_models_enter_on_a_subset_of_tasks(lb, tmp_path):
+    """ppo:clutter (the shipped model, budget from the record inside its zip) and an
+    rllib:PATH run, each played on one of the two tasks only: scored there, shown, unranked."""
+    pytest.importorskip("stable_baselines3")
+    from formation_marl.baselines.ppo_policy import read_model_metadata, resolve_model_path
+    from formation_marl.leaderboard.tasks import load_task, make_env
+
+    task_a, task_b = lb["tasks"]
+    env = make_env(load_task(task_a), 900)
+    dim = env.observation_space(env.possible_agents[0]).shape[0]
+    rl = _rllib_run(tmp_path / "rl", dim, 250000)
+    out, site, md = tmp_path / "out", tmp_path / "site", tmp_path / "lb.md"
+    common = ["--out", str(out), "--quiet", "--no-render"]
+    assert main(["leaderboard", "run", "--task", task_a, "--task", task_b, "--entry", "zero",
+                 *common]) == 0
+    assert main(["leaderboard", "run", "--task", task_a, "--entry", "ppo:clutter",
+                 "--entry", f"rl=rllib:{rl}", *common]) == 0
+    assert main(["leaderboard", "render", "--task", task_a, "--task", task_b, "--out",
+                 str(out), "--md", str(md), "--site", str(site), "--n-resamples", "200"]) == 0
+    rows = {r["entry"]: r for r in json.loads((site / "summary.json").read_text())["rows"]}
+    assert rows["zero"]["rank"] == 1 and rows["zero"]["status"] == "ok"
+    for name in ("ppo-clutter", "rl"):
+        row = rows[name]
+        assert row["status"] == "partial" and row["rank"] is None, row
+        assert row["scored_tasks"] == ["tiny_a"] and row["episodes"] == 3
+        assert row["iqm"]["value"] is not None and "tiny_b" not in row["tasks"]
+    shipped = read_model_metadata(resolve_model_path("clutter"))["training"]
+    assert shipped["num_timesteps"] > 0
+    text = md.read_text()
+    assert re.search(r"^\| - \| ppo-clutter \| .*\(unranked: 1/2 tasks\)", text, re.M)
+    assert f"seed {shipped['seed']}: {shipped['num_timesteps'] / 1e3:.0f} k steps" in text
+    assert "seed 7: 250 k steps, 75 s" in text
+    data = json.loads((site / "marl_eval.json").read_text())["formation_v0"]
+    assert sorted(data["tiny_a"]["ppo-clutter"]) == [f"seed_{shipped['seed']}"]
+    assert data["tiny_a"]["rl"]["seed_7"]["step_0"]["step_count"] == 250000
+    assert "rl" not in data["tiny_b"]

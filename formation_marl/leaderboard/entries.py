@@ -26,7 +26,7 @@ from typing import Any
 
 from formation_marl.configio import ConfigError, read_yaml
 
-__all__ = ["BUILTIN_ENTRIES", "Entry", "load_entries", "parse_entry", "preflight"]
+__all__ = ["BUILTIN_ENTRIES", "Entry", "load_entries", "model_path", "parse_entry", "preflight"]
 
 #: the built-in table (``formation-marl leaderboard run`` without ``--entry``)
 BUILTIN_ENTRIES = ("expert", "apfm", "formation_only", "random", "zero")
@@ -82,8 +82,10 @@ class Entry:
                    for spec in self.runs for s in _spec_strings(spec) if ":" in s)
 
     def training(self) -> list[dict[str, Any] | None]:
-        """Training budget of each run from the ``run.json`` beside its model (written by
-        ``formation-marl train``): seed, agent steps and wall time; None when unknown."""
+        """Training budget of each run (seed, agent steps, wall time, training scenario; None
+        when unknown): from the ``run.json`` that ``formation-marl train`` writes beside the
+        model (SB3) or in the run directory (RLlib), else from the training record inside an
+        SB3 model zip (the shipped ``ppo:clutter`` carries one)."""
         out: list[dict[str, Any] | None] = []
         for spec in self.runs:
             info = None
@@ -91,22 +93,56 @@ class Entry:
                 prefix, _, rest = s.partition(":")
                 if not rest or "." in prefix:
                     continue
-                run_json = Path(rest).parent / "run.json"
                 try:
-                    run = json.loads(run_json.read_text(encoding="utf-8"))
+                    path = model_path(prefix, rest)
                 except (OSError, ValueError):
                     continue
-                info = {"model": rest, "seed": run.get("seed"),
-                        "steps": run.get("num_timesteps"),
-                        "wall_time_s": run.get("wall_time_s"),
-                        "scenario": run.get("scenario")}
-                break
+                run = _training_record(prefix, path)
+                if run is not None:
+                    info = {"model": rest, "seed": run.get("seed"),
+                            "steps": run.get("num_timesteps"),
+                            "wall_time_s": run.get("wall_time_s"),
+                            "scenario": run.get("scenario")}
+                    break
             out.append(info)
         return out
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "runs": [spec_mapping(s) for s in self.runs],
                 "learned": self.learned}
+
+
+def model_path(prefix: str, rest: str) -> Path:
+    """The file or folder a loader spec ``prefix:rest`` reads: a shipped model name
+    (``ppo:clutter``) resolves to the packaged zip, anything else is a path
+    (FileNotFoundError / ValueError if a ``ppo`` name is neither)."""
+    if prefix == "ppo":
+        from formation_marl.baselines.ppo_policy import resolve_model_path
+
+        return Path(resolve_model_path(rest))
+    return Path(rest)
+
+
+def _training_record(prefix: str, path: Path) -> dict[str, Any] | None:
+    folders = [path] if path.is_dir() else []
+    folders += list(path.parents)[:2]
+    for folder in folders:
+        try:
+            run = json.loads((folder / "run.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        if isinstance(run, dict):
+            return run
+    if prefix == "ppo" and path.is_file():
+        from formation_marl.baselines.ppo_policy import read_model_metadata
+
+        try:
+            meta = read_model_metadata(path)
+        except (OSError, ValueError, KeyError):
+            return None
+        record = (meta or {}).get("training")
+        return record if isinstance(record, dict) and record else None
+    return None
 
 
 def parse_entry(text: str) -> Entry:
@@ -182,7 +218,11 @@ def preflight(entries: Sequence[Entry]) -> None:
                     continue
                 prefix, rest = s.split(":", 1)
                 if prefix in _LOADERS:
-                    if not Path(rest).exists():
+                    try:
+                        found = model_path(prefix, rest).exists()
+                    except (OSError, ValueError) as exc:
+                        raise ConfigError(f"entry {e.name!r}: {s!r}: {exc}") from None
+                    if not found:
                         raise ConfigError(f"entry {e.name!r}: {s!r}: model file {rest!r} does "
                                           "not exist")
                     continue

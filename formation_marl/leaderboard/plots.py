@@ -35,14 +35,15 @@ def interval_figure(board: Leaderboard):
     """One panel per aggregate (IQM, mean) and per task: each scored entry's normalised score
     with its 95 % CI (stratified bootstrap across tasks; bootstrap over episodes per task)."""
     plt = _plt()
-    ranked = [r for r in board.rows if r.status == "ok"]
-    names = [r.name for r in ranked]
+    scored = [r for r in board.rows if r.status in ("ok", "partial")]
+    ranked = [r for r in scored if r.status == "ok"]  # the aggregates compare these only
+    names = [r.name for r in scored]
     colours = _colours(names)
     panels = [("IQM (all tasks)", {r.name: r.iqm for r in ranked}),
               ("mean (all tasks)", {r.name: r.mean for r in ranked})]
     for task in board.tasks:
         vals = {}
-        for r in ranked:
+        for r in scored:
             n = r.cells.get(task.name, {}).get("normalised")
             if n is not None:
                 vals[r.name] = n

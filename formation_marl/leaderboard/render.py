@@ -84,7 +84,7 @@ def training_text(meta: dict[str, Any] | None) -> str:
 def _row_status(row) -> str:
     if row.status == "failed":
         return "failed (see the per-task tables)"
-    if row.status == "incomplete":
+    if row.status in ("incomplete", "partial"):
         return f"unranked: {row.reason}"
     return ""
 
@@ -114,8 +114,10 @@ def _ranked_rows(board: Leaderboard) -> tuple[list[str], list[list[str]]]:
             else:
                 cells.append(_f(c["normalised"]["value"]))
         status = _row_status(r)
-        rows.append([str(r.rank) if r.rank else "-", r.name,
-                     _ci(r.iqm) if r.iqm else status or "n/a", _ci(r.mean) if r.mean else "",
+        iqm = _ci(r.iqm) if r.iqm else status or "n/a"
+        if r.status == "partial":
+            iqm += f" (unranked: {len(r.tasks)}/{len(board.tasks)} tasks)"
+        rows.append([str(r.rank) if r.rank else "-", r.name, iqm, _ci(r.mean) if r.mean else "",
                      _pct(r.success_rate), _pct(r.collision_free_rate), *cells,
                      str(r.episodes), f"{envs}, formation-marl {version}", when,
                      training_text(meta)])
@@ -250,6 +252,7 @@ def summary_json(board: Leaderboard, run_meta: dict[str, Any] | None,
                                   "commit": t.references.commit,
                                   "date": t.references.date}} for t in board.tasks],
         "rows": [{"rank": r.rank, "entry": r.name, "status": r.status, "reason": r.reason,
+                  "scored_tasks": r.tasks,
                   "iqm": iv(r.iqm), "mean": iv(r.mean), "success_rate": r.success_rate,
                   "collision_free_rate": r.collision_free_rate, "episodes": r.episodes,
                   "tasks": r.cells, "training": training_text(r.meta),

@@ -190,8 +190,9 @@ class EntryRow:
     success_rate: float | None = None
     collision_free_rate: float | None = None
     episodes: int = 0
-    status: str = "ok"                       # ok | failed | incomplete
+    status: str = "ok"                       # ok | partial | failed | incomplete
     reason: str = ""
+    tasks: list[str] = field(default_factory=list)  # the tasks its aggregates cover
     meta: dict[str, Any] | None = None
     rank: int | None = None
 
@@ -231,11 +232,11 @@ def build_leaderboard(tasks: list[Task], cells: dict[str, dict[str, Cell]], *,
     for name in names:
         row = EntryRow(name, {})
         strata = []
-        missing, failed = [], []
+        missing, not_run, failed = [], [], []
         for task in tasks:
             cell = cells.get(task.name, {}).get(name)
             if cell is None:
-                missing.append(task.name)
+                not_run.append(task.name)
                 continue
             row.meta = row.meta or cell.meta
             row.cells[task.name] = cell.summary(n_resamples, seed)
@@ -248,24 +249,35 @@ def build_leaderboard(tasks: list[Task], cells: dict[str, dict[str, Cell]], *,
                 strata.append(cell.normalised())
         if failed:
             row.status, row.reason = "failed", "; ".join(failed)
-        elif missing:
-            row.status, row.reason = "incomplete", "no complete results on " + ", ".join(missing)
+        elif missing or not strata:
+            row.status, row.reason = "incomplete", "no complete results on " + ", ".join(
+                missing + not_run)
         else:
+            # an entry run on a subset of the tasks (e.g. a model for one team size) is scored
+            # on its tasks but not ranked against entries scored on all of them
+            row.tasks = [t.name for t in tasks if t.name not in not_run]
+            if not_run:
+                row.status = "partial"
+                row.reason = (f"on {len(row.tasks)} of {len(tasks)} tasks (not run on "
+                              f"{', '.join(not_run)})")
             row.iqm = stats.interval(strata, "iqm", n_resamples=n_resamples,
                                      confidence=confidence, seed=seed)
             row.mean = stats.interval(strata, "mean", n_resamples=n_resamples,
                                       confidence=confidence, seed=seed)
-            row.success_rate = float(np.mean([row.cells[t.name]["success_rate"] for t in tasks]))
-            row.collision_free_rate = float(np.mean([row.cells[t.name]["collision_free_rate"]
-                                                     for t in tasks]))
-            normalised[name] = strata
+            row.success_rate = float(np.mean([row.cells[t]["success_rate"] for t in row.tasks]))
+            row.collision_free_rate = float(np.mean([row.cells[t]["collision_free_rate"]
+                                                     for t in row.tasks]))
+            if not not_run:
+                normalised[name] = strata
         rows.append(row)
     ranked = sorted((r for r in rows if r.status == "ok"),
                     key=lambda r: (-r.iqm.value, -r.mean.value, r.name))
     for i, r in enumerate(ranked):
         r.rank = i + 1
-    rest = [r for r in rows if r.status != "ok"]
-    rows = ranked + sorted(rest, key=lambda r: r.name)
+    partial = sorted((r for r in rows if r.status == "partial"),
+                     key=lambda r: (-r.iqm.value, -r.mean.value, r.name))
+    rest = [r for r in rows if r.status not in ("ok", "partial")]
+    rows = ranked + partial + sorted(rest, key=lambda r: r.name)
     poi: dict[tuple[str, str], stats.Interval] = {}
     for a in ranked:
         for b in ranked:
