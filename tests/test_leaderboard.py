@@ -463,7 +463,9 @@ def test_a_job_plays_each_entry_and_scores_it(tmp_path):
         assert doc["episode"]["seed"] == 900 and doc["episode"]["metrics"]["n_steps"] == 30
         s = doc["scores"]
         assert 0.0 <= s["formation_score"] <= 1.0
-        assert s["formation_score"] == (s["time_in_formation"] if s["collision_free"] else 0.0)
+        assert s["formation_score"] <= s["time_in_formation"]
+        if s["collision_free"]:
+            assert s["formation_score"] == s["time_in_formation"]
         assert s["success"] == (s["collision_free"] and s["held_at_end"])
         tif = np.mean([a["time_in_formation_frac"]
                        for a in doc["episode"]["metrics"]["agents"].values()])
@@ -522,14 +524,17 @@ def test_atomic_write_leaves_old_or_new_never_a_part(tmp_path, monkeypatch):
 
 
 # --------------------------------------------------------------------------- chain scoring
-def _trace(dist_err, leader):
+def _trace(dist_err, leader, contact=None):
     from formation_marl.evaluation.metrics import AgentTrace
 
     n = len(dist_err)
     z3 = np.zeros((n, 3))
+    collision = np.zeros(n, bool)
+    if contact is not None:
+        collision[contact] = True
     return AgentTrace(time=0.2 * (np.arange(n) + 1), pose=z3, leader_pose=z3, waypoint=z3,
                       distance_error=np.asarray(dist_err, float), bearing_error=np.zeros(n),
-                      min_clearance=np.full(n, np.inf), collision=np.zeros(n, bool),
+                      min_clearance=np.full(n, np.inf), collision=collision,
                       torque=np.zeros((n, 2)), avoiding=np.zeros(n, bool),
                       path_length=np.zeros(n), nearest_obstacle=np.full(n, -1),
                       desired_distance=1.0, leader=leader, reward=np.full(n, -1.0))
@@ -557,3 +562,28 @@ def test_time_in_formation_follows_the_chain_of_leaders():
                           dt=0.2)
     assert episode_scores(wedge, episode_metrics(wedge, th), th)["time_in_formation"] == \
         pytest.approx(0.7)
+
+
+def test_a_contact_costs_every_sample_from_it_on():
+    """formation_score counts the samples in formation before the team's first contact (of any
+    follower): a team in formation throughout that grazes something at sample 7 of 10 scores
+    0.7; a contact at the first sample scores 0; without contact it is time_in_formation."""
+    from formation_marl.evaluation.metrics import EpisodeRecord, Thresholds, episode_metrics
+    from formation_marl.leaderboard.scoring import episode_scores, first_contact
+
+    th = Thresholds(distance_frac=0.05, bearing_tol_rad=0.1, hold_s=0.4)
+
+    def scores(contact_0=None, contact_1=None):
+        rec = EpisodeRecord(agents={"follower_0": _trace([0.0] * 10, "leader", contact_0),
+                                    "follower_1": _trace([0.0] * 10, "leader", contact_1)},
+                            dt=0.2)
+        return first_contact(rec), episode_scores(rec, episode_metrics(rec, th), th)
+
+    contact, s = scores()
+    assert contact is None and s["formation_score"] == 1.0 and s["collision_free"]
+    contact, s = scores(contact_1=7)
+    assert contact == 7 and not s["collision_free"] and not s["success"]
+    assert s["formation_score"] == pytest.approx(0.7) and s["time_in_formation"] == 1.0
+    contact, s = scores(contact_0=9, contact_1=4)       # the team's first contact counts
+    assert contact == 4 and s["formation_score"] == pytest.approx(0.4)
+    assert scores(contact_0=0)[1]["formation_score"] == 0.0

@@ -11,8 +11,12 @@ is recomputed from those files alone.
   formation leaders up to the root leader satisfy ``|distance_error| < distance_frac l`` and
   ``|bearing_error| < bearing_tol_rad`` (in a column, a follower whose leader has fallen
   behind is not in formation however well it keeps its own link).
-* ``formation_score`` (the ranked score): ``time_in_formation`` in a collision-free episode,
-  else 0 -- a success-weighted measure in the spirit of SPL (Anderson et al., 2018).
+* ``formation_score`` (the ranked score): the followers' mean fraction of the episode's samples
+  in formation with the team *before the team's first contact* (every sample from the first
+  contact of any follower on counts 0). A collision-free episode scores its
+  ``time_in_formation``; a contact costs everything after it, so safety dominates while a
+  team that keeps its formation up to a late graze still scores above one that never formed
+  up (a score that is 0 for any contact cannot rank policies that all touch something).
 * ``held_at_end``: every follower in formation and not avoiding over the last ``hold_s``.
 * ``success``: collision-free, every follower that avoided regained the formation (held for
   ``hold_s``), and the formation held at the end.
@@ -31,7 +35,7 @@ import numpy as np
 
 from formation_marl.evaluation.metrics import EpisodeRecord, Thresholds, in_formation
 
-__all__ = ["SCORE_KEYS", "chain_in_formation", "episode_scores"]
+__all__ = ["SCORE_KEYS", "chain_in_formation", "episode_scores", "first_contact"]
 
 #: keys of :func:`episode_scores`, in order
 SCORE_KEYS = ("formation_score", "success", "collision_free", "time_in_formation",
@@ -67,6 +71,21 @@ def chain_in_formation(record: EpisodeRecord, thresholds: Thresholds) -> dict[st
     return out
 
 
+def first_contact(record: EpisodeRecord) -> int | None:
+    """Index of the first sample at which any follower is in contact (its ``collision`` flag, or
+    a rise of the env's cumulative ``collisions`` count), None in a collision-free episode."""
+    first = None
+    for trace in record.agents.values():
+        hit = np.asarray(trace.collision, bool).copy()
+        if trace.collisions is not None and len(trace.collisions):
+            counts = np.asarray(trace.collisions)
+            hit |= np.diff(counts, prepend=0) > 0
+        idx = np.flatnonzero(hit)
+        if idx.size and (first is None or idx[0] < first):
+            first = int(idx[0])
+    return first
+
+
 def _held_at_end(record: EpisodeRecord, masks: Mapping[str, np.ndarray],
                  thresholds: Thresholds) -> bool:
     if not record.agents:
@@ -91,11 +110,17 @@ def episode_scores(record: EpisodeRecord, metrics: Mapping[str, Any],
     collision_free = collisions == 0
     masks = chain_in_formation(record, thresholds)
     tif = _mean(float(np.mean(m)) if m.size else 0.0 for m in masks.values()) or 0.0
+    if collision_free:
+        safe = tif
+    else:  # the env counted a contact; with no per-sample trace of it, the whole episode is 0
+        contact = first_contact(record) or 0
+        safe = _mean(float(np.count_nonzero(m[:contact])) / m.size if m.size else 0.0
+                     for m in masks.values()) or 0.0
     held = _held_at_end(record, masks, thresholds)
     rewards = [float(np.sum(tr.reward)) for tr in record.agents.values()
                if tr.reward is not None]
     return {
-        "formation_score": tif if collision_free else 0.0,
+        "formation_score": safe,
         "success": bool(collision_free and team["all_regained"] is not False and held),
         "collision_free": collision_free,
         "time_in_formation": tif,

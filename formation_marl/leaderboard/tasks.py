@@ -78,7 +78,7 @@ class TaskMetrics:
 
     Attributes:
         score: ``formation_score`` (``docs/leaderboard.md``): the team's fraction of samples in
-            formation, 0 in an episode with any contact.
+            formation before its first contact.
         distance_frac / bearing_tol_rad / hold_s: the "in formation" test and the hold that
             "regained" and "held at the end" need (``docs/metrics.md``).
     """
