@@ -420,3 +420,26 @@ def test_shipped_and_rllib_models_enter_on_a_subset_of_tasks(lb, tmp_path):
     assert sorted(data["tiny_a"]["ppo-clutter"]) == [f"seed_{shipped['seed']}"]
     assert data["tiny_a"]["rl"]["seed_7"]["step_0"]["step_count"] == 250000
     assert "rl" not in data["tiny_b"]
+
+
+def test_episodes_scored_by_an_older_score_definition_are_replayed(lb, tmp_path):
+    """An episode file written under another SCORING_VERSION is stale: left out of the tables
+    (with a warning) and played again by the next run, which then writes the current bytes."""
+    from formation_marl.leaderboard.results import load_results
+    from formation_marl.leaderboard.tasks import load_task
+
+    task = lb["tasks"][0]
+    argv = ["leaderboard", "run", "--task", task, "--entry", "zero", "--out", str(tmp_path),
+            "--no-render", "--quiet"]
+    assert main(argv) == 0
+    current = episode_files(tmp_path)
+    old = next(iter(sorted(tmp_path.rglob("seed_*.json"))))
+    doc = json.loads(old.read_text())
+    doc["scoring_version"] = 1
+    old.write_text(json.dumps(doc))
+    cells, warnings = load_results(tmp_path, [load_task(task)])
+    assert len(cells["tiny_a"]["zero"].docs) == 2
+    assert any("another version of the score definitions" in w for w in warnings)
+    assert main(argv) == 0
+    assert episode_files(tmp_path) == current
+    assert json.loads((tmp_path / "last_run.json").read_text())["episodes_played"] == 1

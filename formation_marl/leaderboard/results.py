@@ -22,6 +22,7 @@ import numpy as np
 from formation_marl.configio import ConfigError
 from formation_marl.leaderboard import stats
 from formation_marl.leaderboard.runner import EPISODE_KIND
+from formation_marl.leaderboard.scoring import SCORING_VERSION
 from formation_marl.leaderboard.tasks import Task, task_hash
 
 __all__ = ["Cell", "EntryRow", "Leaderboard", "build_leaderboard", "load_results"]
@@ -154,7 +155,7 @@ def load_results(out: str | Path, tasks: list[Task], entries: list[str] | None =
                         cell.meta = None
                 if cell.meta is not None and cell.meta.get("task_hash") != thash:
                     cell.meta = None
-                stale = 0
+                stale = rescore = 0
                 for run_dir in sorted(entry_dir.glob("run_*")):
                     for path in sorted(run_dir.glob("seed_*.json")):
                         doc = _read(path)
@@ -163,6 +164,9 @@ def load_results(out: str | Path, tasks: list[Task], entries: list[str] | None =
                             continue
                         if doc["task"]["hash"] != thash:
                             stale += 1
+                            continue
+                        if doc.get("scoring_version") != SCORING_VERSION:
+                            rescore += 1
                             continue
                         if doc["seed"] not in task.eval_seeds:
                             continue
@@ -173,6 +177,10 @@ def load_results(out: str | Path, tasks: list[Task], entries: list[str] | None =
                     warnings.append(f"{task.id} / {entry_dir.name}: {stale} episode(s) from an "
                                     "older version of the task (different content hash) left "
                                     "out; re-run the entry")
+                if rescore:
+                    warnings.append(f"{task.id} / {entry_dir.name}: {rescore} episode(s) scored "
+                                    f"by another version of the score definitions (now "
+                                    f"{SCORING_VERSION}) left out; re-run the entry")
                 if cell.runs:
                     by_entry[cell.entry] = cell
         cells[task.name] = by_entry

@@ -32,6 +32,7 @@ from typing import Any
 
 from formation_marl.leaderboard.entries import Entry, PolicySpec, spec_mapping, spec_text
 from formation_marl.leaderboard.io import dump_json, json_text, provenance
+from formation_marl.leaderboard.scoring import SCORING_VERSION
 from formation_marl.leaderboard.tasks import Task, make_env, task_hash, world_config
 
 __all__ = ["EPISODE_KIND", "Job", "RunSummary", "episode_path", "play_job", "run_leaderboard"]
@@ -72,6 +73,7 @@ def _base_doc(task: Task, thash: str, seed: int, index: int, entry: str, run: in
         "entry": {"name": entry, "run": run, "policy": spec_mapping(spec)},
         "seed": seed,
         "index": index,
+        "scoring_version": SCORING_VERSION,
         "status": "ok" if error is None else "failed",
         "error": error,
         "scores": None,
@@ -175,6 +177,7 @@ def _existing_ok(path: Path, thash: str, spec: PolicySpec) -> bool:
     except (OSError, ValueError):
         return False
     return (doc.get("kind") == EPISODE_KIND and doc.get("status") == "ok"
+            and doc.get("scoring_version") == SCORING_VERSION
             and doc.get("task", {}).get("hash") == thash
             and doc.get("entry", {}).get("policy") == spec_mapping(spec))
 

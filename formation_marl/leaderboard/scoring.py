@@ -35,7 +35,14 @@ import numpy as np
 
 from formation_marl.evaluation.metrics import EpisodeRecord, Thresholds, in_formation
 
-__all__ = ["SCORE_KEYS", "chain_in_formation", "episode_scores", "first_contact"]
+__all__ = ["SCORE_KEYS", "SCORING_VERSION", "chain_in_formation", "episode_scores",
+           "first_contact"]
+
+#: version of the score definitions, stored in every episode file: a result scored by another
+#: version is stale (re-played by the next run, left out of the tables). 1: 0 for any contact,
+#: each follower on its own link; 2: the chain of formation leaders, samples before the first
+#: contact.
+SCORING_VERSION = 2
 
 #: keys of :func:`episode_scores`, in order
 SCORE_KEYS = ("formation_score", "success", "collision_free", "time_in_formation",
