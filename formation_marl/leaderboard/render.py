@@ -300,6 +300,9 @@ def _header_lines(board: Leaderboard, run_meta: dict[str, Any] | None) -> list[s
                      + (" (per task, wall: " + ", ".join(f"{k} {_duration(s)}"
                                                          for k, s in tt.items()) + ")"
                         if tt else ""))
+        history = _history_line(run_meta.get("history") or [])
+        if history:
+            lines.append(history)
     n_ep = {r.name: r.episodes for r in board.rows}
     lines.append(f"- {len(board.tasks)} tasks, {len(board.rows)} entries, "
                  f"{sum(n_ep.values())} scored episodes; CIs: stratified bootstrap, "
@@ -413,8 +416,36 @@ def _relative(path: Path, start: Path) -> str:
 
 
 def load_run_meta(out: str | Path) -> dict[str, Any] | None:
-    p = Path(out) / "last_run.json"
-    try:
-        return json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    """The last run into ``out`` (``last_run.json``) with the history of every run
+    (``runs.json``) under ``"history"``; None before any run."""
+    def read(name):
+        try:
+            return json.loads((Path(out) / name).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+
+    last = read("last_run.json")
+    if last is None:
         return None
+    runs = read("runs.json")
+    history = runs.get("runs") if isinstance(runs, dict) else None
+    return {**last, "history": history if isinstance(history, list) and history else [last]}
+
+
+def _history_line(history: list[dict[str, Any]]) -> str | None:
+    """Total and per-run time of the runs that filled the results folder."""
+    if len(history) < 2:
+        return None
+    wall = sum(float(r.get("wall_time_s") or 0.0) for r in history)
+    cpu = sum(float(r.get("cpu_time_s") or 0.0) for r in history)
+    played = sum(int(r.get("episodes_played") or 0) for r in history)
+    parts = []
+    for r in history:
+        load = r.get("load_average")
+        parts.append(f"{' + '.join(r.get('entries') or [])} on {len(r.get('tasks') or [])} "
+                     f"task(s): {r.get('episodes_played')} episodes, "
+                     f"{_duration(r.get('wall_time_s'))} with `--jobs {r.get('jobs')}`"
+                     + (f" (load {load[0]:.1f})" if load else ""))
+    return (f"- all {len(history)} runs into the results folder: {played} episodes played in "
+            f"{_duration(wall)} wall, {_duration(cpu)} CPU time in the episodes; "
+            + "; ".join(parts))

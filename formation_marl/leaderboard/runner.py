@@ -18,6 +18,7 @@ Layout under ``out``::
     <env>/<task>/<entry>/run_<k>/seed_<seed>.json   per-episode JSON (the source of truth)
     <env>/<task>/<entry>/entry.json                 entry, training budget, commit, date, time
     last_run.json                                    the last run: tasks, entries, wall times
+    runs.json                                        every run into this folder (history)
 """
 
 from __future__ import annotations
@@ -354,7 +355,7 @@ def run_leaderboard(tasks: Sequence[Task], entries: Sequence[Entry], out: str | 
             prev = last_done[task.name]
     if write:
         write_entry_meta(played_only=True)
-        dump_json({"kind": "formation_marl.leaderboard_run", **prov, "jobs": jobs,
+        run_doc = {"kind": "formation_marl.leaderboard_run", **prov, "jobs": jobs,
                    "tasks": [t.id for t in tasks], "entries": [e.name for e in entries],
                    "episodes_played": summary.episodes, "episodes_kept": skipped,
                    "episodes_failed": summary.failed,
@@ -363,8 +364,28 @@ def run_leaderboard(tasks: Sequence[Task], entries: Sequence[Entry], out: str | 
                    "load_average": ([round(sum(loads) / len(loads), 2), max(loads)]
                                     if loads else None),
                    "task_times_s": summary.task_times_s,
-                   "cpu_count": os.cpu_count()}, out / "last_run.json")
+                   "cpu_count": os.cpu_count()}
+        _append_run(out, run_doc)
+        dump_json(run_doc, out / "last_run.json")
     return summary
+
+
+def _append_run(out: Path, run_doc: dict[str, Any]) -> None:
+    """Add ``run_doc`` to ``runs.json``, the history of every run into ``out`` (a folder filled
+    by several runs, e.g. one per entry, reports their total time). A folder from before the
+    history starts it with its ``last_run.json``."""
+    import json
+
+    history: list[dict[str, Any]] = []
+    for name in ("runs.json", "last_run.json"):
+        try:
+            doc = json.loads((out / name).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        history = doc.get("runs", []) if name == "runs.json" else [doc]
+        break
+    dump_json({"kind": "formation_marl.leaderboard_runs", "runs": [*history, run_doc]},
+              out / "runs.json")
 
 
 def _load_average() -> list[float] | None:
