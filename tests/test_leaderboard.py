@@ -6,7 +6,9 @@ The end-to-end runs (CLI, --jobs, HTML in a browser) are in ``test_leaderboard_e
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 import sys
 import textwrap
 from pathlib import Path
@@ -52,6 +54,14 @@ def test_packaged_task_files_validate(name):
     if task.procedural:
         assert len(task.eval_seeds) >= MIN_PROCEDURAL_SEEDS
     assert not any(s in task.train_seeds for s in task.eval_seeds)
+    # references are measured on exactly these seeds, on this version of the task
+    refs = task.references
+    assert refs is not None, f"{name}: run 'formation-marl leaderboard references'"
+    assert len(refs.random.scores) == len(refs.expert.scores) == len(task.eval_seeds)
+    assert refs.expert.mean > refs.random.mean
+    assert refs.task_hash == task_hash(task), f"{name}: references are stale"
+    assert refs.commit and refs.date and refs.random.policy == "random"
+    assert refs.expert.policy == "expert"
     # the world of every listed seed can be built (the first one at least here)
     cfg = world_config(task, task.eval_seeds[0])
     assert cfg.max_cycles == task.max_cycles
@@ -523,6 +533,35 @@ def test_atomic_write_leaves_old_or_new_never_a_part(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]  # no temporary left behind
 
 
+# --------------------------------------------------------------------------- references
+def _reference_check(name: str, label: str, k: int = 0) -> None:
+    """Replay one frozen seed of a reference policy: the stored score comes back exactly."""
+    task = load_task(name)
+    ref = getattr(task.references, label)
+    seed = task.eval_seeds[k]
+    (doc, _, _), = play_job(Job(task, task_hash(task), seed, k, ((label, 0, ref.policy),)))
+    assert doc["status"] == "ok", doc["error"]
+    got = doc["scores"][task.metrics.score]
+    assert math.isclose(got, ref.scores[k], rel_tol=0, abs_tol=1e-12), (
+        f"{task.id}: {label} scores {got!r} on seed {seed}, the task file says "
+        f"{ref.scores[k]!r}: re-measure with 'formation-marl leaderboard references --task "
+        f"{name}'")
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_random_reference_reproduces_from_its_seed(name):
+    _reference_check(name, "random")
+
+
+@pytest.mark.parametrize("name", ["crossing_movers", "paper_dynamic"])
+def test_expert_reference_reproduces_from_its_seed(name):
+    """The expert is the costly reference: two tasks, one seed each (the first seed on which it
+    scores above 0 when there is one, so the check is not a trivial 0 == 0)."""
+    scores = load_task(name).references.expert.scores
+    k = next((i for i, v in enumerate(scores) if v > 0), 0)
+    _reference_check(name, "expert", k)
+
+
 # --------------------------------------------------------------------------- chain scoring
 def _trace(dist_err, leader, contact=None):
     from formation_marl.evaluation.metrics import AgentTrace
@@ -587,3 +626,19 @@ def test_a_contact_costs_every_sample_from_it_on():
     contact, s = scores(contact_0=9, contact_1=4)       # the team's first contact counts
     assert contact == 4 and s["formation_score"] == pytest.approx(0.4)
     assert scores(contact_0=0)[1]["formation_score"] == 0.0
+
+
+def test_bench_projects_the_table_from_a_few_seeds(tmp_path, capsys):
+    from formation_marl.leaderboard import bench
+    from formation_marl.leaderboard.entries import parse_entry
+
+    task = tiny_task(tmp_path, seeds="[900, 901, 902, 903]")
+    cost = bench.measure([task], [parse_entry("zero"), parse_entry("random")], seeds=2)
+    assert set(cost) == {("tiny", "zero"), ("tiny", "random")}
+    assert all(c > 0 for c in cost.values())
+    assert bench.main(["--task", str(task.source), "--entry", "random", "--seeds", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "projected from 1 seed(s) per task, 1 tasks, 4 frozen seeds per entry" in out
+    assert re.search(r"^random\s+\d+\s+\d+\.\d$", out, re.M)    # random and, added, zero
+    assert re.search(r"^zero\s+\d+\s+1\.0$", out, re.M)
+    assert re.search(r"table: \d+ CPU s = \d+\.\d x the zero entry; with --jobs 2", out)

@@ -274,6 +274,7 @@ def test_tasks_subcommand_lists_every_packaged_task(capsys):
     out = capsys.readouterr().out
     for name in list_tasks():
         assert f"formation_v0/{name}" in out
+    assert "STALE" not in out and "no references" not in out
 
 
 def test_protocol_is_part_of_the_rendered_page(lb):

@@ -14,3 +14,18 @@ max_cycles: 1000
 eval_seeds: [200000, 200001, 200002, 200003, 200004, 200005, 200006, 200007, 200008, 200009]
 train_seeds: {start: 0, stop: 100000}
 metrics: {score: formation_score, distance_frac: 0.05, bearing_tol_rad: 0.1, hold_s: 1.0}
+# references: written by 'formation-marl leaderboard references' (keep this block last;
+# the command replaces everything from 'references:' to the end of the file).
+references:
+  task_hash: "sha256:2622eef7e2abe724861e9215e0045b6f07ce30a11d6ae18256f6153824cb40db"
+  commit: "778f97c+dirty"
+  date: "2026-12-17T04:03:57Z"
+  package_version: "0.1.0"
+  random:
+    policy: "random"
+    mean: 0.00125
+    scores: [0.0, 0.0, 0.0, 0.0025, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0]
+  expert:
+    policy: "expert"
+    mean: 0.6178
+    scores: [0.632, 0.6065, 0.6025, 0.612, 0.6125, 0.6445000000000001, 0.6285, 0.6060000000000001, 0.64, 0.5934999999999999]

@@ -15,3 +15,18 @@ max_cycles: 2000
 eval_seeds: [100000, 100001, 100002, 100003, 100004, 100005, 100006, 100007, 100008, 100009]
 train_seeds: {start: 0, stop: 100000}
 metrics: {score: formation_score, distance_frac: 0.05, bearing_tol_rad: 0.1, hold_s: 1.0}
+# references: written by 'formation-marl leaderboard references' (keep this block last;
+# the command replaces everything from 'references:' to the end of the file).
+references:
+  task_hash: "sha256:6cf863db03308b0c75feb3d9eff4bcc46e00e657275268d0285fa1a1ae6e17fd"
+  commit: "778f97c"
+  date: "2026-12-17T03:49:43Z"
+  package_version: "0.1.0"
+  random:
+    policy: "random"
+    mean: 0.0
+    scores: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+  expert:
+    policy: "expert"
+    mean: 0.4939
+    scores: [0.5295, 0.49974999999999997, 0.48424999999999996, 0.41725, 0.49075, 0.5327500000000001, 0.5487500000000001, 0.46599999999999997, 0.4615, 0.5085]
