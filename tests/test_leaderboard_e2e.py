@@ -420,7 +420,7 @@ def test_shipped_and_rllib_models_enter_on_a_subset_of_tasks(lb, tmp_path):
     # the folder was filled by two runs: the page reports both and their total
     history = json.loads((out / "runs.json").read_text())["runs"]
     assert [r["entries"] for r in history] == [["zero"], ["ppo-clutter", "rl"]]
-    assert "- all 2 runs into the results folder: 12 episodes played in " in text
+    assert "- all 2 runs into the results folder: 12 episodes played, " in text
     data = json.loads((site / "marl_eval.json").read_text())["formation_v0"]
     assert sorted(data["tiny_a"]["ppo-clutter"]) == [f"seed_{shipped['seed']}"]
     assert data["tiny_a"]["rl"]["seed_7"]["step_0"]["step_count"] == 250000

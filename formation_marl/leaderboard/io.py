@@ -46,13 +46,16 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def json_text(doc: Any) -> str:
-    """Deterministic JSON (insertion order, 2-space indent, no NaN) ending in a newline."""
+def json_text(doc: Any, compact: bool = False) -> str:
+    """Deterministic JSON (insertion order, 2-space indent -- or one line with ``compact`` --,
+    no NaN) ending in a newline."""
+    if compact:
+        return json.dumps(doc, separators=(",", ":"), allow_nan=False, ensure_ascii=False) + "\n"
     return json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
 
 
-def dump_json(doc: Any, path: str | Path) -> Path:
-    return atomic_write_text(path, json_text(doc))
+def dump_json(doc: Any, path: str | Path, compact: bool = False) -> Path:
+    return atomic_write_text(path, json_text(doc, compact))
 
 
 def versions() -> dict[str, str]:

@@ -404,7 +404,8 @@ def render_all(board: Leaderboard, cells: dict[str, dict[str, Cell]], *, markdow
                                                                     pngs))
     files["html"] = atomic_write_text(site / "index.html",
                                       render_html(board, run_meta, warnings, svgs))
-    files["marl_eval"] = dump_json(marl_eval_json(board, cells), site / "marl_eval.json")
+    files["marl_eval"] = dump_json(marl_eval_json(board, cells), site / "marl_eval.json",
+                                   compact=True)  # per-episode lists: one line, a third the size
     files["summary"] = dump_json(summary_json(board, run_meta, warnings), site / "summary.json")
     return files
 
@@ -446,6 +447,7 @@ def _history_line(history: list[dict[str, Any]]) -> str | None:
                      f"task(s): {r.get('episodes_played')} episodes, "
                      f"{_duration(r.get('wall_time_s'))} with `--jobs {r.get('jobs')}`"
                      + (f" (load {load[0]:.1f})" if load else ""))
-    return (f"- all {len(history)} runs into the results folder: {played} episodes played in "
-            f"{_duration(wall)} wall, {_duration(cpu)} CPU time in the episodes; "
+    return (f"- all {len(history)} runs into the results folder: {played} episodes played, "
+            f"{_duration(wall)} wall in total (the sum of the runs' wall times; runs that "
+            f"overlapped count twice), {_duration(cpu)} CPU time in the episodes; "
             + "; ".join(parts))
