@@ -33,6 +33,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                "roll out a policy and save the episode as an MP4 video, a GIF or PNG frames"),
     "leaderboard": ("formation_marl.commands.leaderboard",
                     "benchmark leaderboard: run entries on the tasks, render, references"),
+    "suite": ("formation_marl.commands.suite",
+              "the expert's acceptance, fault, soak and cost suites on random_clutter worlds"),
 }
 
 

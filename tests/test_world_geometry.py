@@ -195,13 +195,14 @@ def drive(w: World, steps: int, seed: int, check) -> None:
 
 
 # ---------------------------------------------------------------------- clearance / nearest
-@pytest.mark.parametrize("make", [
-    lambda: (mixed_world(True), 40),
-    lambda: (mixed_world(False), 40),
-    lambda: (clutter_scenario(3, 80, 16, seed=5), 40),
-    lambda: (dense_field(), 40),
+@pytest.mark.parametrize("make, walls_reached", [
+    (lambda: (mixed_world(True), 40), True),
+    (lambda: (mixed_world(False), 40), False),
+    # random_clutter's walls lie 1.5 m beyond every path: its 80 obstacles are always nearer
+    (lambda: (clutter_scenario(3, 80, 16, seed=5), 40), False),
+    (lambda: (dense_field(), 40), True),
 ], ids=["mixed-walls", "mixed-no-walls", "clutter", "dense"])
-def test_min_clearance_and_nearest_obstacle_equal_the_closed_form(make):
+def test_min_clearance_and_nearest_obstacle_equal_the_closed_form(make, walls_reached):
     cfg, steps = make()
     w = World(cfg, np.random.default_rng(2))
     seen = {"wall": 0, "obstacle": 0, "negative": 0}
@@ -220,8 +221,9 @@ def test_min_clearance_and_nearest_obstacle_equal_the_closed_form(make):
     check(w)
     drive(w, steps, 4, check)
     assert len(nearest_ids) >= 2  # different obstacles really were the nearest
-    if cfg.arena.walls:
-        assert seen["wall"] > 0 and seen["obstacle"] > 0
+    assert seen["obstacle"] > 0
+    if walls_reached:  # the wall really was the nearest thing somewhere
+        assert seen["wall"] > 0
 
 
 def test_clearance_far_from_every_obstacle_and_in_contact():
