@@ -16,3 +16,16 @@ train_seeds: {start: 0, stop: 100000}
 metrics: {score: formation_score, distance_frac: 0.05, bearing_tol_rad: 0.1, hold_s: 1.0}
 # references: written by 'formation-marl leaderboard references' (keep this block last;
 # the command replaces everything from 'references:' to the end of the file).
+references:
+  task_hash: "sha256:2622eef7e2abe724861e9215e0045b6f07ce30a11d6ae18256f6153824cb40db"
+  commit: "8b45731"
+  date: "2026-12-17T05:49:17Z"
+  package_version: "0.1.0"
+  random:
+    policy: "random"
+    mean: 0.00125
+    scores: [0.0, 0.0, 0.0, 0.0025, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0]
+  expert:
+    policy: "expert"
+    mean: 0.6125
+    scores: [0.6194999999999999, 0.6205, 0.5995, 0.6145, 0.5685, 0.6114999999999999, 0.6455, 0.597, 0.6475, 0.601]

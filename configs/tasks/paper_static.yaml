@@ -17,3 +17,16 @@ train_seeds: {start: 0, stop: 100000}
 metrics: {score: formation_score, distance_frac: 0.05, bearing_tol_rad: 0.1, hold_s: 1.0}
 # references: written by 'formation-marl leaderboard references' (keep this block last;
 # the command replaces everything from 'references:' to the end of the file).
+references:
+  task_hash: "sha256:6cf863db03308b0c75feb3d9eff4bcc46e00e657275268d0285fa1a1ae6e17fd"
+  commit: "8b45731"
+  date: "2026-12-17T05:49:17Z"
+  package_version: "0.1.0"
+  random:
+    policy: "random"
+    mean: 0.0
+    scores: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+  expert:
+    policy: "expert"
+    mean: 0.508875
+    scores: [0.41574999999999995, 0.48750000000000004, 0.55575, 0.54525, 0.45425, 0.47075, 0.54725, 0.49975, 0.538, 0.5745]
