@@ -8,8 +8,10 @@
   is not a terminal it prints one plain line about every ``log_every_s`` seconds instead.
 * :class:`Validation` -- every ``every`` agent steps (and at the end) deterministic episodes on
   the validation worlds; logs ``validation/collision_free``, ``validation/distance_rms``,
-  ``validation/mean_return``; keeps ``best_model.zip`` (highest collision-free rate, then lowest
-  distance RMS) and the history for the learning curve.
+  ``validation/mean_return`` and ``validation/score``; keeps ``best_model.zip`` (highest
+  validation score, :func:`formation_marl.train.validation.episode_score`: collision-free AND
+  tracking, which a policy that stands still cannot win; ties: lower distance RMS) and the
+  history for the learning curve.
 * :class:`Checkpoints` -- ``checkpoints/ppo_<steps>_steps.zip`` every ``every`` agent steps,
   saved with the normalisation statistics (:func:`formation_marl.baselines.ppo_policy.
   save_model`).
@@ -131,11 +133,16 @@ class TrainingProgress(BaseCallback):
 
 
 def validation_score(summary: dict[str, Any]) -> tuple[float, float]:
-    """Best-model order: higher collision-free rate first, then lower distance RMS (then a
-    higher return, for envs without distance errors)."""
+    """Best-model order: higher ``score`` (mean per-episode score of
+    :func:`formation_marl.train.validation.summarize_episodes` with ``rms_target``:
+    collision-free and tracking together), ties broken by lower distance RMS (by a higher
+    return for envs without distance errors). Not the collision-free rate first: a policy that
+    stands still out of everyone's way would win that (docs/training.md)."""
+    if summary.get("score") is None:
+        raise ValueError("summary: has no 'score' (summarize_episodes(..., rms_target=...))")
     rms = summary.get("distance_rms")
     second = -float(rms) if rms is not None else float(summary["mean_return"])
-    return (float(summary["collision_free"]), second)
+    return (float(summary["score"]), second)
 
 
 class Validation(BaseCallback):
@@ -174,7 +181,7 @@ class Validation(BaseCallback):
         summary.update(timesteps=steps, wall_time_s=round(time.time() - self._t0, 1),
                        validation_s=round(time.time() - t, 1))
         self.history.append(summary)
-        for key in ("collision_free", "distance_rms", "mean_return"):
+        for key in ("score", "collision_free", "distance_rms", "mean_return"):
             if summary.get(key) is not None:
                 self.logger.record(f"validation/{key}", summary[key])
         self.logger.dump(steps)
@@ -183,7 +190,8 @@ class Validation(BaseCallback):
             self.save_best(self.best_path)
         if self.progress is not None:
             rms = summary.get("distance_rms")
-            self.progress.extra["val"] = (f"{100 * summary['collision_free']:.0f}% free"
+            self.progress.extra["val"] = (f"score {summary.get('score', float('nan')):.2f}, "
+                                          f"{100 * summary['collision_free']:.0f}% free"
                                           + ("" if rms is None else f" / {rms:.2f}m"))
         return summary
 

@@ -36,6 +36,9 @@ class ValidationConfig:
     episodes: int = field(default=0, metadata=bounds(0, 10_000))  # 0 = no validation
     seed: int = field(default=5000, metadata=bounds(0, 2**31 - 2))
     max_cycles: int | None = field(default=None, metadata=bounds(1, None))  # None = the task's
+    # m: a collision-free validation episode scores min(1, rms_target / its distance RMS), a
+    # colliding one 0; best_model.zip has the highest mean score (train/validation.py)
+    rms_target: float = field(default=0.55, metadata=bounds(0.0, 100.0, lo_open=True))
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,8 @@ Read top to bottom: env factories, the training VecEnv stack, :func:`train`, eva
 
     model.zip            final model: SB3 PPO zip + normalisation + training record
                          (formation_marl.json member; load with PPOPolicy / ppo:PATH)
-    best_model.zip       the model with the best validation score (if validation is on)
+    best_model.zip       the model with the best validation score (if validation is on;
+                         collision-free AND tracking, train/validation.py)
     config.yaml          the resolved TrainConfig
     run.json             seed, steps (PPO + demonstrations), wall time, machine load,
                          fps, versions, commit, validation history, optional evaluation
@@ -489,7 +490,8 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
             val_env = validation_env_fn or make_validation_env_fn(config)
 
             def run_validation(m) -> dict[str, Any]:
-                return summarize_episodes(run_episodes(_policy_fn(m, norm), val_env, seeds))
+                return summarize_episodes(run_episodes(_policy_fn(m, norm), val_env, seeds),
+                                          rms_target=config.validation.rms_target)
 
             validation = cb.Validation(run_validation, config.validation.every,
                                        out / "best_model.zip", save, progress)

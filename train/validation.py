@@ -7,6 +7,15 @@ is the root mean square of its ``distance_error`` over the episode's steps).
 
 All episodes are stepped in lockstep so one policy call serves every live follower of every
 episode (one batched forward instead of one per env step).
+
+Best-model selection ranks by ONE scalar, :func:`episode_score` averaged over the validation
+episodes: an episode scores ``min(1, rms_target / rms)`` if no follower touched anything and
+0 otherwise (``rms``: the episode's distance RMS, mean over followers). It is 1 only for an
+episode that is collision-free AND tracks within ``rms_target``; a collision costs the whole
+episode; a follower that stays out of everyone's way but does not follow (standing still,
+hanging back: several metres RMS) is collision-free yet scores ``rms_target / rms``, a small
+fraction. So the score cannot be won by not moving, which ranking by collision-free rate
+first could (docs/training.md, "Best-model selection").
 """
 
 from __future__ import annotations
@@ -16,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["run_episodes", "summarize_episodes"]
+__all__ = ["episode_score", "run_episodes", "summarize_episodes"]
 
 PolicyFn = Callable[[np.ndarray], np.ndarray]
 
@@ -84,15 +93,35 @@ def run_episodes(policy_fn: PolicyFn, env_fn: Callable[[], Any], seeds: Sequence
     return out
 
 
-def summarize_episodes(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def episode_score(episode: dict[str, Any], rms_target: float) -> float:
+    """Validation score of one episode of :func:`run_episodes` (module docstring): 0 if it
+    collided, else ``min(1, rms_target / rms)`` with ``rms`` the mean over followers of the
+    distance RMS (1 for an env without distance errors)."""
+    if not rms_target > 0.0:
+        raise ValueError(f"rms_target: {rms_target!r} must be > 0 (m)")
+    if episode["collided"]:
+        return 0.0
+    if episode["distance_rms"] is None:
+        return 1.0
+    rms = float(np.mean(episode["distance_rms"]))
+    return 1.0 if rms <= rms_target else rms_target / rms
+
+
+def summarize_episodes(episodes: Sequence[dict[str, Any]],
+                       rms_target: float | None = None) -> dict[str, Any]:
     """``collision_free`` (fraction of episodes), ``distance_rms`` (mean over episodes and
     followers; ``None`` without distance errors), ``mean_return``, ``mean_length``,
-    ``episodes``."""
+    ``episodes``; with ``rms_target`` (m) also ``score`` (mean :func:`episode_score`) and
+    ``rms_target``."""
     if not episodes:
         raise ValueError("episodes: need at least one episode to summarize")
     rms = [np.mean(e["distance_rms"]) for e in episodes if e["distance_rms"] is not None]
-    return {"episodes": len(episodes),
-            "collision_free": float(np.mean([not e["collided"] for e in episodes])),
-            "distance_rms": float(np.mean(rms)) if rms else None,
-            "mean_return": float(np.mean([e["return"] for e in episodes])),
-            "mean_length": float(np.mean([e["steps"] for e in episodes]))}
+    out = {"episodes": len(episodes),
+           "collision_free": float(np.mean([not e["collided"] for e in episodes])),
+           "distance_rms": float(np.mean(rms)) if rms else None,
+           "mean_return": float(np.mean([e["return"] for e in episodes])),
+           "mean_length": float(np.mean([e["steps"] for e in episodes]))}
+    if rms_target is not None:
+        out["score"] = float(np.mean([episode_score(e, rms_target) for e in episodes]))
+        out["rms_target"] = float(rms_target)
+    return out

@@ -45,3 +45,5 @@ validation:
   every: 300000
   episodes: 8
   seed: 5000
+  rms_target: 0.55                # m; best model = highest mean of min(1, 0.55 / RMS) over
+                                  # collision-free episodes (0 if collided): docs/training.md

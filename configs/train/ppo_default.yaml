@@ -53,6 +53,7 @@ validation:
   episodes: 0             # 0 = no validation
   seed: 5000              # validation worlds 5000 .. 5000 + episodes - 1
   max_cycles: null
+  rms_target: 0.55        # m; episode score: 0 if it collided, else min(1, rms_target / RMS)
 imitation:
   enabled: false
   expert: expert
