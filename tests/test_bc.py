@@ -155,11 +155,16 @@ def test_bc_ppo_train_counts_demonstrations_and_is_reproducible(tmp_path):
                total_timesteps=32, normalize_observations=True, normalize_rewards=True,
                imitation={"enabled": True, "demo_episodes": 1, "dagger_rounds": 1,
                           "dagger_episodes": 1, "epochs": 3, "critic_epochs": 2,
-                          "batch_size": 16, "log_std": -2.0})
+                          "batch_size": 16, "log_std": -2.0, "critic_warmup_steps": 16},
+               validation={"every": 0, "episodes": 1, "max_cycles": 10})
     a = train(cfg, tmp_path / "a")
     b = train(cfg, tmp_path / "b")
     assert same_params(params(a), params(b))
     run = json.loads((tmp_path / "a" / "run.json").read_text())
+    # the cloned policy itself is validated (step 0) and is a best-model candidate
+    assert [h["timesteps"] for h in run["validation"]["history"]] == [0, 32]
+    assert all("score" in h for h in run["validation"]["history"])
+    assert (tmp_path / "a" / "best_model.zip").is_file()
     im = run["imitation"]
     n_followers = len(run["agents"])
     assert im["demo_agent_steps"] == 25 * n_followers
@@ -184,3 +189,36 @@ def test_toy_bc_warm_start_sets_log_std(tmp_path):
                         batch_size=8, learning_rate=1e-3, log_std=-1.5, seed=0)
     assert len(rec["bc_loss"]) == 2 and len(rec["critic_loss"]) == 2
     assert torch.allclose(model.policy.log_std, torch.full_like(model.policy.log_std, -1.5))
+
+
+def _actor_critic(model):
+    from formation_marl.train.bc import actor_parameters, critic_parameters
+
+    return ([p.detach().clone() for p in actor_parameters(model.policy)],
+            [p.detach().clone() for p in critic_parameters(model.policy)])
+
+
+def _changed(before, model, which):
+    now = _actor_critic(model)[which]
+    return any(not torch.equal(a, b) for a, b in zip(before[which], now, strict=True))
+
+
+def test_actor_freeze_trains_only_the_critic_during_the_warm_up():
+    """Rollouts of 32 agent steps: with a 64-step warm-up the first two updates move only the
+    critic (actor and log_std exactly as warm-started); the third update moves the actor."""
+    from formation_marl.train.callbacks import ActorFreeze
+
+    model = _toy_model()
+    before = _actor_critic(model)
+    freeze = ActorFreeze(64)
+    model.learn(64, callback=freeze)
+    assert not _changed(before, model, 0) and _changed(before, model, 1)
+    assert all(p.requires_grad for p in model.policy.parameters())  # released at the end
+    model = _toy_model()
+    freeze = ActorFreeze(64)
+    model.learn(96, callback=freeze)
+    assert _changed(before, model, 0) and not freeze.frozen
+    # no warm-up: the actor moves in the first update already
+    model = _toy_model()
+    model.learn(32, callback=ActorFreeze(0))
+    assert _changed(before, model, 0)

@@ -35,8 +35,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Demonstrations", "behaviour_clone", "collect_demonstrations", "dagger",
-           "discounted_returns", "fit_critic", "init_normalization"]
+__all__ = ["CRITIC_PREFIXES", "Demonstrations", "actor_parameters", "behaviour_clone",
+           "collect_demonstrations", "critic_parameters", "dagger", "discounted_returns",
+           "fit_critic", "init_normalization"]
 
 
 @dataclass
@@ -176,7 +177,20 @@ def _fit(policy: Any, params: list, loss_fn: Callable[[Any], Any], n: int, *, ep
     return losses
 
 
-_CRITIC = ("value_net", "mlp_extractor.value_net")
+#: parameter-name prefixes of the critic in SB3's ActorCriticPolicy (everything else is the
+#: actor: its MLP, ``action_net`` and ``log_std``)
+CRITIC_PREFIXES = ("value_net", "mlp_extractor.value_net")
+
+
+def actor_parameters(policy: Any, *, log_std: bool = True) -> list:
+    """The actor's parameters of an SB3 ActorCriticPolicy (``log_std`` optional)."""
+    skip = CRITIC_PREFIXES if log_std else (*CRITIC_PREFIXES, "log_std")
+    return [p for n, p in policy.named_parameters() if not n.startswith(skip)]
+
+
+def critic_parameters(policy: Any) -> list:
+    """The critic's parameters of an SB3 ActorCriticPolicy."""
+    return [p for n, p in policy.named_parameters() if n.startswith(CRITIC_PREFIXES)]
 
 
 def behaviour_clone(policy: Any, observations: np.ndarray, actions: np.ndarray, *,
@@ -189,7 +203,7 @@ def behaviour_clone(policy: Any, observations: np.ndarray, actions: np.ndarray, 
 
     obs_t = torch.as_tensor(np.asarray(observations, np.float32))
     act_t = torch.as_tensor(np.asarray(actions, np.float32))
-    params = [p for n, p in policy.named_parameters() if not n.startswith((*_CRITIC, "log_std"))]
+    params = actor_parameters(policy, log_std=False)
 
     def loss(idx):
         return torch.mean((policy.get_distribution(obs_t[idx]).mode() - act_t[idx]) ** 2)
@@ -205,7 +219,7 @@ def fit_critic(policy: Any, observations: np.ndarray, targets: np.ndarray, *, ep
 
     obs_t = torch.as_tensor(np.asarray(observations, np.float32))
     y = torch.as_tensor(np.asarray(targets, np.float32))
-    params = [p for n, p in policy.named_parameters() if n.startswith(_CRITIC)]
+    params = critic_parameters(policy)
 
     def loss(idx):
         return torch.mean((policy.predict_values(obs_t[idx]).flatten() - y[idx]) ** 2)

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["Checkpoints", "LinearSchedule", "TrainingProgress", "Validation",
+__all__ = ["ActorFreeze", "Checkpoints", "LinearSchedule", "TrainingProgress", "Validation",
            "validation_score"]
 
 
@@ -151,11 +151,15 @@ class Validation(BaseCallback):
     :param run: ``run(model) -> summary`` (``collision_free``, ``distance_rms``,
         ``mean_return``, ...; :func:`formation_marl.train.validation.summarize_episodes`).
     :param save_best: ``save_best(path)`` saves the current model (with its normalisation).
+    :param at_start: also validate the model as training starts (a warm-started model: the
+        behaviour-cloned policy is a candidate for the best model too).
     """
 
     def __init__(self, run: Callable[[Any], dict[str, Any]], every: int, best_path: Path,
-                 save_best: Callable[[Path], Any], progress: TrainingProgress | None = None):
+                 save_best: Callable[[Path], Any], progress: TrainingProgress | None = None,
+                 at_start: bool = False):
         super().__init__()
+        self.at_start = bool(at_start)
         self.run, self.every, self.best_path = run, int(every), Path(best_path)
         self.save_best = save_best
         self.progress = progress
@@ -166,6 +170,8 @@ class Validation(BaseCallback):
 
     def _on_training_start(self) -> None:
         self._last = int(self.model.num_timesteps)
+        if self.at_start:
+            self.validate()
 
     def _on_step(self) -> bool:
         if self.every and self.model.num_timesteps - self._last >= self.every:
@@ -198,6 +204,45 @@ class Validation(BaseCallback):
     def _on_training_end(self) -> None:
         if self.model.num_timesteps != self._last or not self.history:
             self.validate()
+
+
+class ActorFreeze(BaseCallback):
+    """Critic-only PPO updates for the first ``steps`` agent steps (BC+PPO's warm-up).
+
+    The actor's parameters (``log_std`` included) get ``requires_grad = False`` until the
+    first update after ``steps`` agent steps, so those PPO updates fit only the value net,
+    to the warm-started policy's own returns; the cloned actor stays as it is meanwhile.
+    SB3's optimizer skips parameters without gradients, so nothing else changes."""
+
+    def __init__(self, steps: int):
+        super().__init__()
+        self.steps = int(steps)
+        self.frozen = False
+
+    def _set(self, frozen: bool) -> None:
+        from formation_marl.train.bc import actor_parameters
+
+        for p in actor_parameters(self.model.policy):
+            p.requires_grad_(not frozen)
+        self.frozen = frozen
+
+    def _on_training_start(self) -> None:
+        if self.model.num_timesteps < self.steps:
+            self._set(True)
+
+    def _on_rollout_end(self) -> None:
+        # PPO updates on this rollout next; it counts towards the warm-up while
+        # num_timesteps <= steps
+        if self.frozen and self.model.num_timesteps > self.steps:
+            self._set(False)
+        self.logger.record("train/actor_frozen", float(self.frozen))
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.frozen:
+            self._set(False)
 
 
 class Checkpoints(BaseCallback):

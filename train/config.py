@@ -60,6 +60,10 @@ class ImitationConfig:
     learning_rate: float = field(default=1e-3, metadata=bounds(0.0, 1.0, lo_open=True))
     log_std: float = field(default=-1.6, metadata=bounds(-20.0, 2.0))  # exploration after BC
     critic_epochs: int = field(default=10, metadata=bounds(0, 10_000))  # value warm-up on MC
+    # PPO agent steps at the start of fine-tuning during which only the critic learns (the
+    # actor, log_std included, is frozen): the value net adapts to the cloned policy's own
+    # returns before its advantages move the actor
+    critic_warmup_steps: int = field(default=0, metadata=bounds(0, None))
 
 
 @dataclass(frozen=True)

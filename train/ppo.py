@@ -494,8 +494,11 @@ def train(config: TrainConfig, out_dir: str | Path, resume: str | Path | None = 
                                           rms_target=config.validation.rms_target)
 
             validation = cb.Validation(run_validation, config.validation.every,
-                                       out / "best_model.zip", save, progress)
+                                       out / "best_model.zip", save, progress,
+                                       at_start=imitation is not None)
             callbacks.append(validation)
+        if imitation is not None and config.imitation.critic_warmup_steps:
+            callbacks.append(cb.ActorFreeze(config.imitation.critic_warmup_steps))
         if config.checkpoint_every > 0:
             callbacks.append(cb.Checkpoints(config.checkpoint_every, out / "checkpoints", save))
         if config.max_distance_error and config.max_distance_error_final:
