@@ -55,23 +55,22 @@ def parse_policy_for(items: list[str]) -> dict[str, str]:
     return out
 
 
-#: policy-spec prefixes that load a trained model, with an example path
-MODEL_PREFIXES = {"ppo:": "ppo:runs/x/model.zip", "rllib:": "rllib:runs/x"}
-
-
 def check_policy_names(names, allowed: list[str], option: str = "--policy") -> None:
-    """Raise ValueError naming the allowed policies for any unknown name (``ppo:PATH`` and
-    ``rllib:PATH`` ok)."""
+    """Raise ValueError naming the allowed policies for any unknown name (``ppo:PATH``,
+    ``rllib:PATH`` and plug-in ``package.module:factory`` ok)."""
     for name in names:
-        prefix = next((p for p in MODEL_PREFIXES if name.startswith(p)), None)
-        if prefix is not None:
-            if len(name) == len(prefix):
-                raise ValueError(f"{option}: {prefix!r} needs a model path, e.g. "
-                                 f"{MODEL_PREFIXES[prefix]}")
+        if ":" in name:  # ppo:PATH and other loaders, or a plug-in package.module:factory
+            from formation_marl.baselines.base import check_policy_spec
+
+            try:
+                check_policy_spec(name)
+            except ValueError as exc:
+                raise ValueError(f"{option}: {exc}") from None
             continue
         if name not in allowed:
             raise ValueError(f"{option}: unknown policy {name!r}; allowed: "
-                             f"{sorted(allowed) + [p + 'PATH' for p in MODEL_PREFIXES]}")
+                             f"{sorted(allowed) + ['ppo:PATH', 'rllib:PATH']}, or a plug-in "
+                             "'package.module:factory'")
 
 
 def run(args: argparse.Namespace) -> int:
