@@ -114,3 +114,24 @@ def test_rms_target_is_validated_at_the_config_boundary():
     for bad in (0.0, -0.5):
         with pytest.raises(ConfigError, match=r"validation.rms_target"):
             with_overrides(TrainConfig(), validation={"rms_target": bad})
+
+
+def test_validation_and_training_worlds_are_disjoint_from_the_leaderboard_eval_seeds():
+    """Best-model selection never sees a world the leaderboard scores: every packaged training
+    config's validation worlds and training pool against every task's frozen eval seeds (and
+    the acceptance script's worlds 0-999)."""
+    from formation_marl.leaderboard.tasks import list_tasks, load_task
+    from formation_marl.train.config import list_train_configs, load_train_config
+
+    eval_seeds = set()
+    for name in list_tasks():
+        eval_seeds |= {int(s) for s in load_task(name).eval_seeds}
+    assert eval_seeds
+    for name in list_train_configs():
+        cfg = load_train_config(name)
+        v = cfg.validation
+        validation = set(range(v.seed, v.seed + v.episodes))
+        pool = set(range(cfg.world_seed_base, cfg.world_seed_base + cfg.world_pool))
+        assert not validation & eval_seeds, name
+        assert not validation & set(range(1000)), name
+        assert not pool & (eval_seeds | validation), name
