@@ -8,8 +8,10 @@
   is not a terminal it prints one plain line about every ``log_every_s`` seconds instead.
 * :class:`Validation` -- every ``every`` agent steps (and at the end) deterministic episodes on
   the validation worlds; logs ``validation/collision_free``, ``validation/distance_rms``,
-  ``validation/mean_return``; keeps ``best_model.zip`` (highest collision-free rate, then lowest
-  distance RMS) and the history for the learning curve.
+  ``validation/mean_return`` and ``validation/score``; keeps ``best_model.zip`` (highest
+  validation score, :func:`formation_marl.train.validation.episode_score`: collision-free AND
+  tracking, which a policy that stands still cannot win; ties: lower distance RMS) and the
+  history for the learning curve.
 * :class:`Checkpoints` -- ``checkpoints/ppo_<steps>_steps.zip`` every ``every`` agent steps,
   saved with the normalisation statistics (:func:`formation_marl.baselines.ppo_policy.
   save_model`).
@@ -27,7 +29,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["Checkpoints", "LinearSchedule", "TrainingProgress", "Validation",
+__all__ = ["ActorFreeze", "Checkpoints", "LinearSchedule", "TrainingProgress", "Validation",
            "validation_score"]
 
 
@@ -131,11 +133,16 @@ class TrainingProgress(BaseCallback):
 
 
 def validation_score(summary: dict[str, Any]) -> tuple[float, float]:
-    """Best-model order: higher collision-free rate first, then lower distance RMS (then a
-    higher return, for envs without distance errors)."""
+    """Best-model order: higher ``score`` (mean per-episode score of
+    :func:`formation_marl.train.validation.summarize_episodes` with ``rms_target``:
+    collision-free and tracking together), ties broken by lower distance RMS (by a higher
+    return for envs without distance errors). Not the collision-free rate first: a policy that
+    stands still out of everyone's way would win that (docs/training.md)."""
+    if summary.get("score") is None:
+        raise ValueError("summary: has no 'score' (summarize_episodes(..., rms_target=...))")
     rms = summary.get("distance_rms")
     second = -float(rms) if rms is not None else float(summary["mean_return"])
-    return (float(summary["collision_free"]), second)
+    return (float(summary["score"]), second)
 
 
 class Validation(BaseCallback):
@@ -144,11 +151,15 @@ class Validation(BaseCallback):
     :param run: ``run(model) -> summary`` (``collision_free``, ``distance_rms``,
         ``mean_return``, ...; :func:`formation_marl.train.validation.summarize_episodes`).
     :param save_best: ``save_best(path)`` saves the current model (with its normalisation).
+    :param at_start: also validate the model as training starts (a warm-started model: the
+        behaviour-cloned policy is a candidate for the best model too).
     """
 
     def __init__(self, run: Callable[[Any], dict[str, Any]], every: int, best_path: Path,
-                 save_best: Callable[[Path], Any], progress: TrainingProgress | None = None):
+                 save_best: Callable[[Path], Any], progress: TrainingProgress | None = None,
+                 at_start: bool = False):
         super().__init__()
+        self.at_start = bool(at_start)
         self.run, self.every, self.best_path = run, int(every), Path(best_path)
         self.save_best = save_best
         self.progress = progress
@@ -159,6 +170,8 @@ class Validation(BaseCallback):
 
     def _on_training_start(self) -> None:
         self._last = int(self.model.num_timesteps)
+        if self.at_start:
+            self.validate()
 
     def _on_step(self) -> bool:
         if self.every and self.model.num_timesteps - self._last >= self.every:
@@ -174,7 +187,7 @@ class Validation(BaseCallback):
         summary.update(timesteps=steps, wall_time_s=round(time.time() - self._t0, 1),
                        validation_s=round(time.time() - t, 1))
         self.history.append(summary)
-        for key in ("collision_free", "distance_rms", "mean_return"):
+        for key in ("score", "collision_free", "distance_rms", "mean_return"):
             if summary.get(key) is not None:
                 self.logger.record(f"validation/{key}", summary[key])
         self.logger.dump(steps)
@@ -183,13 +196,53 @@ class Validation(BaseCallback):
             self.save_best(self.best_path)
         if self.progress is not None:
             rms = summary.get("distance_rms")
-            self.progress.extra["val"] = (f"{100 * summary['collision_free']:.0f}% free"
+            self.progress.extra["val"] = (f"score {summary.get('score', float('nan')):.2f}, "
+                                          f"{100 * summary['collision_free']:.0f}% free"
                                           + ("" if rms is None else f" / {rms:.2f}m"))
         return summary
 
     def _on_training_end(self) -> None:
         if self.model.num_timesteps != self._last or not self.history:
             self.validate()
+
+
+class ActorFreeze(BaseCallback):
+    """Critic-only PPO updates for the first ``steps`` agent steps (BC+PPO's warm-up).
+
+    The actor's parameters (``log_std`` included) get ``requires_grad = False`` until the
+    first update after ``steps`` agent steps, so those PPO updates fit only the value net,
+    to the warm-started policy's own returns; the cloned actor stays as it is meanwhile.
+    SB3's optimizer skips parameters without gradients, so nothing else changes."""
+
+    def __init__(self, steps: int):
+        super().__init__()
+        self.steps = int(steps)
+        self.frozen = False
+
+    def _set(self, frozen: bool) -> None:
+        from formation_marl.train.bc import actor_parameters
+
+        for p in actor_parameters(self.model.policy):
+            p.requires_grad_(not frozen)
+        self.frozen = frozen
+
+    def _on_training_start(self) -> None:
+        if self.model.num_timesteps < self.steps:
+            self._set(True)
+
+    def _on_rollout_end(self) -> None:
+        # PPO updates on this rollout next; it counts towards the warm-up while
+        # num_timesteps <= steps
+        if self.frozen and self.model.num_timesteps > self.steps:
+            self._set(False)
+        self.logger.record("train/actor_frozen", float(self.frozen))
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.frozen:
+            self._set(False)
 
 
 class Checkpoints(BaseCallback):
