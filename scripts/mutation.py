@@ -58,7 +58,8 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
                     ["tests/test_angles.py", "tests/test_formation.py"]),
     "core.apfm": (["formation_marl/core/apfm.py"], ["tests/test_apfm.py"]),
     "core.controllers": (["formation_marl/core/controllers.py"],
-                         ["tests/test_controllers.py", "tests/test_tracking.py"]),
+                         ["tests/test_controllers.py", "tests/test_controllers_batched.py",
+                          "tests/test_tracking.py"]),
     "core.formation": (["formation_marl/core/formation.py"],
                        ["tests/test_formation.py", "tests/test_env_behaviour.py"]),
     "core.goacm": (["formation_marl/core/goacm.py"],
@@ -67,7 +68,7 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
     "core.robot": (["formation_marl/core/robot.py"],
                    ["tests/test_robot.py", "tests/test_controllers.py", "tests/test_tracking.py"]),
     "core.sensing": (["formation_marl/core/sensing.py"],
-                     ["tests/test_sensing.py", "tests/test_goacm.py",
+                     ["tests/test_sensing.py", "tests/test_scan_motion.py", "tests/test_goacm.py",
                       "tests/test_goacm_properties.py", "tests/test_apfm.py"]),
     "core.tracking": (["formation_marl/core/tracking.py"], ["tests/test_tracking.py"]),
     "core.trajectories": (["formation_marl/core/trajectories.py"],
@@ -83,6 +84,14 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
     # the expert's perception and decision code
     "expert": (["formation_marl/baselines/expert.py"],
                ["tests/test_expert.py", "tests/test_expert_switches.py"]),
+}
+
+#: tests left out of a target's mutation runs (``--deselect``): too slow to run for every
+#: surviving mutant on the shared machine and covered by the target's cheaper tests. The
+#: docs-table test replays 14 tracking runs (26 s, over half of the controllers selection).
+DESELECT: dict[str, list[str]] = {
+    name: ["tests/test_tracking.py::test_controllers_doc_divergence_table"]
+    for name in ("core.controllers", "core.robot")
 }
 
 # every core target also runs the mutation-found edge cases of tests/test_core_edges.py
@@ -130,11 +139,12 @@ def pytest_section() -> str:
 def stage(name: str, sources: list[str], tests: list[str], workdir: Path) -> Path:
     """Fresh staging folder for one target: installed layout + tests + mutmut config."""
     dest = copy_layout(workdir / name)
-    _write_config(dest, sources, tests)
+    _write_config(dest, sources, tests, DESELECT.get(name, []))
     return dest
 
 
-def _write_config(dest: Path, sources: list[str], tests: list[str]) -> None:
+def _write_config(dest: Path, sources: list[str], tests: list[str],
+                  deselect: list[str] = ()) -> None:
     def toml_list(items):
         return "[" + ", ".join(json.dumps(i) for i in items) + "]"
 
@@ -144,7 +154,9 @@ def _write_config(dest: Path, sources: list[str], tests: list[str]) -> None:
         f"only_mutate = {toml_list(sources)}\n"
         f"pytest_add_cli_args_test_selection = {toml_list(tests)}\n"
         f"also_copy = {toml_list(EXTRA_FILES)}\n"
-        'pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"]\n'
+        "pytest_add_cli_args = "
+        + toml_list(["-m", "not slow", "-p", "no:cacheprovider",
+                     *(arg for node in deselect for arg in ("--deselect", node))]) + "\n"
         "timeout_multiplier = 3.0\n"
         "timeout_constant = 5.0\n\n" + pytest_section(), encoding="utf-8")
 
@@ -220,7 +232,7 @@ def run_target(name: str, sources: list[str], tests: list[str], workdir: Path,
         shutil.rmtree(dest / "tests")
         shutil.copytree(ROOT / "tests", dest / "tests",
                         ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-        _write_config(dest, sources, present)
+        _write_config(dest, sources, present, DESELECT.get(name, []))
         (dest / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)  # new tests: re-map
         what = "surviving or unchecked" if resume else "surviving"
         print(f"== {name}: re-running {len(rerun)} {what} mutants against {len(present)} "
