@@ -63,12 +63,15 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
     "core.formation": (["formation_marl/core/formation.py"],
                        ["tests/test_formation.py", "tests/test_env_behaviour.py"]),
     "core.goacm": (["formation_marl/core/goacm.py"],
-                   ["tests/test_goacm.py", "tests/test_goacm_properties.py",
-                    "tests/test_expert.py"]),
+                   ["tests/test_goacm.py", "tests/test_goacm_circles.py",
+                    "tests/test_goacm_properties.py", "tests/test_expert.py"]),
     "core.robot": (["formation_marl/core/robot.py"],
-                   ["tests/test_robot.py", "tests/test_controllers.py", "tests/test_tracking.py"]),
+                   ["tests/test_robot.py", "tests/test_robot_closed_forms.py",
+                    "tests/test_controllers.py", "tests/test_controllers_batched.py",
+                    "tests/test_tracking.py"]),
     "core.sensing": (["formation_marl/core/sensing.py"],
-                     ["tests/test_sensing.py", "tests/test_scan_motion.py", "tests/test_goacm.py",
+                     ["tests/test_sensing.py", "tests/test_sensing_edges.py",
+                      "tests/test_scan_motion.py", "tests/test_goacm.py",
                       "tests/test_goacm_properties.py", "tests/test_apfm.py"]),
     "core.tracking": (["formation_marl/core/tracking.py"], ["tests/test_tracking.py"]),
     "core.trajectories": (["formation_marl/core/trajectories.py"],
@@ -86,13 +89,15 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
                ["tests/test_expert.py", "tests/test_expert_switches.py"]),
 }
 
-#: tests left out of a target's mutation runs (``--deselect``): too slow to run for every
-#: surviving mutant on the shared machine and covered by the target's cheaper tests. The
-#: docs-table test replays 14 tracking runs (26 s, over half of the controllers selection).
-DESELECT: dict[str, list[str]] = {
-    name: ["tests/test_tracking.py::test_controllers_doc_divergence_table"]
-    for name in ("core.controllers", "core.robot")
-}
+#: tests left out of a target's mutation runs (``--deselect``): the closed-loop tracking runs
+#: (2-26 s each; 40 s of the 46 s that every surviving controllers / robot mutant cost) on
+#: the shared 2-core machine. The unit tests of the same files, ``test_controllers*`` and
+#: ``test_robot*`` stay; the tracking runs themselves remain in CI.
+SLOW_TRACKING = [f"tests/test_tracking.py::{t}" for t in (
+    "test_controllers_doc_divergence_table", "test_default_loop_bounded_with_disturbance_3nm",
+    "test_default_loop_converges_without_disturbance", "test_v2_non_increasing_paper_law_small_dt",
+    "test_track_command_writes_outputs", "test_robust_default_stable_where_paper_law_is_not")]
+DESELECT: dict[str, list[str]] = {"core.controllers": SLOW_TRACKING, "core.robot": SLOW_TRACKING}
 
 # every core target also runs the mutation-found edge cases of tests/test_core_edges.py
 for _name, (_src, _tests) in TARGETS.items():

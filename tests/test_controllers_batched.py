@@ -141,9 +141,14 @@ def test_torque_law_batched_is_eq37_with_the_regressor_identity():
         expect = (-np.array([0.5, 0.25]) * E_c[k] + M @ dv_c[k]
                   + coriolis_matrix(P, thd[k]) @ v_c[k] - A * E_c[k] / 2.0)
         np.testing.assert_allclose(tau[k], expect, rtol=1e-12, atol=1e-15)
+    big, _, _ = torque_law(P_hat, c0, c1, v, v_c, dv_c * 1e3, thd, g)
+    assert big.max() > 0.1 and big.min() < -0.1
     clipped, _, _ = torque_law(P_hat, c0, c1, v, v_c, dv_c * 1e3, thd, g, tau_max=0.1)
-    assert np.abs(clipped).max() == pytest.approx(0.1)
-    np.testing.assert_array_equal(np.abs(clipped) <= 0.1, True)
+    np.testing.assert_array_equal(clipped, np.clip(big, -0.1, 0.1))
+    # integer wheel speeds and commands: the errors are still float64
+    _, E_int, _ = torque_law(P_hat, c0, c1, [[3, 4], [0, 0]], [[2, 5], [1, -1]], dv_c, thd, g)
+    assert E_int.dtype == np.float64
+    np.testing.assert_array_equal(E_int, E_c)
     # the paper's sgn law: the robust term is the full A
     tau_s, _, _ = torque_law(P_hat, c0, c1, v, v_c, dv_c, thd, TorqueGains.paper(K_d=g.K_d))
     np.testing.assert_allclose(tau_s - tau, [[-0.3 * 0.5, 0.3 * 0.5], [0.3 * 0.5, -0.3 * 0.5]],
@@ -209,3 +214,26 @@ def test_torque_adaptation_projections_use_the_magnitude_of_P0():
     np.testing.assert_allclose(c1n, [0.05])
     down, _, _ = torque_adaptation(P0, P0, c0, c1, [[100.0, 100.0]], Y, v, 1.0, g)
     np.testing.assert_allclose(down, [[0.9, -0.55, 0.225]])
+
+
+# ------------------------------------------------------------- the controller classes' edges
+def test_torque_controller_robust_switch_method_follows_its_boundary_layer():
+    from formation_marl.core.controllers import AdaptiveTorqueController
+
+    E = np.array([-5.0, -0.5, 0.0, 1.0])
+    sat = AdaptiveTorqueController(parameter_vector(P), TorqueGains(boundary_layer=2.0))
+    np.testing.assert_array_equal(sat.robust_switch(E), [-1.0, -0.25, 0.0, 0.5])
+    sgn = AdaptiveTorqueController(parameter_vector(P), TorqueGains.paper())
+    np.testing.assert_array_equal(sgn.robust_switch(E), [-1.0, -1.0, 0.0, 1.0])
+
+
+def test_from_params_names_estimate_error_in_its_errors():
+    from formation_marl.core.controllers import AdaptiveTrackingController
+
+    with pytest.raises(ValueError, match=r"^estimate_error: expected shape \(5,\), got \(3,\)$"):
+        AdaptiveTrackingController.from_params(P, (0.1, 0.2, 0.3))
+    with pytest.raises(ValueError, match=r"^estimate_error: \[0\.0, nan, 0\.0, 0\.0, 0\.0\] "):
+        AdaptiveTrackingController.from_params(P, (0.0, math.nan, 0.0, 0.0, 0.0))
+    ctrl = AdaptiveTrackingController.from_params(P, (0.1, -0.2, 0.3, -0.4, 0.5))
+    np.testing.assert_allclose(ctrl.kinematic.a_hat, [P.a1 * 1.1, P.a2 * 0.8])
+    np.testing.assert_allclose(ctrl.torque.P_hat, parameter_vector(P) * [1.3, 0.6, 1.5])

@@ -1,0 +1,106 @@
+"""``fit_known_circle(s)`` (core/goacm.py, the expert's circle fits) against independent
+answers: the true centre for exact hits, the least-squares optimum of
+``sum (|A_i - B| - radius)^2`` found by a brute-force shrinking grid search for perturbed
+hits, the centre ``radius`` behind coincident hits along their ray, and padded batches whose
+padding must not matter."""
+
+import math
+
+import numpy as np
+import pytest
+
+from formation_marl.core.goacm import fit_known_circle, fit_known_circles
+
+
+def arc(centre, radius, a0, a1, n):
+    t = np.linspace(a0, a1, n)
+    return np.asarray(centre) + radius * np.stack([np.cos(t), np.sin(t)], -1)
+
+
+def optimum(points, radius, start, span=0.2):
+    """Brute force: the best of a 21 x 21 grid around the best point so far, shrinking the grid
+    5x per round (the objective is smooth and the start is within ``span`` of the optimum).
+    Returns the centre and the RMS residual there."""
+    best = np.asarray(start, dtype=float)
+    g = np.linspace(-1.0, 1.0, 21)
+    for _ in range(30):
+        cand = best + span * np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+        res = np.hypot(points[None, :, 0] - cand[:, None, 0],
+                       points[None, :, 1] - cand[:, None, 1]) - radius
+        best = cand[np.argmin((res ** 2).sum(1))]
+        span /= 5.0
+    res = np.hypot(*(points - best).T) - radius
+    return best, math.sqrt(np.mean(res ** 2))
+
+
+def test_exact_hits_give_the_true_centre_on_the_far_side():
+    # the near half of a circle of radius 0.4 centred 2 m ahead and 0.5 m left, as the
+    # robot at the origin sees it (clockwise: from its left to its right)
+    c = np.array([2.0, 0.5])
+    near = math.atan2(-c[1], -c[0])
+    pts = arc(c, 0.4, near + 1.2, near - 1.2, 7)
+    B, rms = fit_known_circle(pts, 0.4)
+    np.testing.assert_allclose(B, c, atol=1e-12)
+    assert rms == pytest.approx(0.0, abs=1e-12)
+    # two hits fit the circle and its mirror across the chord: the far one is chosen
+    B, rms = fit_known_circle(pts[[0, -1]], 0.4)
+    np.testing.assert_allclose(B, c, atol=1e-12)
+    # the same scene mirrored through the robot: again the centre behind the hits
+    far = near + math.pi
+    pts2 = arc(c, 0.4, far - 1.2, far + 1.2, 2) - 2 * c  # mirror the scene through the origin
+    B2, _ = fit_known_circle(pts2, 0.4)
+    np.testing.assert_allclose(B2, -c, atol=1e-12)
+
+
+def test_perturbed_hits_reach_the_least_squares_optimum():
+    c = np.array([1.5, -0.3])
+    near = math.atan2(-c[1], -c[0])
+    pts = arc(c, 0.3, near + 1.0, near - 1.0, 9)
+    pts = pts + 0.01 * np.array([[math.sin(3.1 * k), math.cos(1.7 * k)] for k in range(9)])
+    B_ref, rms_ref = optimum(pts, 0.3, c)
+    B, rms = fit_known_circle(pts, 0.3, iterations=8)
+    np.testing.assert_allclose(B, B_ref, atol=1e-9)
+    assert rms == pytest.approx(rms_ref, rel=1e-6)
+    assert 0.001 < rms < 0.02
+    # the default 3 Gauss-Newton steps are already within 1e-6 m of it
+    B3, _ = fit_known_circle(pts, 0.3)
+    np.testing.assert_allclose(B3, B_ref, atol=1e-6)
+    # and no step at all leaves the start (here: off the optimum)
+    B0, rms0 = fit_known_circle(pts, 0.3, iterations=0)
+    assert np.hypot(*(B0 - B_ref)) > 1e-4 and rms0 > rms_ref
+
+
+def test_padded_batches_ignore_the_padding():
+    c1, c2 = np.array([1.5, -0.3]), np.array([-0.5, 2.0])
+    g1 = arc(c1, 0.3, math.atan2(0.3, -1.5) + 0.9, math.atan2(0.3, -1.5) - 0.9, 6)
+    g1 = g1 + 0.005 * np.array([[math.sin(2.3 * k), math.cos(1.1 * k)] for k in range(6)])
+    g2 = arc(c2, 0.3, math.atan2(-2.0, 0.5) + 0.5, math.atan2(-2.0, 0.5) - 0.5, 3)
+    pts = np.full((2, 8, 2), 1e3)           # padding far away
+    mask = np.zeros((2, 8), dtype=bool)
+    pts[0, 1:7], mask[0, 1:7] = g1, True    # real points not at the start of the row
+    pts[1, :3], mask[1, :3] = g2, True
+    B, rms = fit_known_circles(pts, mask, 0.3, iterations=8)
+    B1_ref, rms1_ref = optimum(g1, 0.3, c1)
+    np.testing.assert_allclose(B[0], B1_ref, atol=1e-9)
+    assert rms[0] == pytest.approx(rms1_ref, rel=1e-6)
+    np.testing.assert_allclose(B[1], c2, atol=1e-12)
+    assert rms[1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_coincident_hits_put_the_centre_radius_behind_them_along_the_ray():
+    pts = np.array([[0.0, 2.0], [0.0, 2.0]])
+    B, rms = fit_known_circle(pts, 0.5)
+    np.testing.assert_allclose(B, [0.0, 2.5], atol=1e-12)
+    assert rms == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_chord_longer_than_the_diameter_is_fitted_from_its_midpoint():
+    """Hits 1 m apart for a 0.3 m circle: no circle passes through both; the best compromise
+    is the chord's midpoint (by symmetry, both hits at 0.5 m: the brute-force optimum)."""
+    pts = np.array([[2.0, 0.5], [2.0, -0.5]])
+    B_ref, rms_ref = optimum(pts, 0.3, np.array([2.1, 0.0]))
+    B, rms = fit_known_circle(pts, 0.3, iterations=8)
+    assert B[0] >= 2.0 - 1e-12
+    np.testing.assert_allclose(np.hypot(*(pts - B).T) - 0.3,
+                               np.hypot(*(pts - B_ref).T) - 0.3, atol=1e-9)
+    assert rms == pytest.approx(rms_ref, rel=1e-6)
