@@ -237,3 +237,38 @@ def test_from_params_names_estimate_error_in_its_errors():
     ctrl = AdaptiveTrackingController.from_params(P, (0.1, -0.2, 0.3, -0.4, 0.5))
     np.testing.assert_allclose(ctrl.kinematic.a_hat, [P.a1 * 1.1, P.a2 * 0.8])
     np.testing.assert_allclose(ctrl.torque.P_hat, parameter_vector(P) * [1.3, 0.6, 1.5])
+
+
+def test_kinematic_error_of_a_batch_of_poses():
+    from formation_marl.core.controllers import kinematic_error
+
+    q = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, math.pi / 2]])
+    q_w = np.array([[2.0, 1.0, 0.5], [1.5, 3.0, 0.0]])
+    E = kinematic_error(q, q_w)
+    assert E.shape == (2, 3)
+    np.testing.assert_allclose(E, [[2.0, 1.0, 0.5], [1.0, -0.5, -math.pi / 2]], atol=1e-12)
+
+
+def test_torque_controller_defaults_state_and_exact_errors():
+    from formation_marl.core.controllers import AdaptiveTorqueController
+
+    tc = AdaptiveTorqueController(parameter_vector(P))
+    assert (tc.c0_hat, tc.c1_hat) == (0.0, 0.0)   # no disturbance bound assumed
+    np.testing.assert_array_equal(tc.E_c, np.zeros(2))
+    tc.step([1.0, 2.0], [0.5, 0.5], [0.0, 0.0], 0.0, 0.02)
+    tc.reset()
+    np.testing.assert_array_equal(tc.E_c, np.zeros(2))
+    with pytest.raises(ValueError, match=r"^P_hat0: expected shape \(3,\), got \(2,\)$"):
+        AdaptiveTorqueController([1.0, 2.0])
+    for c0, c1 in ((-0.1, 0.0), (0.0, -0.1)):
+        with pytest.raises(ValueError, match=r"^c0_hat0, c1_hat0: \(.*\) must be >= 0$"):
+            AdaptiveTorqueController(parameter_vector(P), c0_hat0=c0, c1_hat0=c1)
+    good = ([1.0, 2.0], [0.5, 0.5], [0.0, 0.0])
+    for k, name in enumerate(("wheel_vel", "v_c", "dv_c")):
+        args = list(good)
+        args[k] = [1.0, math.inf]
+        with pytest.raises(ValueError, match=rf"^{name}: \[1\.0, inf\] contains NaN or inf$"):
+            tc.step(*args, 0.0, 0.02)
+        args[k] = [1.0]
+        with pytest.raises(ValueError, match=rf"^{name}: expected shape \(2,\), got \(1,\)$"):
+            tc.step(*args, 0.0, 0.02)

@@ -1,0 +1,146 @@
+"""Edges of core/sensing.py with hand-derived answers: the clockwise numbering of ray groups
+through the back of a 360-degree view, the full-circle test at its 1.5-spacing boundary, the
+grouping threshold at its boundary, the bridge over one dropped ray, the exact argument
+errors, and the ``Intersections`` constructors."""
+
+import math
+
+import numpy as np
+import pytest
+
+from formation_marl.core.sensing import (
+    Intersections,
+    ScanGeometry,
+    group_hits,
+    intersections_of,
+    is_full_circle,
+    min_range,
+)
+
+N = 72
+ANG = -math.pi + np.arange(N) * (2 * math.pi / N)  # ray k at -180 + 5 k degrees
+
+
+def test_clockwise_rays_of_a_group_through_the_back():
+    """Rays 70, 71 (170, 175 deg) and 0, 1, 2 (-180 .. -170 deg) are one sector through the
+    back; clockwise from its counter-clockwise end: 2, 1, 0, 71, 70."""
+    geo = ScanGeometry(ANG, 3.0)
+    assert geo.full_circle
+    np.testing.assert_array_equal(geo.clockwise_rays(np.array([0, 1, 2, 70, 71])),
+                                  [2, 1, 0, 71, 70])
+    np.testing.assert_array_equal(geo.clockwise_rays(np.array([10, 11, 12])), [12, 11, 10])
+    np.testing.assert_array_equal(geo.clockwise_rays(np.array([5])), [5])
+    # every ray: all of them once, each next one a ray clockwise (one index lower, mod N)
+    every = geo.clockwise_rays(np.arange(N))
+    assert sorted(every.tolist()) == list(range(N))
+    np.testing.assert_array_equal(np.diff(every) % N, N - 1)
+    # a limited field of view never wraps: descending ray order
+    fov = ScanGeometry(np.radians(np.arange(-60.0, 61.0, 5.0)), 3.0)
+    assert not fov.full_circle
+    np.testing.assert_array_equal(fov.clockwise_rays(np.array([0, 1, 23, 24])), [24, 23, 1, 0])
+
+
+def test_a_group_through_the_back_is_numbered_clockwise_and_labelled_once():
+    r = np.full(N, 3.0)
+    r[[70, 71, 0, 1, 2]] = 1.0
+    r[[30, 31]] = 2.0
+    geo = ScanGeometry(ANG, 3.0)
+    lab = geo.labels(r)
+    assert set(lab[[70, 71, 0, 1, 2]].tolist()) == {lab[70]}
+    assert lab[30] == lab[31] != lab[70]
+    assert sorted(set(lab.tolist()) - {-1}) == [0, 1]
+    groups = intersections_of(r, lab, geo)
+    back = next(g for g in groups if g.n == 5)
+    np.testing.assert_array_equal(back.ray_indices, [2, 1, 0, 71, 70])
+    np.testing.assert_allclose(np.degrees(back.angles), [-170, -175, -180, 175, 170],
+                               atol=1e-9)
+
+
+def test_is_full_circle_boundary_at_one_and_a_half_spacings():
+    step = 2 * math.pi / 36
+    for missing, full in ((0, True), (1, False)):
+        ang = -math.pi + step * np.arange(36 - missing)
+        assert is_full_circle(ang) is full
+    # a wrap-around gap of exactly 1.5 spacings still counts, 1.6 does not
+    spacing = 0.1
+    for gap, full in ((1.5, True), (1.6, False)):
+        n = 40
+        ang = np.arange(n) * spacing
+        ang = ang - ang[-1] / 2
+        scale = 2 * math.pi / ((n - 1) + gap)  # total: (n - 1) spacings + the gap
+        assert is_full_circle(ang / spacing * scale) is full
+    assert is_full_circle([0.0, 2.0]) is False  # fewer than 3 rays
+
+
+def test_gap_rule_threshold_and_floor():
+    """Adjacent hits are linked while their distance is below ``gap_factor * max(r) * 2
+    sin(dphi / 2) + gap_floor``: at 1 m and 10 deg spacing, 3 * 0.17431 + 0.001 m."""
+    ang = np.radians([0.0, 10.0])
+    chord = 2 * math.sin(math.radians(5.0))
+    thr = 3.0 * 1.0 * chord + 1e-3
+    for r2, joined in ((1.0, True), (1.0 - 0.95 * thr, True), (1.0 - 1.05 * thr, False)):
+        # second hit straight along its ray: distance from the first grows with |1 - r2|
+        d = math.hypot(r2 * math.cos(ang[1]) - 1.0, r2 * math.sin(ang[1]))
+        assert (d < thr) == joined
+        assert len(group_hits([1.0, r2], ang, 5.0)) == (1 if joined else 2)
+    # a larger floor joins what the factor alone splits
+    r2 = 1.0 - 1.05 * thr
+    assert len(group_hits([1.0, r2], ang, 5.0, gap_floor=0.2)) == 1
+    assert len(group_hits([1.0, r2], ang, 5.0, gap_factor=10.0)) == 1
+
+
+def test_bridge_joins_across_exactly_one_dropped_ray():
+    ang = np.radians(np.arange(-30.0, 31.0, 5.0))
+    r = np.full(ang.size, 3.0)
+    r[[3, 4, 6, 7]] = 1.0  # ray 5 dropped inside one surface
+    assert [g.n for g in group_hits(r, ang, 3.0)] == [2, 2]
+    assert [g.n for g in group_hits(r, ang, 3.0, bridge=1)] == [4]
+    r2 = np.full(ang.size, 3.0)
+    r2[[2, 3, 6, 7]] = 1.0  # two dropped rays: still split
+    assert len(group_hits(r2, ang, 3.0, bridge=1)) == 2
+    with pytest.raises(ValueError, match=r"^bridge: 2 is not one of \[0, 1\]$"):
+        ScanGeometry(ang, 3.0, bridge=2)
+
+
+def test_argument_errors_are_exact():
+    ang = np.array([0.0, 0.1])
+    with pytest.raises(ValueError, match=r"^gap: -1\.0 must be a finite value > 0 m$"):
+        ScanGeometry(ang, 3.0, gap=-1.0)
+    with pytest.raises(ValueError, match=r"^gap_factor: 0\.0 must be > 0$"):
+        ScanGeometry(ang, 3.0, gap_factor=0.0)
+    with pytest.raises(ValueError, match=r"^max_range: inf must be a finite value > 0 m$"):
+        ScanGeometry(ang, math.inf)
+    with pytest.raises(ValueError, match=r"^angles: all ray angles must be finite$"):
+        group_hits([1.0, 1.0], [0.0, math.nan], 3.0)
+    with pytest.raises(ValueError, match=r"^ranges \(2,\) and angles \(1,\) must match$"):
+        Intersections.from_polar([1.0, 2.0], [0.0])
+    with pytest.raises(ValueError, match=r"^Intersections\.points: all values must be finite$"):
+        Intersections([[math.inf, 0.0]], [1.0], [0.0])
+    with pytest.raises(ValueError, match=r"ray_indices and groups must have n entries"):
+        Intersections([[1.0, 0.0]], [1.0], [0.0], groups=[0, 1])
+    with pytest.raises(ValueError, match=r"must describe the same n points"):
+        Intersections([[1.0, 0.0], [2.0, 0.0]], [1.0], [0.0, 0.0])
+    with pytest.raises(ValueError, match=r"^ranges: NaN reading$"):
+        min_range([1.0, math.nan])
+
+
+def test_intersections_constructors():
+    # order=False keeps the given order; angles are wrapped; defaults for rays and groups
+    inter = Intersections.from_polar([1.0, 2.0], [0.1, 3 * math.pi], order=False)
+    np.testing.assert_allclose(inter.angles, [0.1, -math.pi])
+    np.testing.assert_allclose(inter.points, [[math.cos(0.1), math.sin(0.1)], [-2.0, 0.0]],
+                               atol=1e-12)
+    np.testing.assert_array_equal(inter.ray_indices, [-1, -1])
+    np.testing.assert_array_equal(inter.groups, [0, 0])
+    # order=True sorts rays and groups with the points, from the given sweep start
+    o = Intersections.from_polar([1.0, 2.0, 3.0], [-0.5, 0.5, 0.0], ray_indices=[7, 9, 8],
+                                 groups=[1, 2, 3], start_angle=1.0)
+    np.testing.assert_array_equal(o.ray_indices, [9, 8, 7])
+    np.testing.assert_array_equal(o.groups, [2, 3, 1])
+    np.testing.assert_allclose(o.ranges, [2.0, 3.0, 1.0])
+    assert o.n == 3 and o.index("last") == 2
+    t = Intersections.trusted(o.points, o.ranges, o.angles, o.ray_indices, o.groups)
+    assert t.n == 3 and t.points is o.points and t.groups is o.groups
+    # min_range clips to the sensor range and is inf for an empty scan without one
+    assert min_range([]) == math.inf
+    assert min_range([0.7, 0.2]) == 0.2
