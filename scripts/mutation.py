@@ -64,6 +64,7 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
                        ["tests/test_formation.py", "tests/test_env_behaviour.py"]),
     "core.goacm": (["formation_marl/core/goacm.py"],
                    ["tests/test_goacm.py", "tests/test_goacm_circles.py",
+                    "tests/test_goacm_edges.py",
                     "tests/test_goacm_properties.py", "tests/test_expert.py"]),
     "core.robot": (["formation_marl/core/robot.py"],
                    ["tests/test_robot.py", "tests/test_robot_closed_forms.py",

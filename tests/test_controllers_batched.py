@@ -272,3 +272,39 @@ def test_torque_controller_defaults_state_and_exact_errors():
         args[k] = [1.0]
         with pytest.raises(ValueError, match=rf"^{name}: expected shape \(2,\), got \(1,\)$"):
             tc.step(*args, 0.0, 0.02)
+
+
+def test_kinematic_controller_reset_with_new_estimates_and_exact_errors():
+    from formation_marl.core.controllers import AdaptiveKinematicController
+
+    kc = AdaptiveKinematicController([P.a1, P.a2], KinematicGains(gamma1=1.0, gamma2=1.0))
+    assert (kc.v_f, kc.w_f) == (0.0, 0.0)
+    kc.step([0.3, 0.2, 0.1], 0.4, 0.1, 0.02)
+    assert kc.v_f != 0.0 and kc.w_f != 0.0
+    kc.reset([20.0, 0.5])  # new estimates, one below 1 (a robot with b < r)
+    np.testing.assert_array_equal(kc.a_hat, [20.0, 0.5])
+    assert (kc.v_f, kc.w_f) == (0.0, 0.0)
+    kc.step([0.3, 0.2, 0.1], 0.4, 0.1, 0.02)
+    kc.reset()  # back to the new initial estimates, not the constructor's
+    np.testing.assert_array_equal(kc.a_hat, [20.0, 0.5])
+    np.testing.assert_array_equal(AdaptiveKinematicController([0.5, 0.25]).a_hat, [0.5, 0.25])
+    for call in (AdaptiveKinematicController, kc.reset):
+        with pytest.raises(ValueError, match=r"^a_hat0: \[0\.0, 1\.0\] must be > 0"):
+            call([0.0, 1.0])
+        with pytest.raises(ValueError, match=r"^a_hat0: expected shape \(2,\), got \(3,\)$"):
+            call([1.0, 1.0, 1.0])
+        with pytest.raises(ValueError, match=r"^a_hat0: \[nan, 1\.0\] contains NaN or inf$"):
+            call([None, 1.0])  # None reads as NaN
+    np.testing.assert_array_equal(kc.a_hat, [20.0, 0.5])  # failed resets changed nothing
+    with pytest.raises(ValueError, match=r"^E_q: \[nan, 0\.0, 0\.0\] contains NaN or inf$"):
+        kc.step([math.nan, 0.0, 0.0], 0.1, 0.0, 0.02)
+    with pytest.raises(ValueError, match=r"^dt: 0\.0 must be a finite number > 0 s$"):
+        kc.step([0.0, 0.0, 0.0], 0.1, 0.0, 0.0)
+
+
+def test_kinematic_adaptation_of_integer_estimates_is_float():
+    g = KinematicGains(K2=0.5, gamma1=2.0, gamma2=3.0, a_rel_bound=None)
+    a = kinematic_adaptation([[10, 1]], [[10, 1]], [[0.2, 0.0, 0.0]], np.array([0.5]),
+                             np.array([0.8]), 0.1, g)
+    assert a.dtype == np.float64
+    np.testing.assert_allclose(a, [[10.02, 1.0]])

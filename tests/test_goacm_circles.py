@@ -104,3 +104,55 @@ def test_a_chord_longer_than_the_diameter_is_fitted_from_its_midpoint():
     np.testing.assert_allclose(np.hypot(*(pts - B).T) - 0.3,
                                np.hypot(*(pts - B_ref).T) - 0.3, atol=1e-9)
     assert rms == pytest.approx(rms_ref, rel=1e-6)
+
+
+def test_the_start_is_the_exact_centre_from_the_extreme_hits_of_each_row():
+    """No Gauss-Newton step (``iterations=0``): the start, the point at ``radius`` from both
+    extreme hits on their far side, is already the centre of exact hits, row by row (the
+    padding before a row's first hit must not be taken for it)."""
+    c1, c2 = np.array([1.5, -0.3]), np.array([-0.5, 2.0])
+    near1, near2 = math.atan2(0.3, -1.5), math.atan2(-2.0, 0.5)
+    pts = np.full((2, 6, 2), 1e3)
+    mask = np.zeros((2, 6), dtype=bool)
+    pts[0, 2:6], mask[0, 2:6] = arc(c1, 0.3, near1 + 0.9, near1 - 0.9, 4), True
+    pts[1, 0:3], mask[1, 0:3] = arc(c2, 0.3, near2 + 0.5, near2 - 0.5, 3), True
+    B, rms = fit_known_circles(pts, mask, 0.3, iterations=0)
+    np.testing.assert_allclose(B, [c1, c2], atol=1e-12)
+    np.testing.assert_allclose(rms, 0.0, atol=1e-12)
+
+
+def test_three_gauss_newton_steps_by_default():
+    c = np.array([1.5, -0.3])
+    near = math.atan2(-c[1], -c[0])
+    pts = arc(c, 0.3, near + 1.0, near - 1.0, 9)
+    pts = pts + 0.03 * np.array([[math.sin(3.1 * k), math.cos(1.7 * k)] for k in range(9)])
+    steps = [fit_known_circle(pts, 0.3, iterations=k)[0] for k in (2, 3, 4)]
+    assert np.hypot(*(steps[1] - steps[0])) > 0 and np.hypot(*(steps[2] - steps[1])) > 0
+    B, _ = fit_known_circle(pts, 0.3)
+    np.testing.assert_array_equal(B, steps[1])
+    Bs, _ = fit_known_circles(pts[None], np.ones((1, 9), dtype=bool), 0.3)
+    np.testing.assert_array_equal(Bs[0], steps[1])
+
+
+def test_estimate_circle_center_of_coincident_hits_lies_behind_them_on_the_mean_ray():
+    from formation_marl.core.goacm import estimate_circle_center
+    from formation_marl.core.sensing import Intersections
+
+    def inter(r, deg):
+        return Intersections.from_polar(r, np.radians(deg), order=False)
+
+    one = estimate_circle_center(inter([1.5], [30.0]), 0.5)
+    np.testing.assert_allclose(one, 2.0 * np.array([math.cos(math.pi / 6),
+                                                    math.sin(math.pi / 6)]), atol=1e-12)
+    # two hits at one point on one ray (e.g. two rays of a duplicated beam)
+    same = Intersections([[0.0, 2.0], [0.0, 2.0]], [2.0, 2.0], [math.pi / 2] * 2)
+    np.testing.assert_allclose(estimate_circle_center(same, 0.5), [0.0, 2.5], atol=1e-12)
+    # zero-range hits (a circle touching the robot) seen along rays at +-1.2 rad: the mean
+    # ray is +x
+    np.testing.assert_allclose(estimate_circle_center(inter([0.0, 0.0], [68.75, -68.75]), 0.5),
+                               [0.5, 0.0], atol=1e-12)
+    # ... and along opposite rays: no mean ray, A_1's ray is used
+    np.testing.assert_allclose(estimate_circle_center(inter([0.0, 0.0], [90.0, -90.0]), 0.5),
+                               [0.0, 0.5], atol=1e-12)
+    with pytest.raises(ValueError, match=r"^radius: 0\.0 must be a finite value > 0$"):
+        estimate_circle_center(inter([1.0], [0.0]), 0.0)
