@@ -109,16 +109,55 @@ def test_a_chord_longer_than_the_diameter_is_fitted_from_its_midpoint():
 def test_the_start_is_the_exact_centre_from_the_extreme_hits_of_each_row():
     """No Gauss-Newton step (``iterations=0``): the start, the point at ``radius`` from both
     extreme hits on their far side, is already the centre of exact hits, row by row (the
-    padding before a row's first hit must not be taken for it)."""
-    c1, c2 = np.array([1.5, -0.3]), np.array([-0.5, 2.0])
-    near1, near2 = math.atan2(0.3, -1.5), math.atan2(-2.0, 0.5)
-    pts = np.full((2, 6, 2), 1e3)
-    mask = np.zeros((2, 6), dtype=bool)
-    pts[0, 2:6], mask[0, 2:6] = arc(c1, 0.3, near1 + 0.9, near1 - 0.9, 4), True
-    pts[1, 0:3], mask[1, 0:3] = arc(c2, 0.3, near2 + 0.5, near2 - 0.5, 3), True
+    padding before a row's first hit must not be taken for it). Lopsided arcs, so that the
+    chord's normal is not the direction of its midpoint; the third circle is within 1 m."""
+    cs = np.array([[1.5, -0.3], [-0.5, 2.0], [0.6, 0.2]])
+    near = np.arctan2(-cs[:, 1], -cs[:, 0])
+    pts = np.full((3, 6, 2), 1e3)
+    mask = np.zeros((3, 6), dtype=bool)
+    pts[0, 2:6], mask[0, 2:6] = arc(cs[0], 0.3, near[0] + 0.9, near[0] - 0.2, 4), True
+    pts[1, 0:3], mask[1, 0:3] = arc(cs[1], 0.3, near[1] + 0.1, near[1] - 0.8, 3), True
+    pts[2, 1:4], mask[2, 1:4] = arc(cs[2], 0.3, near[2] + 0.7, near[2] - 0.1, 3), True
     B, rms = fit_known_circles(pts, mask, 0.3, iterations=0)
-    np.testing.assert_allclose(B, [c1, c2], atol=1e-12)
+    np.testing.assert_allclose(B, cs, atol=1e-12)
     np.testing.assert_allclose(rms, 0.0, atol=1e-12)
+    # coincident extremes half a metre ahead: radius behind them along their ray
+    B, _ = fit_known_circle([[0.5, 0.0], [0.5, 0.0]], 0.3, iterations=0)
+    np.testing.assert_allclose(B, [0.8, 0.0], atol=1e-12)
+
+
+def _gauss_newton_step(points, B, radius, h=1e-7):
+    """Reference: one Gauss-Newton step of ``r_i(B) = |A_i - B| - radius`` with a
+    central-difference Jacobian and numpy's solver."""
+    def r(b):
+        return np.hypot(*(points - b).T) - radius
+    J = np.stack([(r(B + h * e) - r(B - h * e)) / (2 * h) for e in np.eye(2)], -1)
+    return B - np.linalg.solve(J.T @ J, J.T @ r(B))
+
+
+def test_one_step_is_the_gauss_newton_step_and_rows_do_not_mix():
+    """Hits on one side of the circle only (strongly correlated Jacobian columns) and three
+    hits on a narrow arc (a small normal matrix): one step from the start equals the reference
+    step; in a batch each row gets its own step."""
+    c = np.array([1.5, -0.3])
+    near = math.atan2(-c[1], -c[0])
+    wide = arc(c, 0.3, near + 1.3, near + 0.1, 6)
+    wide = wide + 0.02 * np.array([[math.sin(2.9 * k), math.cos(1.3 * k)] for k in range(6)])
+    narrow = arc(c, 0.3, near + 0.15, near - 0.15, 3) + [[0.004, 0.0], [0.0, -0.003],
+                                                         [0.002, 0.002]]
+    for pts in (wide, narrow):
+        B0, _ = fit_known_circle(pts, 0.3, iterations=0)
+        B1, _ = fit_known_circle(pts, 0.3, iterations=1)
+        assert np.hypot(*(B1 - B0)) > 1e-4
+        np.testing.assert_allclose(B1, _gauss_newton_step(pts, B0, 0.3), atol=1e-7)
+    batch = np.full((2, 6, 2), 1e3)
+    mask = np.zeros((2, 6), dtype=bool)
+    batch[0], mask[0] = wide, True
+    batch[1, :3], mask[1, :3] = narrow, True
+    B, _ = fit_known_circles(batch, mask, 0.3, iterations=1)
+    np.testing.assert_allclose(B[0], fit_known_circle(wide, 0.3, iterations=1)[0], atol=1e-12)
+    np.testing.assert_allclose(B[1], fit_known_circle(narrow, 0.3, iterations=1)[0],
+                               atol=1e-12)
 
 
 def test_three_gauss_newton_steps_by_default():

@@ -155,7 +155,7 @@ def test_dynamic_waypoint_is_the_safe_point_and_passes_its_tolerances_on():
     loose = goacm.dynamic_waypoint(head_on, B, "first", 0.3, 0.25, alpha_tol=0.05)
     strict = goacm.dynamic_waypoint(head_on, B, "first", 0.3, 0.25)
     assert goacm.dynamic_solution(head_on, B, "first", 0.3, 0.25, alpha_tol=0.05).deadlock
-    assert not goacm.dynamic_solution(head_on, B, "first", 0.3, 0.25).deadlock
+    assert goacm.dynamic_solution(head_on, B, "first", 0.3, 0.25).deadlock is False
     assert np.hypot(*(loose[:2] - strict[:2])) > 0.05
 
 
@@ -221,3 +221,56 @@ def test_static_alpha1_of_a_robot_on_the_surface_is_the_vector_angle():
                           [0.0, -math.pi / 4])
     sol = goacm.static_solution(inter, "first", 0.3)
     assert sol.alpha_1 == pytest.approx(3 * math.pi / 4)
+
+
+def test_static_neighbour_on_the_measured_line_uses_the_fig7_normal():
+    """A_2 straight behind A_1 on the same ray (0.5 rad): the surface line is the measured line
+    itself, so the safe line is perpendicular to it at A_1, to the left for A_1 ("first"):
+    ``S = A_1 + r_s (-sin, cos)(0.5)``, at ``sqrt(r_OA1^2 + r_s^2)`` from the robot."""
+    u = np.array([math.cos(0.5), math.sin(0.5)])
+    inter = Intersections(np.stack([1.0 * u, 1.5 * u]), [1.0, 1.5], [0.5, 0.5])
+    sol = goacm.static_solution(inter, "first", 0.3)
+    S = u + 0.3 * np.array([-math.sin(0.5), math.cos(0.5)])
+    np.testing.assert_allclose(sol.safe_point, S, atol=1e-12)
+    np.testing.assert_allclose(sol.waypoint[:2], S, atol=1e-12)
+    assert sol.r_wp == pytest.approx(math.hypot(1.0, 0.3))
+    # the fields of the solution: the choice and both ranges
+    assert (sol.use, sol.anchor, sol.neighbour) == ("first", 0, 1)
+    assert (sol.r_OA1, sol.r_OA2, sol.r_A1A2) == pytest.approx((1.0, 1.5, 0.5))
+
+
+def test_choose_dynamic_follows_the_relative_velocity_not_the_heading():
+    """A_1 at 0.2 rad, A_n at -1 rad: the heading rule picks A_1; a relative velocity of
+    0.5 m/s backwards (psi = pi) is closer to A_n (2.14 rad against 2.94 rad)."""
+    inter = Intersections.from_polar([1.0, 1.0], [0.2, -1.0])
+    assert goacm.choose_static(inter) == "first"
+    assert goacm.choose_dynamic(inter, (-0.5, 0.0)) == "last"
+    assert goacm.choose_dynamic(inter, (0.0, 0.0)) == "first"  # at rest: the heading rule
+    tie = Intersections.from_polar([1.0, 2.0], [0.5, -0.5])
+    assert goacm.choose_dynamic(tie, (1.0, 0.0)) == "first"
+
+
+def test_merge_keeps_the_ray_indices():
+    a = Intersections.from_polar([1.0, 1.0], [0.3, 0.2], ray_indices=[12, 11])
+    b = Intersections.from_polar([2.0], [-0.4], ray_indices=[3])
+    merged = goacm.merge_intersections([b, a], start_angle=1.0)
+    np.testing.assert_array_equal(merged.ray_indices, [12, 11, 3])
+    np.testing.assert_array_equal(merged.groups, [1, 1, 0])
+
+
+def test_dynamic_centre_on_the_hit_and_deadlock_fields():
+    """B on the hit itself: the safe line points at the robot; that is a deadlock, turned by
+    epsilon to the left for A_1. A head-on B with alpha_tol = 0 is still a deadlock."""
+    inter = Intersections.from_polar([1.0], [0.5])
+    u = np.array([math.cos(0.5), math.sin(0.5)])
+    sol = goacm.dynamic_solution(inter, u, "first", 0.3, epsilon=0.2)
+    np.testing.assert_allclose(sol.safe_point, u - 0.3 * u, atol=1e-12)
+    assert sol.deadlock is True and sol.alpha_1 == pytest.approx(0.2)
+    turned = np.array([-math.cos(0.5 - 0.2), -math.sin(0.5 - 0.2)])  # -u turned by +0.2 rad
+    np.testing.assert_allclose(sol.waypoint[:2], u + 0.3 * turned, atol=1e-12)
+    assert (sol.phi_n, sol.r_OAn) == pytest.approx((0.5, 1.0))
+    head_on = Intersections.from_polar([1.5], [0.0])
+    tight = goacm.dynamic_solution(head_on, (2.0, 0.0), "first", 0.3, 0.25, alpha_tol=0.0)
+    assert tight.deadlock is True and tight.alpha_1 == pytest.approx(0.25)
+    free = goacm.dynamic_solution(inter, (1.3, 0.9), "first", 0.3)
+    assert free.deadlock is False

@@ -159,3 +159,28 @@ def test_substeps_and_argument_errors():
         integrate_dynamics(*args, 0.1, CENTRED, max_substep=0.0)
     with pytest.raises(ValueError, match="max_substep"):
         integrate_dynamics(*args, 0.1, CENTRED, max_substep=math.nan)
+
+
+def test_substeps_are_equal_parts_of_dt_and_the_default_is_5_ms():
+    """dt = 2 s with max_substep = 1 s is two RK4 steps of 1 s (two calls of 1 s each give the
+    same state); the default 5 ms substep is accurate to 1e-9 on a 1.3 s arc."""
+    args = (wheel_speeds(0.5, 0.8, CENTRED), [0.0, 0.0])
+    two, _ = integrate_dynamics([0.0, 0.0, 0.0], *args, 2.0, CENTRED, max_substep=1.0)
+    half, w_half = integrate_dynamics([0.0, 0.0, 0.0], *args, 1.0, CENTRED, max_substep=1.0)
+    again, _ = integrate_dynamics(half, w_half, [0.0, 0.0], 1.0, CENTRED, max_substep=1.0)
+    one, _ = integrate_dynamics([0.0, 0.0, 0.0], *args, 2.0, CENTRED, max_substep=2.0)
+    np.testing.assert_allclose(two, again, rtol=1e-13, atol=1e-15)
+    assert np.abs(two - one).max() > 1e-4
+    q, _ = integrate_dynamics([0.0, 0.0, 0.0], *args, 1.3, CENTRED)
+    R, w = 0.5 / 0.8, 0.8
+    np.testing.assert_allclose(q, [R * math.sin(w * 1.3), R * (1 - math.cos(w * 1.3)), w * 1.3],
+                               rtol=1e-9, atol=1e-12)
+
+
+def test_state_derivative_subtracts_the_disturbance_and_params_errors_name_the_class():
+    from formation_marl.configio import ConfigError
+
+    d = state_derivative([0.0, 0.0, 0.3, 2.0, 1.0], [0.3, -0.2], CENTRED, tau_d=[0.3, -0.2])
+    np.testing.assert_allclose(d[3:], 0.0, atol=1e-15)
+    with pytest.raises(ConfigError, match=r"RobotParams\.r"):
+        RobotParams(r=0.0)
