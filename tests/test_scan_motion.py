@@ -243,6 +243,10 @@ def test_hits_beyond_the_gate_open_a_new_track_and_robots_are_independent():
     assert set(scan(0.04).tolist()) == tid
     later = set(scan(0.10).tolist())
     assert len(later) == 1 and later != tid
+    sm = make()  # the default gate, 0.15 m
+    tid = set(scan(0.0).tolist())
+    assert set(scan(0.12).tolist()) == tid
+    assert set(scan(0.30).tolist()) != tid
     # two robots: the second sees nothing, the first's track is unaffected
     two = ScanMotion(ScanGeometry(ANGLES, R_D), 2, DT)
     for k in range(5):
@@ -257,3 +261,101 @@ def test_hits_beyond_the_gate_open_a_new_track_and_robots_are_independent():
     assert two.tracks[1] == {}
     two.reset()
     assert two.k == 0 and two.tracks == [{}, {}] and (two._track == -1).all()
+
+
+def first_velocity_scan(sm, v=(0.0, 0.4)):
+    """Index of the first scan that reports a velocity for a circle moving at ``v``."""
+    for k in range(40):
+        vel, _, _, hit = feed(sm, np.array([1.5, -0.3]) + np.asarray(v) * sm.dt * k)
+        if vel[hit].any():
+            return k
+    return None
+
+
+def test_the_quarter_window_span_and_the_three_centre_minimum():
+    """A velocity needs >= 3 centres spanning (w - 1) / 4 periods, w = round(window / dt) + 1:
+    w = 14 (0.65 s) -> span 3.25 -> 5th scan; w = 21 (1.0 s) -> span 5 -> 6th scan; a coarse
+    dt = 0.6 s gives w = max(3, 2) = 3 -> span 0.5, but 3 centres -> 3rd scan."""
+    assert first_velocity_scan(make(window_s=0.65)) == 4
+    assert first_velocity_scan(make(window_s=1.0)) == 5
+    coarse = ScanMotion(ScanGeometry(ANGLES, R_D), 1, 0.6)
+    assert first_velocity_scan(coarse, v=(0.0, 0.05)) == 2
+    # w = 3 at dt = 0.6 s: the slope of x = a t^2 over the last 3 centres is 2 a dt (k - 1)
+    coarse = ScanMotion(ScanGeometry(ANGLES, R_D), 1, 0.6)
+    for k in range(6):
+        vel, _, _, hit = feed(coarse, (1.2 + 0.02 * (0.6 * k) ** 2, 0.1))
+    np.testing.assert_allclose(vel[hit][:, 0], 2 * 0.02 * 0.6 * 4, rtol=1e-9)
+
+
+def test_coarse_periods_keep_a_track_for_at_least_one_missed_scan():
+    """timeout = max(1, round(timeout_s / dt)): 0.5 s at dt = 0.5 s is 1 period: one missed
+    scan keeps the track, two drop it."""
+    for gap, same in ((1, True), (2, False)):
+        sm = ScanMotion(ScanGeometry(ANGLES, R_D), 1, 0.5)
+        _, _, t0, hit = feed(sm, (1.5, 0.0))
+        for _ in range(gap):
+            nothing(sm)
+        _, _, t1, hit1 = feed(sm, (1.5, 0.0))
+        assert (set(t0[hit].tolist()) == set(t1[hit1].tolist())) == same
+        assert (int(t0[hit][0]) in sm.tracks[0]) == same  # dropped with the track
+
+
+def test_tracks_move_to_neighbouring_rays_and_ids_start_at_zero():
+    """One hit that moves from ray 30 to ray 31 (2 cm, the robot turned): the same track."""
+    sm = make()
+    cand = [(RADIUS, 1.5, 0.0, True, None, 3)]
+    ids = []
+    for ray in (30, 31):
+        xy = np.zeros((N_RAYS, 2))
+        lab = np.full(N_RAYS, -1)
+        # the same world point seen along two neighbouring rays
+        xy[ray] = [1.2 * math.cos(ANGLES[30]), 1.2 * math.sin(ANGLES[30]) + 0.02 * (ray - 30)]
+        lab[ray] = 0
+        _, _, track = sm.update(xy[None], lab[None], {(0, 0): cand})
+        ids.append(int(track[0, ray]))
+    assert ids == [0, 0]
+    sm.reset()
+    assert sm.chosen == {} and sm.tracks == [{}]
+
+
+def test_only_the_second_robot_sees_the_circle():
+    two = ScanMotion(ScanGeometry(ANGLES, R_D), 2, DT)
+    for k in range(5):
+        c = (1.5, -0.2 + 0.5 * DT * k)
+        xy, lab = circle_hits(c)
+        cands = [(RADIUS, *c, True, None, int((lab >= 0).sum()))]
+        vel, moving, track = two.update(np.stack([np.zeros_like(xy), xy]),
+                                        np.stack([np.full(N_RAYS, -1), lab]), {(1, 0): cands})
+    assert vel.dtype == np.float64 and moving.dtype == bool and track.dtype == np.int64
+    np.testing.assert_allclose(vel[1][lab >= 0], np.tile([0.0, 0.5], ((lab >= 0).sum(), 1)),
+                               atol=1e-9)
+    assert moving[1][lab >= 0].all() and not moving[0].any()
+
+
+def test_static_groups_before_a_circle_and_no_centres_at_all():
+    """A static group (label 0, no candidate) before a circle (label 1) does not stop the
+    circle from being tracked; ``centres`` may be left out entirely."""
+    sm = make()
+    for k in range(5):
+        xy, lab = circle_hits((1.5, -0.2 + 0.5 * DT * k))
+        wall = np.zeros(N_RAYS, dtype=bool)
+        wall[5:8] = True  # rays at the back, 3 m away: a static wall
+        xy[wall] = 1.0 * np.stack([np.cos(ANGLES[wall]), np.sin(ANGLES[wall])], -1)
+        lab = np.where(lab >= 0, 1, -1)
+        lab[wall] = 0
+        cand = [(RADIUS, 1.5, -0.2 + 0.5 * DT * k, True, None, int((lab == 1).sum()))]
+        vel, moving, track = sm.update(xy[None], lab[None], {(0, 1): cand})
+    np.testing.assert_allclose(vel[0][lab == 1], np.tile([0.0, 0.5], ((lab == 1).sum(), 1)),
+                               atol=1e-9)
+    assert (track[0][lab == 0] == -1).all()
+    vel, moving, track = make().update(xy[None], lab[None])
+    assert not vel.any() and (track == -1).all()
+
+
+def test_moving_along_x_uses_the_full_speed():
+    """0.08 m/s along x and 0.06 along y: 0.1 m/s, above moving_speed 0.09 (the y part alone,
+    0.06 m/s, is below it)."""
+    sm = make(moving_speed=0.09)
+    for k in range(14):
+        _, moving, _, hit = feed(sm, np.array([1.5, -0.3]) + np.array([0.08, 0.06]) * DT * k)
+    assert moving[hit].all()

@@ -30,6 +30,11 @@ def test_clockwise_rays_of_a_group_through_the_back():
                                   [2, 1, 0, 71, 70])
     np.testing.assert_array_equal(geo.clockwise_rays(np.array([10, 11, 12])), [12, 11, 10])
     np.testing.assert_array_equal(geo.clockwise_rays(np.array([5])), [5])
+    # two hits through the back (175 deg, -180 deg): counter-clockwise end first
+    np.testing.assert_array_equal(geo.clockwise_rays(np.array([0, 71])), [0, 71])
+    # rays 0, 20, 50 (-180, -80, 70 deg): the largest empty gap is 20 -> 50 (150 deg), so
+    # the sweep starts at 20 and runs clockwise through the back
+    np.testing.assert_array_equal(geo.clockwise_rays(np.array([0, 20, 50])), [20, 0, 50])
     # every ray: all of them once, each next one a ray clockwise (one index lower, mod N)
     every = geo.clockwise_rays(np.arange(N))
     assert sorted(every.tolist()) == list(range(N))
@@ -141,6 +146,62 @@ def test_intersections_constructors():
     assert o.n == 3 and o.index("last") == 2
     t = Intersections.trusted(o.points, o.ranges, o.angles, o.ray_indices, o.groups)
     assert t.n == 3 and t.points is o.points and t.groups is o.groups
+    assert t.ranges is o.ranges and t.angles is o.angles and t.ray_indices is o.ray_indices
+    m = o.reversed_mirror()
+    np.testing.assert_array_equal(m.ray_indices, [7, 8, 9])
+    np.testing.assert_array_equal(m.groups, [1, 3, 2])
+    np.testing.assert_allclose(m.angles, [0.5, 0.0, -0.5])
     # min_range clips to the sensor range and is inf for an empty scan without one
     assert min_range([]) == math.inf
     assert min_range([0.7, 0.2]) == 0.2
+
+
+def test_group_hits_passes_full_circle_on():
+    r = np.full(N, 3.0)
+    r[[70, 71, 0, 1]] = 1.0
+    assert [g.n for g in group_hits(r, ANG, 3.0)] == [4]  # detected: 360 degrees
+    assert sorted(g.n for g in group_hits(r, ANG, 3.0, full_circle=False)) == [2, 2]
+
+
+def test_from_polar_sweeps_from_the_given_start_and_reads_row_vectors():
+    """Hits at 2, -2 and 0 rad: from a start at 0.1 rad the sweep meets 0, -2, then 2 rad; the
+    largest-gap rule (no start) would begin at 2 rad."""
+    o = Intersections.from_polar([1.0, 2.0, 3.0], [2.0, -2.0, 0.0], start_angle=0.1)
+    np.testing.assert_allclose(o.angles, [0.0, -2.0, 2.0])
+    np.testing.assert_allclose(Intersections.from_polar([1.0, 2.0, 3.0],
+                                                        [2.0, -2.0, 0.0]).angles,
+                               [2.0, 0.0, -2.0])
+    row = Intersections.from_polar([[1.0, 2.0]], [[0.3, -0.3]], ray_indices=[[4, 3]],
+                                   groups=[[0, 0]])
+    assert row.n == 2
+    np.testing.assert_array_equal(row.ray_indices, [4, 3])
+    np.testing.assert_allclose(row.ranges, [1.0, 2.0])
+
+
+def test_intersections_constructor_errors_name_the_array_and_accept_row_vectors():
+    with pytest.raises(ValueError, match=r"^Intersections: needs at least one point \(n >= 1\)$"):
+        Intersections(np.zeros((0, 2)), [], [])
+    with pytest.raises(ValueError, match=r"^Intersections\.ranges: all values must be finite$"):
+        Intersections([[1.0, 0.0]], [math.nan], [0.0])
+    with pytest.raises(ValueError, match=r"^Intersections\.angles: all values must be finite$"):
+        Intersections([[1.0, 0.0]], [1.0], [math.nan])
+    with pytest.raises(ValueError, match=r"^Intersections\.ranges: must be >= 0 m$"):
+        Intersections([[1.0, 0.0]], [-1.0], [0.0])
+    row = Intersections([[1.0, 0.0, 0.0, 2.0]], [[1.0, 2.0]], [[0.0, 4 * math.pi]])
+    assert row.n == 2
+    np.testing.assert_allclose(row.points, [[1.0, 0.0], [0.0, 2.0]])
+    np.testing.assert_allclose(row.angles, [0.0, 0.0], atol=1e-12)
+
+
+def test_scan_geometry_defaults_precomputed_points_and_small_thresholds():
+    ang = np.radians(np.arange(-30.0, 31.0, 5.0))
+    r = np.full(ang.size, 3.0)
+    r[[3, 4, 6, 7]] = 1.0  # one dropped ray: split unless bridged (default: not)
+    geo = ScanGeometry(ang, 3.0)
+    lab = geo.labels(r)
+    assert sorted(set(lab.tolist()) - {-1}) == [0, 1]
+    np.testing.assert_array_equal(geo.labels(r, *geo.points(r)), lab)
+    # absolute gaps and factors below 1 are valid; a factor of 0.5 puts the threshold
+    # (0.5 * 0.0872 + 0.001 m) below the 0.0872 m between adjacent hits: every hit alone
+    assert len(group_hits(r, ang, 3.0, gap=0.5, bridge=1)) == 1
+    assert len(group_hits(r, ang, 3.0, gap_factor=0.5)) == 4
