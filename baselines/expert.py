@@ -24,7 +24,7 @@ all its followers at once (numpy over followers and rays):
    Otherwise the eq. (8) formation waypoint.
 5. **Safety layer** (an extension, :mod:`formation_marl.baselines.safety`, ``safety=None``
    turns it off): the (26) command ``(v, w)`` is checked against the scan and replaced only if
-   it would bring the hull within ``SafetyConfig.margin`` of a sensed point.
+   it would bring the hull within ``SafetyConfig.resolved_margin`` of a sensed point.
 6. **Tracking stack** (:mod:`formation_marl.baselines.tracking`): (28) -> (37)/(40) ->
    ``tau / tau_max``.
 """
@@ -80,6 +80,13 @@ class ExpertConfig:
             way is clear or the obstacle is beyond the band (a robot passing along the safe line
             ``r_s = r_p`` sits on the shell boundary and sees ``|phi_wd|`` near ``pi/2`` for a
             while; with the paper's rule the flag flickers on and off there).
+        release_confirm_s: a release (any reason but ``orbit`` and ``nothing_sensed``) takes
+            effect only once its condition has held for this long (s) without a break; until
+            then the robot keeps tracking its last GOACM waypoint (reason
+            ``release_pending``; released early when that waypoint is reached or behind it).
+            Each range reading is noisy on its own, so "the way is clear" or "outside the
+            shell" read from one scan flips back and forth while the robot is near the
+            boundary; 0 = release at once.
         phi_hysteresis: hysteresis on Case 1 (rad): a robot that is not avoiding starts only
             if ``|phi_wd| < pi/2 - phi_hysteresis`` (the paper: ``pi/2``).
         encounter_memory_s: GOACM that restarts within this time (s) on the obstacle it was
@@ -154,6 +161,7 @@ class ExpertConfig:
     shell_margin: float | None = field(default=None, metadata=_NONNEG)
     static_safe_factor: float = field(default=0.75, metadata=bounds(0.0, 1.0))
     release_margin: float = field(default=0.1, metadata=_NONNEG)
+    release_confirm_s: float = field(default=0.5, metadata=_NONNEG)
     phi_hysteresis: float = field(default=0.3, metadata=bounds(0.0, 1.5))
     encounter_memory_s: float = field(default=3.0, metadata=_NONNEG)
     max_turn: float = field(default=1.5 * math.pi, metadata=_POS)
@@ -291,7 +299,8 @@ class ExpertPolicy(BasePolicy):
         # the safety margin never exceeds half the free space of the static shell: the layer
         # must not stop a robot before GOACM (the planner) sees the obstacle in its shell
         margin = (None if c.safety is None else
-                  np.minimum(c.safety.margin, 0.5 * (self._r_p["goacm_static"] - self.hull)))
+                  np.minimum(c.safety.resolved_margin,
+                             0.5 * (self._r_p["goacm_static"] - self.hull)))
         self._held_back = np.zeros(len(sl), dtype=np.int64)  # periods the layer held it
         self.safety = (None if c.safety is None else
                        SafetyFilter([s.body_radius for s in sl], [s.v_max for s in sl],
@@ -543,7 +552,20 @@ class ExpertPolicy(BasePolicy):
             # restarts GOACM only while it is in the straight way to the formation waypoint
             p.start = False
             p.decision = goacm.BlockADecision(False, False, "moving_away")
+        self._confirm_release(p, mem)
         p.use = p.own_use
+
+    def _confirm_release(self, p: _Plan, mem: _Memory) -> None:
+        """Debounce of the release (``release_confirm_s``): an avoiding robot whose release
+        condition holds this period gets reason ``release_pending`` and keeps tracking its last
+        GOACM waypoint (:meth:`act`) until the condition has held for ``release_confirm_s``,
+        the waypoint is reached or behind it; a period in which GOACM runs again in between
+        continues the same avoidance. Not for ``orbit`` (the encounter is given up) or when
+        nothing is sensed (no obstacle to plan around)."""
+        if mem.avoiding and not p.start and p.inter is not None and p.decision is not None \
+                and p.decision.reason != "orbit" and self.config.release_confirm_s > 0:
+            p.decision = goacm.BlockADecision(False, p.decision.obstacle_free,
+                                              "release_pending")
 
     def _closing_in(self, p: _Plan) -> bool:
         """A moving GOACM obstacle closes in on the robot with a time to contact below
@@ -754,11 +776,16 @@ class ExpertPolicy(BasePolicy):
                 mem.avoiding, mem.mode, mem.use = True, p.kind, p.use
                 mem.near = self._odom_point(k, p.inter.points[int(np.argmin(p.inter.ranges))])
             elif mem.avoiding and mem.held is not None and p.decision is not None \
-                    and p.decision.reason in ("outside_shell", "nothing_sensed"):
+                    and p.decision.reason in ("outside_shell", "nothing_sensed",
+                                              "release_pending"):
+                # hold the last GOACM waypoint (hold_max_s; release_confirm_s while a release
+                # waits for confirmation) until it is reached or behind the robot
                 mem.held_steps += 1
                 body = self._to_body(poses[k], mem.held)
+                limit = (max(c.hold_max_s, c.release_confirm_s)
+                         if p.decision.reason == "release_pending" else c.hold_max_s)
                 if (float(np.hypot(*body)) < c.reach_tol or body[0] <= 0.0
-                        or mem.held_steps * L.specs[k].dt > c.hold_max_s):
+                        or mem.held_steps * L.specs[k].dt >= limit):
                     mem.release(self._period)
             else:
                 mem.release(self._period)

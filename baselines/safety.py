@@ -20,14 +20,18 @@ Model (all in the robot's body frame at the current period):
 
 A command is ADMISSIBLE when its clearance stays at or above ``min(margin, c_now - slack)``
 (``c_now`` the clearance now: a robot already inside the margin may keep its distance or move
-away, never close in). The nominal command passes unchanged when admissible; otherwise the
-admissible command of a ``(v, w)`` grid (plus the nominal ``v`` and ``w`` lines) closest to the
-nominal one is taken (cost ``(v - v_n)^2 + w_weight (w - w_n)^2``, plus ``hold_weight`` times
-the same distance to the command the filter chose in the previous period if it replaced that
-one too: with noisy ranges the admissible set flickers from one scan to the next, and a filter
-that jumps between far-apart commands -- left turn, right turn, reverse -- leaves the wheels
-(which follow with a slew limit) going nowhere), and if none is admissible the one with the
-largest clearance. :meth:`SafetyFilter.reset` forgets the previous period (episode start).
+away, never close in); the margin defaults to ``noise_sigmas`` standard deviations of the range
+noise. A robot whose command was replaced in the previous period gets its nominal command back
+only when that clears the bound by ``release_band`` (a latch: with noisy ranges the nominal
+command's clearance flickers around the bound). The nominal command passes unchanged when
+admissible; otherwise the admissible command of a ``(v, w)`` grid (plus the nominal ``v`` and
+``w`` lines) closest to the nominal one is taken (cost ``(v - v_n)^2 + w_weight (w - w_n)^2``,
+plus ``hold_weight`` times the same distance to the command the filter chose in the previous
+period if it replaced that one too: with noisy ranges the admissible set flickers from one scan
+to the next, and a filter that jumps between far-apart commands -- left turn, right turn,
+reverse -- leaves the wheels (which follow with a slew limit) going nowhere), and if none is
+admissible the one with the largest clearance.
+:meth:`SafetyFilter.reset` forgets the previous period (episode start).
 Cost: one ``(horizon samples x points)`` evaluation per period for the nominal commands of all
 robots at once, the grid only where the nominal fails.
 """
@@ -51,26 +55,48 @@ class SafetyConfig:
     """Parameters of :class:`SafetyFilter` (SI units).
 
     Attributes:
-        margin: free space (m) kept between the hull and every sensed point.
+        range_noise: standard deviation (m) of the range readings the layer is designed for
+            (the range finder's datasheet figure; the fault suite's sensor has 3 cm).
+        margin: free space (m) kept between the hull and every sensed point; None =
+            ``noise_sigmas * range_noise`` (a point read ``noise_sigmas`` standard deviations
+            too far still keeps the hull off the surface).
+        noise_sigmas: see ``margin`` and ``release_band``.
+        release_band: hysteresis (m) of the return to the nominal command: a robot whose
+            command the layer replaced gets the nominal one back only when its predicted
+            clearance clears the required one by this much (one noisy scan that happens to
+            read the obstacle a little farther away does not hand the wheels back to a command
+            that the next scan rejects again); None = ``range_noise``.
         slack: a robot already inside the margin may lose at most this much (m) more.
         horizon_static, horizon_moving: look-ahead (s) against static / moving points.
         dt_pred: prediction step (s).
         accel: slew limit (m/s^2) of the speed in the prediction (the tracking stack's
             ``accel_max``).
-        reverse_speed: slowest (most negative) speed the filter may command (m/s).
+        reverse_speed: slowest (most negative) speed the filter may command (m/s); None =
+            ``reverse_fraction * v_max``.
+        reverse_fraction: see ``reverse_speed``: the fastest mover the robot is designed to
+            escape, as a fraction of its ``v_max`` (``random_clutter`` guarantees movers slower
+            than ``mover_speed_frac = 0.5`` of it, docs/scenarios.md). The range finder sees all
+            around; a reverse capped below a mover's speed can only keep the distance to a
+            mover that comes at the robot, never gain any (the old fixed 0.3 m/s cap did
+            exactly that against 0.3 m/s movers); full ``v_max`` backwards drove a column
+            follower into its team-mate.
         n_v, n_w: grid sizes over ``[-reverse_speed, v_max]`` and ``[-w_max, w_max]``.
         w_weight: weight (m^2 / rad^2) of the turn-rate change in the cost.
         hold_weight: weight of the distance to the previous period's replacement command
             (0 = memoryless).
     """
 
-    margin: float = field(default=0.06, metadata=bounds(0.0, None))
+    range_noise: float = field(default=0.03, metadata=bounds(0.0, None))
+    margin: float | None = field(default=None, metadata=bounds(0.0, None))
+    noise_sigmas: float = field(default=2.0, metadata=bounds(0.0, None))
+    release_band: float | None = field(default=None, metadata=bounds(0.0, None))
     slack: float = field(default=0.01, metadata=bounds(0.0, None))
     horizon_static: float = field(default=0.8, metadata=_POS)
     horizon_moving: float = field(default=2.0, metadata=_POS)
     dt_pred: float = field(default=0.1, metadata=_POS)
     accel: float = field(default=3.0, metadata=_POS)
-    reverse_speed: float = field(default=0.3, metadata=bounds(0.0, None))
+    reverse_speed: float | None = field(default=None, metadata=bounds(0.0, None))
+    reverse_fraction: float = field(default=0.5, metadata=bounds(0.0, 1.0))
     n_v: int = field(default=9, metadata=bounds(2, 64))
     n_w: int = field(default=9, metadata=bounds(2, 64))
     w_weight: float = field(default=0.05, metadata=bounds(0.0, None))
@@ -78,6 +104,16 @@ class SafetyConfig:
 
     def __post_init__(self) -> None:
         validate(self, "SafetyConfig")
+
+    @property
+    def resolved_margin(self) -> float:
+        """``margin``, or ``noise_sigmas * range_noise`` when it is None (m)."""
+        return self.noise_sigmas * self.range_noise if self.margin is None else self.margin
+
+    @property
+    def resolved_release_band(self) -> float:
+        """``release_band``, or ``range_noise`` when it is None (m)."""
+        return self.range_noise if self.release_band is None else self.release_band
 
 
 class SafetyFilter:
@@ -88,8 +124,8 @@ class SafetyFilter:
         hull: robot hull radii (m), ``(n,)`` (or one value).
         v_max, w_max: velocity constraints (m/s, rad/s), ``(n,)`` (or one value).
         config: :class:`SafetyConfig`.
-        margin: per-robot margins (m) replacing ``config.margin`` (e.g. scaled to small
-            robots).
+        margin: per-robot margins (m) replacing ``config.resolved_margin`` (e.g. scaled to
+            small robots).
     """
 
     def __init__(self, hull, v_max, w_max, config: SafetyConfig | None = None,
@@ -97,7 +133,7 @@ class SafetyFilter:
         self.config = c = config if config is not None else SafetyConfig()
         self.hull = np.atleast_1d(np.asarray(hull, dtype=float))
         n = self.hull.size
-        self.margin = np.broadcast_to(np.asarray(c.margin if margin is None else margin,
+        self.margin = np.broadcast_to(np.asarray(c.resolved_margin if margin is None else margin,
                                                  dtype=float), (n,)).copy()
         self.v_max = np.broadcast_to(np.asarray(v_max, dtype=float), (n,)).copy()
         self.w_max = np.broadcast_to(np.asarray(w_max, dtype=float), (n,)).copy()
@@ -106,7 +142,9 @@ class SafetyFilter:
         self.static_steps = int(np.searchsorted(self.t, c.horizon_static + 1e-9))
         self._grids = []
         for k in range(n):
-            v = np.linspace(-c.reverse_speed, self.v_max[k], c.n_v)
+            rev = (c.reverse_fraction * self.v_max[k] if c.reverse_speed is None
+                   else c.reverse_speed)
+            v = np.linspace(-rev, self.v_max[k], c.n_v)
             w = np.linspace(-self.w_max[k], self.w_max[k], c.n_w)
             gv, gw = (a.reshape(-1) for a in np.meshgrid(v, w, indexing="ij"))
             self._grids.append((gv, gw, v, w))
@@ -169,7 +207,10 @@ class SafetyFilter:
         c_now = np.sqrt(np.min(px * px + py * py, axis=1)) - hull
         need = np.minimum(self.margin[rows], c_now - c.slack)
         x, y = self._paths(v_out[rows], w_out[rows], np.asarray(v0, dtype=float)[rows])
-        ok = self._clearance(x, y, px, py, ux, uy, moving, hull) >= need
+        # a robot the layer replaced last period gets its nominal command back only with the
+        # release band to spare (hysteresis on the noisy clearance)
+        band = np.where(self._replaced[rows], c.resolved_release_band, 0.0)
+        ok = self._clearance(x, y, px, py, ux, uy, moving, hull) >= need + band
         for i in np.flatnonzero(~ok):
             k = int(rows[i])
             gv, gw, v_line, w_line = self._grids[k]

@@ -355,3 +355,27 @@ def test_predict_on_comms_loss_moves_the_held_waypoint_along_21_23():
     np.testing.assert_allclose(
         run(ExpertConfig(predict_on_comms_loss=False), seq)[-1]["tracking_error"][:2],
         [1.0, 0.0], atol=1e-6)
+
+
+def test_release_confirm_debounces_a_release_read_from_flickering_scans():
+    """An obstacle in the shell, then scans that alternate between "beyond the release band"
+    and "in the shell" (a robot on the boundary under range noise), then the obstacle beyond
+    the band for good: with ``release_confirm_s = 0`` the avoidance flag switches with every
+    scan; with the default 0.5 s it stays on through the flicker and ends once the obstacle has
+    been beyond the band for 0.5 s."""
+    spec = make_spec()
+    inside = make_obs(spec, ranges=cast([(0.55, -0.15, 0.12)]), E_q=AHEAD)   # surface ~0.45 m
+    beyond = make_obs(spec, ranges=cast([(0.95, -0.15, 0.12)]), E_q=AHEAD)   # surface ~0.84 m
+    seq = [inside] + [beyond, inside] * 6 + [beyond] * 40
+
+    def switches(flags):
+        return int(np.count_nonzero(np.diff(np.concatenate([[0], flags]))))
+
+    flags = np.array([d["avoiding"] for d in run(ExpertConfig(release_confirm_s=0.0), seq)])
+    assert switches(flags[:13]) == 13
+    diags = run(ExpertConfig(), seq)
+    flags = np.array([d["avoiding"] for d in diags])
+    assert flags[:13].all() and switches(flags) == 2
+    off = int(np.flatnonzero(~flags)[0])
+    assert off - 13 == pytest.approx(0.5 / DT, abs=1)
+    assert {d["reason"] for d in diags[14:off]} == {"release_pending"}

@@ -155,3 +155,47 @@ def test_goacm_is_the_expert_without_the_safety_layer():
     env = formation_v0.parallel_env(scenario="paper_static")
     assert make_policy("goacm", env, env.possible_agents).safety is None
     assert make_policy("expert", env, env.possible_agents).safety is not None
+
+
+def test_reverse_up_to_v_max_escapes_a_mover_faster_than_the_old_cap():
+    """A wide front of points 0.4 m ahead closing at 0.5 m/s (a mover coming head-on, wider
+    than the robot can turn out of in time): with reverse capped at 0.3 m/s (the old default)
+    no command keeps the margin and the best one still loses clearance; with the default
+    (reverse up to ``reverse_fraction * v_max`` = 0.5 m/s here, as fast as the
+    mover) the replacement keeps the margin over the whole horizon (our own
+    integration of the arc)."""
+    pts, hit, vel = _wall(0.6, np.linspace(-1.0, 1.0, 21), vel=(-0.5, 0.0))
+    args = (np.array([0.5]), np.array([0.0]), np.array([0.0]), pts, hit, vel)
+    capped = _filter(reverse_speed=0.3).filter(*args)
+    free = _filter().filter(*args)
+    assert capped[2][0] and free[2][0]
+    c_now = 0.6 - HULL
+    assert _closest_approach(capped[0][0], capped[1][0], 0.0, pts[0], vel[0], 2.0) < c_now - 0.1
+    assert _closest_approach(free[0][0], free[1][0], 0.0, pts[0], vel[0], 2.0) >= \
+        SafetyConfig().resolved_margin - 0.01
+    assert free[0][0] < -0.3
+
+
+def test_release_band_latches_the_replacement_against_a_flickering_clearance():
+    """A robot driving at a wall is replaced; the next scan reads the wall a little farther
+    (standing still would keep ``margin + band / 2``): with the band the replacement stays on
+    (the nominal command does not get the wheels back for one lucky scan); without it the
+    nominal passes; with the wall clearly clear (``margin + 2 band``) it passes either way."""
+    cfg = SafetyConfig()
+    m, band = cfg.resolved_margin, cfg.resolved_release_band
+    assert (m, band) == (2 * cfg.range_noise, cfg.range_noise)
+    ys = np.linspace(-0.6, 0.6, 13)
+    stop = (np.array([0.0]), np.array([0.0]), np.array([0.0]))
+    for release_band, latched in ((None, True), (0.0, False)):
+        f = _filter(release_band=release_band)
+        assert f.filter(np.array([1.0]), np.array([0.0]), np.array([0.5]),
+                        *_wall(HULL + m + 0.02, ys))[2][0]
+        assert f.filter(*stop, *_wall(HULL + m + 0.5 * band, ys))[2][0] == latched
+        assert not f.filter(*stop, *_wall(HULL + m + 2.0 * band, ys))[2][0]
+
+
+def test_safety_margin_defaults_to_noise_sigmas_times_the_range_noise():
+    assert SafetyConfig(range_noise=0.01, noise_sigmas=3.0).resolved_margin == pytest.approx(0.03)
+    assert SafetyConfig(margin=0.1).resolved_margin == 0.1
+    with pytest.raises(ConfigError, match="range_noise"):
+        SafetyConfig(range_noise=-0.01)
