@@ -86,7 +86,9 @@ class ExpertConfig:
             ``release_pending``; released early when that waypoint is reached or behind it).
             Each range reading is noisy on its own, so "the way is clear" or "outside the
             shell" read from one scan flips back and forth while the robot is near the
-            boundary; 0 = release at once.
+            boundary; 0 (the default) = release at once. Off by default: 0.5 s measured on
+            held-out worlds (docs/expert.md) gave no gain in collision-free episodes and a
+            larger formation RMS, and failed the paper_static heading-convergence test.
         phi_hysteresis: hysteresis on Case 1 (rad): a robot that is not avoiding starts only
             if ``|phi_wd| < pi/2 - phi_hysteresis`` (the paper: ``pi/2``).
         encounter_memory_s: GOACM that restarts within this time (s) on the obstacle it was
@@ -161,7 +163,7 @@ class ExpertConfig:
     shell_margin: float | None = field(default=None, metadata=_NONNEG)
     static_safe_factor: float = field(default=0.75, metadata=bounds(0.0, 1.0))
     release_margin: float = field(default=0.1, metadata=_NONNEG)
-    release_confirm_s: float = field(default=0.5, metadata=_NONNEG)
+    release_confirm_s: float = field(default=0.0, metadata=_NONNEG)
     phi_hysteresis: float = field(default=0.3, metadata=bounds(0.0, 1.5))
     encounter_memory_s: float = field(default=3.0, metadata=_NONNEG)
     max_turn: float = field(default=1.5 * math.pi, metadata=_POS)

@@ -65,14 +65,18 @@ class SafetyConfig:
             command the layer replaced gets the nominal one back only when its predicted
             clearance clears the required one by this much (one noisy scan that happens to
             read the obstacle a little farther away does not hand the wheels back to a command
-            that the next scan rejects again); None = ``range_noise``.
+            that the next scan rejects again); None = ``range_noise``; 0 (the default) = no
+            latch.
         slack: a robot already inside the margin may lose at most this much (m) more.
         horizon_static, horizon_moving: look-ahead (s) against static / moving points.
         dt_pred: prediction step (s).
         accel: slew limit (m/s^2) of the speed in the prediction (the tracking stack's
             ``accel_max``).
-        reverse_speed: slowest (most negative) speed the filter may command (m/s); None =
-            ``reverse_fraction * v_max``.
+        reverse_speed: slowest (most negative) speed the filter may command (m/s), 0.3 by
+            default; None = ``reverse_fraction * v_max``. The latch and the faster reverse are
+            OFF by default: together they broke the paper's Table 1 ordering (rectangle,
+            follower_0 distance RMS) and gave no measured gain on held-out random worlds
+            (docs/expert.md).
         reverse_fraction: see ``reverse_speed``: the fastest mover the robot is designed to
             escape, as a fraction of its ``v_max`` (``random_clutter`` guarantees movers slower
             than ``mover_speed_frac = 0.5`` of it, docs/scenarios.md). The range finder sees all
@@ -89,13 +93,13 @@ class SafetyConfig:
     range_noise: float = field(default=0.03, metadata=bounds(0.0, None))
     margin: float | None = field(default=None, metadata=bounds(0.0, None))
     noise_sigmas: float = field(default=2.0, metadata=bounds(0.0, None))
-    release_band: float | None = field(default=None, metadata=bounds(0.0, None))
+    release_band: float | None = field(default=0.0, metadata=bounds(0.0, None))
     slack: float = field(default=0.01, metadata=bounds(0.0, None))
     horizon_static: float = field(default=0.8, metadata=_POS)
     horizon_moving: float = field(default=2.0, metadata=_POS)
     dt_pred: float = field(default=0.1, metadata=_POS)
     accel: float = field(default=3.0, metadata=_POS)
-    reverse_speed: float | None = field(default=None, metadata=bounds(0.0, None))
+    reverse_speed: float | None = field(default=0.3, metadata=bounds(0.0, None))
     reverse_fraction: float = field(default=0.5, metadata=bounds(0.0, 1.0))
     n_v: int = field(default=9, metadata=bounds(2, 64))
     n_w: int = field(default=9, metadata=bounds(2, 64))

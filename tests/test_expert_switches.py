@@ -361,8 +361,8 @@ def test_release_confirm_debounces_a_release_read_from_flickering_scans():
     """An obstacle in the shell, then scans that alternate between "beyond the release band"
     and "in the shell" (a robot on the boundary under range noise), then the obstacle beyond
     the band for good: with ``release_confirm_s = 0`` the avoidance flag switches with every
-    scan; with the default 0.5 s it stays on through the flicker and ends once the obstacle has
-    been beyond the band for 0.5 s."""
+    scan (the default); with 0.5 s it stays on through the flicker and ends once the obstacle
+    has been beyond the band for 0.5 s."""
     spec = make_spec()
     inside = make_obs(spec, ranges=cast([(0.55, -0.15, 0.12)]), E_q=AHEAD)   # surface ~0.45 m
     beyond = make_obs(spec, ranges=cast([(0.95, -0.15, 0.12)]), E_q=AHEAD)   # surface ~0.84 m
@@ -373,7 +373,8 @@ def test_release_confirm_debounces_a_release_read_from_flickering_scans():
 
     flags = np.array([d["avoiding"] for d in run(ExpertConfig(release_confirm_s=0.0), seq)])
     assert switches(flags[:13]) == 13
-    diags = run(ExpertConfig(), seq)
+    assert ExpertConfig().release_confirm_s == 0.0
+    diags = run(ExpertConfig(release_confirm_s=0.5), seq)
     flags = np.array([d["avoiding"] for d in diags])
     assert flags[:13].all() and switches(flags) == 2
     off = int(np.flatnonzero(~flags)[0])

@@ -159,7 +159,7 @@ def test_goacm_is_the_expert_without_the_safety_layer():
 
 def test_reverse_up_to_v_max_escapes_a_mover_faster_than_the_old_cap():
     """A wide front of points 0.4 m ahead closing at 0.5 m/s (a mover coming head-on, wider
-    than the robot can turn out of in time): with reverse capped at 0.3 m/s (the old default)
+    than the robot can turn out of in time): with reverse capped at 0.3 m/s (the default)
     no command keeps the margin and the best one still loses clearance; with the default
     (reverse up to ``reverse_fraction * v_max`` = 0.5 m/s here, as fast as the
     mover) the replacement keeps the margin over the whole horizon (our own
@@ -167,7 +167,7 @@ def test_reverse_up_to_v_max_escapes_a_mover_faster_than_the_old_cap():
     pts, hit, vel = _wall(0.6, np.linspace(-1.0, 1.0, 21), vel=(-0.5, 0.0))
     args = (np.array([0.5]), np.array([0.0]), np.array([0.0]), pts, hit, vel)
     capped = _filter(reverse_speed=0.3).filter(*args)
-    free = _filter().filter(*args)
+    free = _filter(reverse_speed=None).filter(*args)
     assert capped[2][0] and free[2][0]
     c_now = 0.6 - HULL
     assert _closest_approach(capped[0][0], capped[1][0], 0.0, pts[0], vel[0], 2.0) < c_now - 0.1
@@ -181,7 +181,8 @@ def test_release_band_latches_the_replacement_against_a_flickering_clearance():
     (standing still would keep ``margin + band / 2``): with the band the replacement stays on
     (the nominal command does not get the wheels back for one lucky scan); without it the
     nominal passes; with the wall clearly clear (``margin + 2 band``) it passes either way."""
-    cfg = SafetyConfig()
+    cfg = SafetyConfig(release_band=None)
+    assert SafetyConfig().resolved_release_band == 0.0  # off by default
     m, band = cfg.resolved_margin, cfg.resolved_release_band
     assert (m, band) == (2 * cfg.range_noise, cfg.range_noise)
     ys = np.linspace(-0.6, 0.6, 13)
@@ -197,5 +198,6 @@ def test_release_band_latches_the_replacement_against_a_flickering_clearance():
 def test_safety_margin_defaults_to_noise_sigmas_times_the_range_noise():
     assert SafetyConfig(range_noise=0.01, noise_sigmas=3.0).resolved_margin == pytest.approx(0.03)
     assert SafetyConfig(margin=0.1).resolved_margin == 0.1
+    assert SafetyConfig().resolved_margin == pytest.approx(0.06)
     with pytest.raises(ConfigError, match="range_noise"):
         SafetyConfig(range_noise=-0.01)

@@ -90,6 +90,7 @@ def test_summarise_counts_rates_and_costs():
     assert e["seeds"] == (0, 3)
     assert e["distance_error_rms_m"] == pytest.approx(0.25)
     assert e["switches_max_per_obstacle"] == 3 and e["episodes_switches_le_2"] == 3
+    assert e["switches_per_episode"] == pytest.approx((2 + 6 + 2 + 2) / 4)
     assert e["min_clearance_m"] == pytest.approx(0.04)
     # 0.2 s over 4 episodes x 100 steps x 2 followers; 0.1 s over 4 x 100 env steps
     assert e["policy_us_per_follower_step"] == pytest.approx(1e6 * 0.8 / 800)

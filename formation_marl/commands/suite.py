@@ -14,7 +14,8 @@ Examples::
   noise + dropout + disturbance) for ``--policies`` (default: ``expert``, ``goacm`` = the
   paper's GOACM without the safety layer, ``apfm``) on worlds ``seed .. seed + worlds - 1``.
   Prints one row per cell: collision-free episodes (and the Wilson 95 % interval), mean RMS
-  distance / bearing errors, how many episodes keep to <= 2 avoidance switches per obstacle,
+  distance / bearing errors, the mean avoidance switches per episode, how many episodes keep to
+  <= 2 avoidance switches per obstacle,
   the smallest clearance, the policy's and the env's cost per step.
 * ``faults``: the same table over the fault conditions (sensor noise 3 cm std, 3.5 % ray
   dropout, comms loss, |tau_d| <= 3 N m, all combined) for one setting (default ``defaults``).
@@ -95,7 +96,8 @@ def _print_rows(rows: list[dict]) -> None:
               f"{r['collision_free']:>6d}/{r['episodes']:<4d} "
               f"{100 * r['collision_free_rate']:5.1f}%"
               f" [{100 * lo:4.1f},{100 * hi:5.1f}] {r['distance_error_rms_m']:8.3f} "
-              f"{r['bearing_error_rms_rad']:8.3f} {r['episodes_switches_le_2']:>4d}/"
+              f"{r['bearing_error_rms_rad']:8.3f} {r['switches_per_episode']:6.1f} "
+              f"{r['episodes_switches_le_2']:>4d}/"
               f"{r['episodes']:<3d} {clear:>9s} {r['policy_us_per_follower_step']:12.0f} "
               f"{r['env_us_per_step']:8.0f}")
 

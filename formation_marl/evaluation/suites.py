@@ -228,7 +228,9 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def summarise(scores: Sequence[EpisodeScore]) -> list[dict]:
     """One row per (setting, condition, policy): collision-free count / rate / Wilson interval,
-    mean RMS distance and bearing errors, switch statistics, clearances, costs."""
+    mean RMS distance and bearing errors, switch statistics (the largest count per
+    obstacle, episodes with <= 2 per obstacle, the mean switches per episode), clearances,
+    costs."""
     cells: dict[tuple, list[EpisodeScore]] = {}
     for s in scores:
         cells.setdefault((s.setting, s.condition, s.policy), []).append(s)
@@ -248,6 +250,7 @@ def summarise(scores: Sequence[EpisodeScore]) -> list[dict]:
             "distance_error_rms_m": float(np.mean([g.distance_error_rms_m for g in group])),
             "bearing_error_rms_rad": float(np.mean([g.bearing_error_rms_rad for g in group])),
             "switches_max_per_obstacle": int(max(g.switches_max_per_obstacle for g in group)),
+            "switches_per_episode": float(np.mean([g.switches for g in group])),
             "episodes_switches_le_2": sum(g.switches_max_per_obstacle <= 2 for g in group),
             "min_clearance_m": min(clear) if clear else None,
             "policy_us_per_follower_step": 1e6 * sum(g.policy_s for g in group) / max(steps, 1),
