@@ -84,7 +84,8 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
     # the env's task: observations, rewards, episode end (envs/task.py since the restructure)
     "env": (["formation_marl/envs/task.py"],
             ["tests/test_rewards.py", "tests/test_comms_range.py", "tests/test_env_observations.py",
-             "tests/test_env_behaviour.py", "tests/test_env_api.py", "tests/test_env_docs.py"]),
+             "tests/test_env_behaviour.py", "tests/test_env_api.py", "tests/test_env_docs.py",
+             "tests/test_task_spec.py", "tests/test_task_edges.py"]),
     # the expert's perception and decision code
     "expert": (["formation_marl/baselines/expert.py"],
                ["tests/test_expert.py", "tests/test_expert_switches.py"]),
