@@ -5,7 +5,6 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
-import platform
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -58,18 +57,17 @@ def dump_json(doc: Any, path: str | Path, compact: bool = False) -> Path:
     return atomic_write_text(path, json_text(doc, compact))
 
 
+#: the distributions that decide an episode
+_EPISODE_PACKAGES = ("formation-marl", "pettingzoo", "gymnasium", "pymunk", "numpy")
+
+
 def versions() -> dict[str, str]:
-    """Versions of the packages that decide an episode (and of Python)."""
-    import gymnasium
-    import numpy
-    import pettingzoo
-    import pymunk
+    """Versions of the packages that decide an episode (and of Python), keyed by import name
+    (``formation_marl``, ...): :func:`formation_marl.evaluation.provenance.package_versions`."""
+    from formation_marl.evaluation.provenance import package_versions
 
-    from formation_marl import __version__
-
-    return {"formation_marl": __version__, "pettingzoo": pettingzoo.__version__,
-            "gymnasium": gymnasium.__version__, "pymunk": pymunk.version,
-            "numpy": numpy.__version__, "python": platform.python_version()}
+    return {name.replace("-", "_"): version
+            for name, version in package_versions(_EPISODE_PACKAGES).items()}
 
 
 def provenance() -> dict[str, Any]:
