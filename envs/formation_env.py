@@ -9,6 +9,7 @@ from the paper's math). The docstring of :class:`FormationEnv` is the specificat
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Mapping
 from math import isfinite
@@ -30,7 +31,7 @@ from formation_marl.envs.task import (
     reward_weights,
 )
 from formation_marl.sim.config import check_seed
-from formation_marl.sim.scenarios import resolve_scenario
+from formation_marl.sim.scenarios import UnbuildableWorld, first_buildable, resolve_scenario
 
 __all__ = ["OBS_BLOCKS", "POS_CLIP_M", "REWARD_TERMS", "WAYPOINT_VEL_CLIP", "FormationEnv"]
 
@@ -145,7 +146,10 @@ class FormationEnv(ParallelEnv):
     * ``resample_world``: ``False`` (default) keeps one world; ``True`` (generator scenarios
       such as ``random_clutter`` only) draws a new world every ``reset`` from the generator
       with a world seed taken from the env's Generator, so ``reset(seed=s)`` selects the
-      world and training sees a different one every episode. Agents and spaces never change;
+      world and training sees a different one every episode. A drawn seed that names no
+      world with these parameters (``UnbuildableWorld``: crowded parameters on a short
+      horizon) is skipped for the Generator's next draw; after ``BUILD_TRIES`` (64) such seeds
+      in a row the parameters are reported (``ConfigError``). Agents and spaces never change;
       ``agent_spec`` (e.g. its ``obstacle_radius`` hint) and ``scenario`` follow the current
       world.
     * any other keyword: a scenario override passed to ``load_scenario`` (e.g.
@@ -204,7 +208,15 @@ class FormationEnv(ParallelEnv):
             if self._sampler is None:
                 raise ValueError(f"resample_world: scenario {scenario!r} is a fixed world, not "
                                  "a generator (e.g. 'random_clutter')")
-        self._set_scenario(resolve_scenario(scenario, max_cycles=max_cycles, **overrides))
+        try:
+            cfg = resolve_scenario(scenario, max_cycles=max_cycles, **overrides)
+        except UnbuildableWorld:
+            if self._sampler is None:
+                raise
+            # the file's own seed names no world; agents and spaces come from the next one
+            _, world = first_buildable(self._sampler, itertools.count(1), "resample_world")
+            cfg = resolve_scenario(world, max_cycles=max_cycles)
+        self._set_scenario(cfg)
         self.possible_agents = list(self.scenario.follower_names)
         self.agents: list[str] = []
         self.dt = float(self.scenario.control_dt)
@@ -254,9 +266,12 @@ class FormationEnv(ParallelEnv):
         except KeyError:
             raise KeyError(f"unknown agent {agent!r}; agents: {self.possible_agents}") from None
 
-    def _resample_scenario(self, world_seed: int) -> None:
-        """``resample_world``: a new generator world; agents and spaces stay, specs follow."""
-        cfg = resolve_scenario(self._sampler(world_seed), max_cycles=self._max_cycles_arg)
+    def _resample_scenario(self) -> None:
+        """``resample_world``: a new generator world, its seed drawn from the env's Generator
+        (seeds naming no world are skipped); agents and spaces stay, specs follow."""
+        seeds = (self._rng.integers(0, 2 ** 31 - 1) for _ in itertools.count())
+        _, world = first_buildable(self._sampler, seeds, "resample_world")
+        cfg = resolve_scenario(world, max_cycles=self._max_cycles_arg)
         if list(cfg.follower_names) != self.possible_agents:
             raise RuntimeError("resample_world: the generator changed the agents")
         lo, hi = observation_bounds(list(agent_specs(cfg).values()))
@@ -284,7 +299,7 @@ class FormationEnv(ParallelEnv):
         from formation_marl.sim.world import World
 
         if self._sampler is not None:
-            self._resample_scenario(int(self._rng.integers(0, 2 ** 31 - 1)))
+            self._resample_scenario()
         self.world = World(self.scenario, self._rng)
         self.agents = list(self.possible_agents)
         self._cycle = 0

@@ -107,6 +107,43 @@ def test_generated_worlds_name_worlds_by_seed_and_pool_stays_in_range():
         GeneratedWorlds("random_clutter", pool=2, seed_base=-1)
 
 
+
+def test_generated_worlds_pool_is_its_seeds_that_build():
+    from formation_marl.sim.scenarios import UnbuildableWorld, scenario_sampler
+    from formation_marl.train.worlds import GeneratedWorlds
+
+    crowded = dict(horizon_s=10.0, n_moving=1, n_static=4)
+    sample = scenario_sampler("random_clutter", **crowded)
+
+    def builds(seed):
+        try:
+            sample(seed)
+        except UnbuildableWorld:
+            return False
+        return True
+
+    # pool 3..6: worlds 3 and 6 do not exist (4 and 5 do)
+    assert not builds(3) and not builds(6)
+    tr = GeneratedWorlds("random_clutter", pool=4, seed_base=3, max_cycles=3,
+                         overrides=crowded)
+    assert tr.world_seed == 4  # spaces from the pool's first world that builds
+    first_draws = set()
+    for s in range(8):
+        first_draws.add(3 + int(np.random.default_rng(s).integers(4)))
+        tr.reset(seed=s)
+        assert tr.world_seed in (4, 5)
+        tr.step({a: np.zeros(2, np.float32) for a in tr.agents})
+    assert first_draws & {3, 6}  # precondition: some reset drew a missing world and redrew
+    ev = GeneratedWorlds("random_clutter", pool=None, seed_base=5, max_cycles=3,
+                         overrides=crowded)
+    with pytest.raises(UnbuildableWorld, match="seed=6"):
+        ev.reset(seed=6)  # an evaluation seed names its world: no silent substitute
+    ev.reset(seed=5)
+    assert ev.world_seed == 5
+    ev.close()
+    ev.reset(seed=5)  # a closed instance takes its world back
+    assert ev.world_seed == 5 and ev.agents
+
 # ---------------------------------------------------------------- wrappers
 def test_training_reward_terms():
     from formation_marl.train.wrappers import TrainingReward

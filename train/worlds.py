@@ -28,12 +28,15 @@ public constructor and the scenario catalogue.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pettingzoo import ParallelEnv
+
+from formation_marl.sim.scenarios import BUILD_TRIES, UnbuildableWorld, first_buildable
 
 __all__ = ["GeneratedWorlds", "WORLD_SEED_MAX"]
 
@@ -45,6 +48,9 @@ WORLD_SEED_MAX = 2**31 - 1
 #: worlds are kept (the oldest is dropped first).
 _IDLE: dict[tuple, list[Any]] = {}
 IDLE_WORLDS = 2048
+#: Generator seeds known to name no world (seed -> the generator's message), per
+#: (scenario, overrides, max_cycles).
+_UNBUILDABLE: dict[tuple, dict[int, str]] = {}
 
 
 def _give_back(key: tuple, env: Any) -> None:
@@ -90,27 +96,44 @@ class GeneratedWorlds(ParallelEnv):
                              "(e.g. 'random_clutter'); GeneratedWorlds needs a generator")
         self.scenario_name = str(scenario)
         self.pool, self.seed_base, self._max_cycles = pool, int(seed_base), max_cycles
-        self.world_seed: int | None = self.seed_base
+        self.world_seed: int | None = None
         self._env = None
-        self._env = self._take(self.seed_base)  # spaces and agents from the first world
+        # spaces and agents from the first world that builds (of the pool, if there is one)
+        self._take_first(range(self.seed_base, self.seed_base + (pool or BUILD_TRIES)))
         self.possible_agents = list(self._env.possible_agents)
         self._spaces = ({a: self._env.observation_space(a) for a in self.possible_agents},
                         {a: self._env.action_space(a) for a in self.possible_agents})
         self.built: list[int] = []  # worlds this instance had to build (not found idle)
         self.render_mode = None
 
-    def _take(self, world_seed: int):
-        """An idle env of ``world_seed`` (built if there is none); the current one goes idle."""
+    def _take_first(self, seeds) -> None:
+        """:meth:`_take` the first of ``seeds`` that names a world (``first_buildable``'s
+        error after ``BUILD_TRIES`` seeds without one)."""
+        first_buildable(self._take, seeds, f"GeneratedWorlds({self.scenario_name})")
+
+    def _take(self, world_seed: int) -> None:
+        """Make an idle env of ``world_seed`` (built if there is none) the current one; the
+        current one goes idle. A seed naming no world raises ``UnbuildableWorld`` (remembered
+        per process, so a pool pays for each such seed once)."""
         if self._env is not None:
             _give_back((*self._key, self.world_seed), self._env)
-            self._env = None
+            self._env, self.world_seed = None, None
         idle = _IDLE.get((*self._key, world_seed))
         if idle:
-            return idle.pop()
+            self._env, self.world_seed = idle.pop(), world_seed
+            return
+        known = _UNBUILDABLE.setdefault(self._key, {})
+        if world_seed in known:
+            raise UnbuildableWorld(known[world_seed])
+        try:
+            scenario = self._sampler(world_seed)
+        except UnbuildableWorld as exc:
+            known[world_seed] = str(exc)
+            raise
         from formation_marl.envs import formation_v0
 
         kwargs = {} if self._max_cycles is None else {"max_cycles": self._max_cycles}
-        env = formation_v0.parallel_env(scenario=self._sampler(world_seed), **kwargs)
+        env = formation_v0.parallel_env(scenario=scenario, **kwargs)
         spaces = getattr(self, "_spaces", None)
         if spaces is not None:
             if list(env.possible_agents) != self.possible_agents or any(
@@ -118,7 +141,7 @@ class GeneratedWorlds(ParallelEnv):
                 raise RuntimeError(f"GeneratedWorlds: world {world_seed} changes the agents or "
                                    "the observation space")
             self.built.append(world_seed)
-        return env
+        self._env, self.world_seed = env, world_seed
 
     # ------------------------------------------------------------------ PettingZoo API
     @property
@@ -144,13 +167,17 @@ class GeneratedWorlds(ParallelEnv):
                 raise ValueError("seed: GeneratedWorlds(pool=None) plays world <seed>; "
                                  "reset needs an explicit seed")
             world, env_seed = int(seed), int(seed)
+            if world != self.world_seed:
+                self._take(world)
         else:
             rng = np.random.default_rng(seed)
             world = self.seed_base + int(rng.integers(self.pool))
             env_seed = int(rng.integers(WORLD_SEED_MAX))
-        if world != self.world_seed:
-            self._env = self._take(world)
-            self.world_seed = world
+            if world != self.world_seed:
+                # the pool's worlds are its seeds that build: redraw from the same stream
+                redraws = (self.seed_base + int(rng.integers(self.pool))
+                           for _ in itertools.count())
+                self._take_first(itertools.chain([world], redraws))
         return self._env.reset(seed=env_seed, options=options)
 
     def step(self, actions):
@@ -167,7 +194,7 @@ class GeneratedWorlds(ParallelEnv):
         if self._env is not None:
             self._env.close()
             _give_back((*self._key, self.world_seed), self._env)
-            self._env = None
+            self._env, self.world_seed = None, None
 
     def __getattr__(self, name: str):
         # scenario, world, agent_spec, obs_slices, max_cycles, dt ... of the current world

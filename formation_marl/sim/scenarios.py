@@ -18,6 +18,7 @@ Geometry helpers used by the generator and the tests: :func:`nominal_paths`,
 from __future__ import annotations
 
 import importlib.resources
+import itertools
 import math
 import os
 from dataclasses import dataclass, field, fields
@@ -157,10 +158,10 @@ def scenario_sampler(name_or_path: str | Path, **overrides: Any):
     if not (isinstance(data, dict) and "generator" in data):
         return None
     overrides = {k: v for k, v in overrides.items() if k != "seed"}
-    try:  # validate the parameters once, with the file's own seed
-        _from_generator(data, overrides)
-    except UnbuildableWorld:
-        pass  # valid parameters; only that seed's world cannot be placed
+    # validate the parameters and the scenario overrides once; the overrides on a world with no
+    # obstacles, which always builds and costs little (a crowded seed's failure takes seconds)
+    _generator_params(data, overrides)
+    _from_generator(data, {**overrides, "n_static": 0, "n_moving": 0})
 
     def sample(seed: int) -> ScenarioConfig:
         return _from_generator(data, {**overrides, "seed": int(seed)})
@@ -169,6 +170,15 @@ def scenario_sampler(name_or_path: str | Path, **overrides: Any):
 
 
 def _from_generator(data: dict, overrides: dict[str, Any]) -> ScenarioConfig:
+    p, rest = _generator_params(data, overrides)
+    scenario = random_clutter(**{f.name: getattr(p, f.name) for f in fields(p)})
+    return scenario.with_overrides(**rest) if rest else scenario
+
+
+def _generator_params(data: dict, overrides: dict[str, Any]
+                      ) -> tuple[RandomClutterParams, dict[str, Any]]:
+    """The validated generator parameters of a generator file plus ``overrides``, and the
+    overrides that are not generator parameters (scenario overrides)."""
     extra = sorted(set(data) - {"generator", "params"})
     if extra:
         raise ConfigError(f"unknown key(s) {extra}; a generator file has 'generator' and "
@@ -183,15 +193,40 @@ def _from_generator(data: dict, overrides: dict[str, Any]) -> ScenarioConfig:
             params[key] = value
         else:
             rest[key] = value
-    p = from_mapping(RandomClutterParams, params, "params")
-    scenario = random_clutter(**{f.name: getattr(p, f.name) for f in fields(p)})
-    return scenario.with_overrides(**rest) if rest else scenario
+    return from_mapping(RandomClutterParams, params, "params"), rest
 
 
 # --------------------------------------------------------------------------- random clutter
 class UnbuildableWorld(ValueError):
     """``random_clutter`` found no placement for an obstacle with this seed (the parameters are
     valid; another seed may build)."""
+
+
+#: World seeds a drawing caller (``resample_world``, a training pool) tries before it reports
+#: that the generator's parameters (almost) never build a world.
+BUILD_TRIES = 64
+
+
+def first_buildable(sample, seeds, what: str, tries: int = BUILD_TRIES) -> tuple[int, Any]:
+    """``(seed, sample(seed))`` for the first of ``seeds`` (an iterable, consumed lazily) whose
+    world builds; seeds naming no world (``sample`` raises :class:`UnbuildableWorld`) are
+    skipped.
+
+    For callers that *draw* world seeds (training on resampled worlds): a world seed is a name,
+    and with crowded parameters (many obstacles on a short horizon) some names have no world.
+    Raises :class:`ConfigError` naming ``what`` after ``tries`` seeds without a world.
+    """
+    tried, last = [], None
+    for seed in itertools.islice(seeds, tries):
+        tried.append(int(seed))
+        try:
+            return tried[-1], sample(tried[-1])
+        except UnbuildableWorld as exc:
+            last = exc
+    shown = ", ".join(map(str, tried[:5])) + (", ..." if len(tried) > 5 else "")
+    raise ConfigError(f"{what}: none of {len(tried)} world seeds ({shown}) built a world with "
+                      f"these generator parameters (last: {last}); lower n_static / n_moving / "
+                      f"size_range or raise horizon_s")
 
 
 @dataclass(frozen=True)
