@@ -14,7 +14,10 @@ def wrap_angles(angle_rad: np.ndarray) -> np.ndarray:
     """:func:`wrap_angle` of a float array (no conversion or checks: the batched hot paths)."""
     wrapped = (angle_rad + np.pi) % TWO_PI - np.pi
     # Rounding can land exactly on +pi (inputs just below -pi): keep the half-open contract.
-    return np.where(wrapped >= np.pi, wrapped - TWO_PI, wrapped)
+    over = wrapped >= np.pi
+    if type(wrapped) is np.ndarray and not over.any():
+        return wrapped  # the usual case, a fresh array already in range (skips the np.where)
+    return np.where(over, wrapped - TWO_PI, wrapped)
 
 
 def wrap_angle(angle_rad):

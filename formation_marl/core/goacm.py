@@ -35,8 +35,8 @@ from typing import Literal
 
 import numpy as np
 
-from formation_marl.core.angles import body_to_world, wrap_angle
-from formation_marl.core.sensing import Intersections, clockwise_order
+from formation_marl.core.angles import body_to_world, wrap_angle, wrap_angle_scalar
+from formation_marl.core.sensing import Intersections, _clockwise_index, _wrap_array
 
 Use = Literal["first", "last"]
 
@@ -257,48 +257,52 @@ def estimate_circle_center(inter: Intersections, radius: float, iterations: int 
     """
     radius = _check_positive(radius, "radius")
     P = inter.points
-    U = np.stack([np.cos(inter.angles), np.sin(inter.angles)], axis=-1)
-    guess = np.mean(P + radius * U, axis=0)
-    spread = float(np.max(np.hypot(*(P - P.mean(axis=0)).T)))
+    U = np.empty(P.shape)  # ray directions u_i
+    U[:, 0], U[:, 1] = np.cos(inter.angles), np.sin(inter.angles)
+    guess = (P + radius * U).mean(axis=0)
+    centroid = P.mean(axis=0)
+    spread = float(np.hypot(*(P - centroid).T).max())
     if inter.n == 1 or spread < 1e-9:
         u = U.sum(axis=0)
         nu = float(np.hypot(*u))
         u = u / nu if nu > 1e-9 else U[0]
-        return P.mean(axis=0) + radius * u
+        return centroid + radius * u
 
     def solve(B: np.ndarray) -> np.ndarray:
+        # the 2x2 algebra on Python floats (the same IEEE operations as on numpy scalars)
         for _ in range(iterations):
             D = P - B
             dist = np.maximum(np.hypot(D[:, 0], D[:, 1]), 1e-12)
             res = dist - radius
             J = -D / dist[:, None]
+            J0, J1 = J[:, 0], J[:, 1]
             # Gauss-Newton step: the 2x2 normal equations J^T J s = -J^T res in closed form
-            a, b, c = J[:, 0] @ J[:, 0], J[:, 0] @ J[:, 1], J[:, 1] @ J[:, 1]
-            g0, g1 = -(J[:, 0] @ res), -(J[:, 1] @ res)
+            a, b, c = float(J0 @ J0), float(J0 @ J1), float(J1 @ J1)
+            g0, g1 = -float(J0 @ res), -float(J1 @ res)
             det = a * c - b * b
             if det <= 1e-12 * max(a * c, 1e-300):
                 step, *_ = np.linalg.lstsq(J, -res, rcond=None)  # rank-deficient: min norm
+                s0, s1 = float(step[0]), float(step[1])
             else:
-                step = np.array([(c * g0 - b * g1) / det, (a * g1 - b * g0) / det])
-            if not np.all(np.isfinite(step)):
+                s0, s1 = (c * g0 - b * g1) / det, (a * g1 - b * g0) / det
+            if not (math.isfinite(s0) and math.isfinite(s1)):
                 break
-            nstep = float(np.hypot(*step))
+            nstep = float(np.hypot(s0, s1))
             if nstep > radius:  # damp wild steps
-                step *= radius / nstep
-            B = B + step
+                s0, s1 = s0 * (radius / nstep), s1 * (radius / nstep)
+            B = np.array([B[0] + s0, B[1] + s1])
             if nstep < 1e-10:
                 break
         return B
 
     B = solve(guess.copy())
-    centroid = P.mean(axis=0)
     if float(np.sum(np.einsum("ij,ij->i", B - P, U))) < 0:
         # near-side solution: reflect across the principal line of the hits and refine
         _, _, vt = np.linalg.svd(P - centroid)
         t = vt[0]
         rel = B - centroid
         B = solve(centroid + 2.0 * float(rel @ t) * t - rel)
-    if not np.all(np.isfinite(B)):
+    if not (math.isfinite(B[0]) and math.isfinite(B[1])):
         B = guess
     return B
 
@@ -349,9 +353,12 @@ def fit_known_circles(points, mask, radius: float, iterations: int = 3
         g0, g1 = -(J0 * res).sum(1), -(J1 * res).sum(1)
         det = a11 * a22 - a12 * a12
         ok = det > 1e-12
-        det = np.where(ok, det, 1.0)
-        step = np.stack([(a22 * g0 - a12 * g1) / det, (a11 * g1 - a12 * g0) / det], -1)
-        B = B + np.where(ok[:, None], step, 0.0)
+        singular = not ok.all()  # (usually none: then the masking below is skipped)
+        if singular:
+            det = np.where(ok, det, 1.0)
+        step = np.empty_like(B)
+        step[:, 0], step[:, 1] = (a22 * g0 - a12 * g1) / det, (a11 * g1 - a12 * g0) / det
+        B = B + (np.where(ok[:, None], step, 0.0) if singular else step)
     res = (np.hypot(P[..., 0] - B[:, None, 0], P[..., 1] - B[:, None, 1]) - radius) * w
     return B, np.sqrt((res * res).sum(axis=1) / count)
 
@@ -459,8 +466,8 @@ def choose_dynamic(inter: Intersections, rel_velocity) -> Use:
     if float(np.hypot(v[0], v[1])) < 1e-9:
         return choose_static(inter)
     psi = math.atan2(v[1], v[0])
-    d1 = abs(wrap_angle(inter.angles[0] - psi))
-    dn = abs(wrap_angle(inter.angles[-1] - psi))
+    d1 = abs(wrap_angle_scalar(float(inter.angles[0]) - psi))
+    dn = abs(wrap_angle_scalar(float(inter.angles[-1]) - psi))
     return "first" if d1 <= dn else "last"
 
 
@@ -482,12 +489,15 @@ def merge_intersections(inters: Sequence[Intersections],
     if not inters:
         raise ValueError("inters: needs at least one Intersections set")
     ranges = np.concatenate([g.ranges for g in inters])
-    angles = np.concatenate([g.angles for g in inters])
+    angles = _wrap_array(np.concatenate([g.angles for g in inters]))  # (as the constructor)
     rays = np.concatenate([g.ray_indices for g in inters])
     groups = np.concatenate([np.full(g.n, k, dtype=int) for k, g in enumerate(inters)])
     points = np.concatenate([g.points for g in inters])
-    idx = clockwise_order(angles, start_angle)
-    return Intersections(points[idx], ranges[idx], angles[idx], rays[idx], groups[idx])
+    idx = _clockwise_index(angles, start_angle)
+    # every part is a valid set: only the dtypes the constructor would give remain to be set
+    return Intersections._validated(np.asarray(points[idx], dtype=float),
+                                    np.asarray(ranges[idx], dtype=float), angles[idx],
+                                    np.asarray(rays[idx], dtype=int), groups[idx])
 
 
 def is_left_of(pos_i, pos_n, direction) -> bool:
@@ -568,11 +578,12 @@ def phi_wd(anchor_angle: float, formation_waypoint_body) -> float:
     starts GOACM when the obstacle is inside the protected shell, the conservative choice).
     """
     wp = np.asarray(formation_waypoint_body, dtype=float).reshape(-1)[:2]
-    if not (math.isfinite(anchor_angle) and np.all(np.isfinite(wp))):
+    if not (math.isfinite(anchor_angle) and np.isfinite(wp).all()):
         raise ValueError("phi_wd: anchor_angle and formation_waypoint_body must be finite")
-    if float(np.hypot(wp[0], wp[1])) < 1e-12:
+    x, y = float(wp[0]), float(wp[1])
+    if float(np.hypot(x, y)) < 1e-12:
         return 0.0
-    return float(wrap_angle(math.atan2(wp[1], wp[0]) - anchor_angle))
+    return float(wrap_angle_scalar(math.atan2(y, x) - float(anchor_angle)))
 
 
 @dataclass(frozen=True)

@@ -35,15 +35,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation_marl.core.angles import TWO_PI, body_to_world, wrap_angle
+from formation_marl.core.angles import TWO_PI, body_to_world, wrap_angle, wrap_angles
 
 #: ranges >= max_range * (1 - NO_HIT_RTOL) count as "no hit".
 NO_HIT_RTOL = 1e-9
 
 
 def _wrap_array(angles_rad) -> np.ndarray:
-    """``wrap_angle`` on an array (always a fresh 1-D float array)."""
-    return np.atleast_1d(np.array(wrap_angle(np.asarray(angles_rad, dtype=float)), dtype=float))
+    """``wrap_angle`` on an array (always a fresh, at least 1-D float array)."""
+    return np.atleast_1d(wrap_angles(np.asarray(angles_rad, dtype=float)))
 
 
 def clockwise_order(angles_rad, start_angle: float | None = None) -> np.ndarray:
@@ -56,14 +56,27 @@ def clockwise_order(angles_rad, start_angle: float | None = None) -> np.ndarray:
     empty angular gap between hits. Ties between equally large gaps pick the first in
     ascending-angle order (deterministic).
     """
-    a = _wrap_array(angles_rad)
+    return _clockwise_index(_wrap_array(angles_rad), start_angle)
+
+
+def _sweep_key(wrapped: np.ndarray, start_angle: float) -> np.ndarray:
+    """``(start_angle - phi) mod 2 pi`` of wrapped angles (rad), with values within 1e-12 of
+    2 pi counted as 0 (the start ray itself): the sort key of a clockwise sweep from
+    ``start_angle``. Elementwise, so a subset's keys are the keys of the whole ray layout."""
+    key = np.mod(float(start_angle) - wrapped, TWO_PI)
+    key[np.abs(key - TWO_PI) <= 1e-12] = 0.0
+    return key
+
+
+def _clockwise_index(a: np.ndarray, start_angle: float | None,
+                     key: np.ndarray | None = None) -> np.ndarray:
+    """:func:`clockwise_order` of WRAPPED angles ``a`` (1-D float); ``key``: their
+    :func:`_sweep_key` when already known (``start_angle`` given)."""
     n = a.size
     if n <= 1:
         return np.arange(n)
     if start_angle is not None:
-        key = np.mod(float(start_angle) - a, TWO_PI)
-        key[np.isclose(key, TWO_PI, rtol=0.0, atol=1e-12)] = 0.0
-        return np.argsort(key, kind="stable")
+        return np.argsort(_sweep_key(a, start_angle) if key is None else key, kind="stable")
     asc = np.argsort(a, kind="stable")
     s = a[asc]
     gaps = np.diff(np.concatenate([s, [s[0] + TWO_PI]]))  # CCW gap after sorted[k]
@@ -107,9 +120,9 @@ class Intersections:
             raise ValueError(f"Intersections: points {pts.shape}, ranges {rng.shape} and "
                              f"angles {ang.shape} must describe the same n points")
         for name, arr in (("points", pts), ("ranges", rng), ("angles", ang)):
-            if not np.all(np.isfinite(arr)):
+            if not np.isfinite(arr).all():
                 raise ValueError(f"Intersections.{name}: all values must be finite")
-        if np.any(rng < 0):
+        if (rng < 0).any():
             raise ValueError("Intersections.ranges: must be >= 0 m")
         ri = (np.full(n, -1, dtype=int) if self.ray_indices is None
               else np.asarray(self.ray_indices, dtype=int).reshape(-1))
@@ -117,8 +130,11 @@ class Intersections:
               else np.asarray(self.groups, dtype=int).reshape(-1))
         if ri.shape != (n,) or gr.shape != (n,):
             raise ValueError("Intersections: ray_indices and groups must have n entries")
-        for name, arr in (("points", pts), ("ranges", rng), ("angles", ang),
-                          ("ray_indices", ri), ("groups", gr)):
+        self._freeze(pts, rng, ang, ri, gr)
+
+    def _freeze(self, points, ranges, angles, ray_indices, groups) -> None:
+        for name, arr in (("points", points), ("ranges", ranges), ("angles", angles),
+                          ("ray_indices", ray_indices), ("groups", groups)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
@@ -131,6 +147,16 @@ class Intersections:
         for name, arr in (("points", points), ("ranges", ranges), ("angles", angles),
                           ("ray_indices", ray_indices), ("groups", groups)):
             object.__setattr__(self, name, arr)
+        return self
+
+    @classmethod
+    def _validated(cls, points, ranges, angles, ray_indices, groups) -> Intersections:
+        """What the constructor makes of arrays already in its final form (float ``(n, 2)`` /
+        ``(n,)``, finite, ranges >= 0, angles wrapped, int indices; owned by the new set, which
+        makes them read-only), without repeating its checks and conversions (the internal
+        paths that derive a set from validated data)."""
+        self = object.__new__(cls)
+        self._freeze(points, ranges, angles, ray_indices, groups)
         return self
 
     @classmethod
@@ -149,8 +175,7 @@ class Intersections:
             rng, ang = rng[idx], ang[idx]
             ri = None if ri is None else ri[idx]
             gr = None if gr is None else gr[idx]
-        pts = np.stack([rng * np.cos(ang), rng * np.sin(ang)], axis=-1)
-        return cls(pts, rng, ang, ri, gr)
+        return cls(_polar_points(rng, ang), rng, ang, ri, gr)
 
     @property
     def n(self) -> int:
@@ -173,6 +198,14 @@ class Intersections:
     def to_world(self, pose) -> np.ndarray:
         """(n, 2) world coordinates of ``A_i`` for the robot pose ``(x, y, theta)``."""
         return body_to_world(self.points, pose)
+
+
+def _polar_points(ranges: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """(n, 2) body-frame points ``r (cos phi, sin phi)`` of ranges (m) and angles (rad)."""
+    pts = np.empty(ranges.shape + (2,))
+    pts[:, 0] = ranges * np.cos(angles)
+    pts[:, 1] = ranges * np.sin(angles)
+    return pts
 
 
 def _check_scan(ranges, angles, max_range: float) -> tuple[np.ndarray, np.ndarray]:
@@ -232,6 +265,11 @@ class ScanGeometry:
         self.no_hit = self.max_range * (1.0 - NO_HIT_RTOL)
         self.full_circle = bool(is_full_circle(ang) if full_circle is None else full_circle)
         self.cos, self.sin = np.cos(ang), np.sin(ang)
+        # per ray, for intersections_of: the wrapped angle, and for a limited field of view the
+        # sweep start (the left edge) with every ray's clockwise sort key from there
+        self._wrapped = _wrap_array(ang)
+        self._start = None if self.full_circle else float(ang[-1])
+        self._sweep = None if self._start is None else _sweep_key(self._wrapped, self._start)
         self.gap, self.gap_factor, self.gap_floor, self.bridge = gap, gap_factor, gap_floor, bridge
         n = self.n
         self._next = (np.arange(n) + 1) % n
@@ -258,10 +296,14 @@ class ScanGeometry:
         rays = np.asarray(rays)
         if not self.full_circle or rays.size < 2:
             return rays[::-1]
-        gaps = np.diff(np.append(rays, rays[0] + self.n))
         if rays.size == self.n:
             return rays[clockwise_order(self.angles[rays])]
-        k = int(np.argmax(gaps))  # the empty sector follows rays[k] (counter-clockwise)
+        # the empty sector follows rays[k] (counter-clockwise): the first largest index gap,
+        # the wrap-around one (after the last ray) counting last
+        gaps = rays[1:] - rays[:-1]
+        k = int(gaps.argmax())
+        if rays[0] + self.n - rays[-1] > gaps[k]:
+            k = rays.size - 1
         return np.concatenate((rays[k + 1:], rays[:k + 1]))[::-1]
 
     def points(self, ranges) -> tuple[np.ndarray, np.ndarray]:
@@ -338,18 +380,28 @@ def intersections_of(ranges, labels, geometry: ScanGeometry) -> list[Intersectio
     :func:`group_hits` returns them."""
     rng = np.asarray(ranges, dtype=float)
     lab = np.asarray(labels)
-    if not np.any(lab >= 0):
+    hit = lab >= 0
+    if not hit.any():
         return []
-    ang = geometry.angles
-    start = None if geometry.full_circle else float(ang[-1])
-    groups = [Intersections.from_polar(rng[r], ang[r], ray_indices=r, start_angle=start)
-              for r in (np.flatnonzero(lab == k) for k in np.unique(lab[lab >= 0]))]
-    order = clockwise_order([g.angles[0] for g in groups], start)
+    hit_r = rng[hit]  # the checks of the Intersections constructor, once for all groups
+    if not np.isfinite(hit_r).all():
+        raise ValueError("Intersections.points: all values must be finite")
+    if (hit_r < 0).any():
+        raise ValueError("Intersections.ranges: must be >= 0 m")
+    ang, wrapped, start, sweep = (geometry.angles, geometry._wrapped, geometry._start,
+                                  geometry._sweep)
+    rays = []  # per group its rays in clockwise order (Intersections.from_polar's numbering)
+    for k in np.unique(lab[hit]):
+        r = np.flatnonzero(lab == k)
+        rays.append(r[_clockwise_index(wrapped[r], start, None if sweep is None else sweep[r])])
+    # the groups in clockwise order of their A_1 (angles wrapped once more, as the stored ones)
+    order = clockwise_order([wrapped[r[0]] for r in rays], start)
     out = []
     for gid, k in enumerate(order):
-        g = groups[k]
-        out.append(Intersections(g.points, g.ranges, g.angles, g.ray_indices,
-                                 np.full(g.n, gid, dtype=int)))
+        r = rays[k]
+        g_rng = rng[r]
+        out.append(Intersections._validated(_polar_points(g_rng, ang[r]), g_rng, wrapped[r], r,
+                                            np.full(r.size, gid, dtype=int)))
     return out
 
 
