@@ -22,6 +22,8 @@ def wrap_angles(angle_rad: np.ndarray) -> np.ndarray:
 
 def wrap_angle(angle_rad):
     """Wrap an angle (scalar or array, rad) into ``[-pi, pi)``."""
+    if isinstance(angle_rad, float) and math.isfinite(angle_rad):
+        return float(wrap_angle_scalar(angle_rad))  # the same value without numpy's overhead
     wrapped = wrap_angles(np.asarray(angle_rad, dtype=float))
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 

@@ -79,11 +79,14 @@ def _clockwise_index(a: np.ndarray, start_angle: float | None,
         return np.argsort(_sweep_key(a, start_angle) if key is None else key, kind="stable")
     asc = np.argsort(a, kind="stable")
     s = a[asc]
-    gaps = np.diff(np.concatenate([s, [s[0] + TWO_PI]]))  # CCW gap after sorted[k]
-    k = int(np.argmax(gaps))  # empty sector from sorted[k] (CCW) to sorted[k+1]
-    # clockwise sweep: sorted[k], sorted[k-1], ..., sorted[k+1]
-    idx = [(k - j) % n for j in range(n)]
-    return asc[idx]
+    # the empty sector from sorted[k] (CCW) to sorted[k+1]: the first largest CCW gap after
+    # sorted[k], the one through +-pi (after the last) counting last
+    gaps = s[1:] - s[:-1]
+    k = int(gaps.argmax())
+    if s[0] + TWO_PI - s[-1] > gaps[k]:
+        k = n - 1
+    # clockwise sweep: sorted[k], sorted[k-1], ..., sorted[0], sorted[n-1], ..., sorted[k+1]
+    return np.concatenate((asc[k::-1], asc[:k:-1]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -380,19 +383,24 @@ def intersections_of(ranges, labels, geometry: ScanGeometry) -> list[Intersectio
     :func:`group_hits` returns them."""
     rng = np.asarray(ranges, dtype=float)
     lab = np.asarray(labels)
-    hit = lab >= 0
-    if not hit.any():
+    hit_rays = np.flatnonzero(lab >= 0)
+    if not hit_rays.size:
         return []
-    hit_r = rng[hit]  # the checks of the Intersections constructor, once for all groups
+    hit_r = rng[hit_rays]  # the checks of the Intersections constructor, once for all groups
     if not np.isfinite(hit_r).all():
         raise ValueError("Intersections.points: all values must be finite")
     if (hit_r < 0).any():
         raise ValueError("Intersections.ranges: must be >= 0 m")
     ang, wrapped, start, sweep = (geometry.angles, geometry._wrapped, geometry._start,
                                   geometry._sweep)
+    # the rays of each label (ascending), from one stable sort of the labelled rays
+    by_label = hit_rays[np.argsort(lab[hit_rays], kind="stable")]
+    sorted_lab = lab[by_label]
+    bounds = [0, *(np.flatnonzero(sorted_lab[1:] != sorted_lab[:-1]) + 1).tolist(),
+              by_label.size]
     rays = []  # per group its rays in clockwise order (Intersections.from_polar's numbering)
-    for k in np.unique(lab[hit]):
-        r = np.flatnonzero(lab == k)
+    for i, j in zip(bounds[:-1], bounds[1:], strict=True):
+        r = by_label[i:j]
         rays.append(r[_clockwise_index(wrapped[r], start, None if sweep is None else sweep[r])])
     # the groups in clockwise order of their A_1 (angles wrapped once more, as the stored ones)
     order = clockwise_order([wrapped[r[0]] for r in rays], start)
