@@ -274,3 +274,17 @@ def test_dynamic_centre_on_the_hit_and_deadlock_fields():
     assert tight.deadlock is True and tight.alpha_1 == pytest.approx(0.25)
     free = goacm.dynamic_solution(inter, (1.3, 0.9), "first", 0.3)
     assert free.deadlock is False
+
+
+def test_merge_wraps_the_angles_of_a_trusted_set_and_makes_a_read_only_set():
+    """A set built with Intersections.trusted may carry unwrapped ray angles: the merged set
+    stores them wrapped into [-pi, pi), like the constructor, with its arrays read-only."""
+    a = Intersections.trusted(np.array([[math.cos(0.5), math.sin(0.5)]]), np.array([1.0]),
+                              np.array([0.5 + 2 * math.pi]), np.array([4]), np.array([0]))
+    b = Intersections.from_polar([2.0], [-0.4], ray_indices=[3])
+    merged = goacm.merge_intersections([b, a], start_angle=1.0)
+    np.testing.assert_allclose(merged.angles, [0.5, -0.4], atol=1e-12)
+    np.testing.assert_array_equal(merged.ray_indices, [4, 3])
+    np.testing.assert_array_equal(merged.groups, [1, 0])
+    assert not any(arr.flags.writeable for arr in (merged.points, merged.ranges, merged.angles,
+                                                   merged.ray_indices, merged.groups))

@@ -205,3 +205,48 @@ def test_scan_geometry_defaults_precomputed_points_and_small_thresholds():
     # (0.5 * 0.0872 + 0.001 m) below the 0.0872 m between adjacent hits: every hit alone
     assert len(group_hits(r, ang, 3.0, gap=0.5, bridge=1)) == 1
     assert len(group_hits(r, ang, 3.0, gap_factor=0.5)) == 4
+
+
+def test_intersections_of_checks_the_labelled_ranges_and_takes_any_label_values():
+    """The constructor's checks hold for the labelled rays of a scan (done once per scan), and
+    labels need not be 0..K-1: each distinct value >= 0 is one set, rays ascending by label."""
+    geo = ScanGeometry(ANG, 3.0)
+    r = np.full(N, 3.0)
+    r[[10, 11, 12]] = 1.0
+    lab = np.full(N, -1)
+    lab[[10, 11, 12]] = 0
+    for bad, msg in ((math.nan, r"^Intersections\.points: all values must be finite$"),
+                     (-0.5, r"^Intersections\.ranges: must be >= 0 m$")):
+        scan = r.copy()
+        scan[11] = bad
+        with pytest.raises(ValueError, match=msg):
+            intersections_of(scan, lab, geo)
+    r[40] = 2.0  # unlabelled rays are not checked
+    r[50] = math.nan
+    lab = np.full(N, -1)
+    lab[[10, 12]] = 7   # one obstacle seen on rays 10 and 12 (label 7)
+    lab[11] = 3
+    lab[40] = 7         # and on a far ray: same label, same set
+    groups = intersections_of(r, lab, geo)
+    by_rays = sorted(sorted(g.ray_indices.tolist()) for g in groups)
+    assert by_rays == [[10, 12, 40], [11]]
+    for g in groups:
+        assert not g.points.flags.writeable and not g.angles.flags.writeable
+        np.testing.assert_allclose(g.points, np.stack([g.ranges * np.cos(g.angles),
+                                                       g.ranges * np.sin(g.angles)], -1),
+                                   atol=1e-12)
+    assert [g.groups.tolist() for g in groups] == [[k] * g.n for k, g in enumerate(groups)]
+
+
+def test_limited_view_across_the_back_stores_wrapped_angles_numbered_from_its_left_edge():
+    """Rays at 160..200 degrees (a rear view through +-pi): the stored angles are wrapped into
+    [-pi, pi), the points are where the rays hit, A_1 is on the left edge (200 degrees)."""
+    ang = np.radians([160.0, 170.0, 180.0, 190.0, 200.0])
+    geo = ScanGeometry(ang, 3.0, full_circle=False)
+    r = np.array([3.0, 1.0, 1.0, 1.0, 3.0])
+    (g,) = intersections_of(r, geo.labels(r), geo)
+    np.testing.assert_array_equal(g.ray_indices, [3, 2, 1])
+    np.testing.assert_allclose(np.degrees(g.angles), [-170.0, -180.0, 170.0], atol=1e-9)
+    assert np.all((g.angles >= -math.pi) & (g.angles < math.pi))
+    c, s = math.cos(math.radians(10.0)), math.sin(math.radians(10.0))
+    np.testing.assert_allclose(g.points, [[-c, -s], [-1.0, 0.0], [-c, s]], atol=1e-12)

@@ -402,7 +402,7 @@ def intersections_of(ranges, labels, geometry: ScanGeometry) -> list[Intersectio
     for i, j in zip(bounds[:-1], bounds[1:], strict=True):
         r = by_label[i:j]
         rays.append(r[_clockwise_index(wrapped[r], start, None if sweep is None else sweep[r])])
-    # the groups in clockwise order of their A_1 (angles wrapped once more, as the stored ones)
+    # the groups in clockwise order of their A_1, numbered in that order
     order = clockwise_order([wrapped[r[0]] for r in rays], start)
     out = []
     for gid, k in enumerate(order):
