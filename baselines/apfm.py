@@ -25,6 +25,7 @@ exactly like ``formation_only``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -94,6 +95,13 @@ class APFMPolicy(TrackingPolicy):
                                     rho_0=c.rho_0_factor * s.r_p, step=p.step,
                                     rho_min=min(p.rho_min, 0.5 * c.rho_0_factor * s.r_p))
             self.params[a] = p
+            if s.obstacle_radius is not None and not (math.isfinite(s.obstacle_radius)
+                                                      and s.obstacle_radius > 0):
+                raise ValueError(f"{a}: obstacle_radius {s.obstacle_radius!r} must be None or "
+                                 "a finite value > 0 (m)")
+        self._rho_0 = np.array([self.params[a].rho_0 for a in self.agents])
+        self._rho_offset = np.array([self.specs[a].body_radius if c.hull_relative else 0.0
+                                     for a in self.agents])
 
     def diagnostics(self) -> dict[str, dict]:
         """Per agent: ``avoiding`` (a repulsion is active), ``mode`` (``"formation"`` or
@@ -123,24 +131,35 @@ class APFMPolicy(TrackingPolicy):
         E_q, v_ref, w_ref, v_hi, K2, adapt = st.formation_inputs(E_form, ob.v_w, ob.w_w, L.l,
                                                                 L.beta)
         labels = self.geometry.labels(ob.ranges)
+        # a hit within the influence distance rho_0 (of the hull or the axle midpoint): only
+        # then may an obstacle repel; the 1e-9 m cover the rounding of the nearest points'
+        # coordinates (|(r cos a, r sin a)| = r to ~1e-15 m), so every follower left out has
+        # only zero repulsions
+        rho = np.where(labels >= 0, ob.ranges - self._rho_offset[:, None], np.inf)
+        influenced = rho.min(axis=1) < self._rho_0 + 1e-9
         diags = {}
         for k, a in enumerate(self.agents):
             if a not in observations:
                 continue
             spec = self.specs[a]
             params = self.params[a]
-            groups = (intersections_of(ob.ranges[k], labels[k], self.geometry)
-                      if np.any(labels[k] >= 0) else [])
-            terms = apfm.obstacle_terms(groups, spec.obstacle_radius) if groups else []
-            if c.hull_relative:
-                terms = [(self._to_hull(near, spec.body_radius, params.rho_min), centre)
-                         for near, centre in terms]
-            repelled = any(apfm.repulsive_magnitude(float(np.hypot(*near)), params) > 0.0
-                           for near, _ in terms)
-            force = apfm.apfm_force(E_form[k, :2], terms, params)
+            if influenced[k]:
+                groups = intersections_of(ob.ranges[k], labels[k], self.geometry)
+                nears = [apfm.nearest_point(g) for g in groups]
+                if c.hull_relative:
+                    nears = [self._to_hull(n, spec.body_radius, params.rho_min) for n in nears]
+                mags = [apfm.repulsive_magnitude(float(np.hypot(*n)), params) for n in nears]
+                # the centre fit only where it is used: an obstacle beyond rho_0 repels with 0
+                reps = [apfm.repulsion(m, n, apfm.obstacle_centre(g, spec.obstacle_radius)
+                                       if m > 0.0 else None)
+                        for g, n, m in zip(groups, nears, mags, strict=True)]
+            else:  # every sensed obstacle (one per label) beyond rho_0: zero repulsions
+                mags, reps = [], [np.zeros(2)] * np.unique(labels[k][labels[k] >= 0]).size
+            repelled = any(m > 0.0 for m in mags)
+            force = apfm.total_force(E_form[k, :2], reps, params)
             wp = None
             if repelled:
-                wp = apfm.apfm_waypoint(E_form[k, :2], terms, params)
+                wp = apfm.force_waypoint(E_form[k, :2], force, params)
                 v = cruise_speed(E_form[k], ob.v_w[k], ob.w_w[k], c.tracking.kinematic,
                                  c.cruise_speed_min, spec.v_max)
                 if float(np.hypot(wp[0], wp[1])) < 1e-9:  # local minimum: stop and wait

@@ -172,21 +172,23 @@ class SafetyFilter:
         y = np.cumsum(speed * np.sin(theta), axis=1) * c.dt_pred
         return x, y
 
-    def _clearance(self, x, y, px, py, ux, uy, moving, hull) -> np.ndarray:
-        """Smallest predicted clearance (m) per command of robot paths ``(C, S)`` against the
-        points ``(C, m)`` (``inf`` padding allowed): every point where it is now over the
-        static horizon (a velocity estimate can be wrong: a "moving" box must not be
-        predicted out of the way), moving ones also along their velocity over the longer
-        horizon."""
+    def _clearance(self, x, y, px, py, qx, qy, ux, uy, hull) -> np.ndarray:
+        """Smallest predicted clearance (m) per command of robot paths ``(R, C, S)`` or
+        ``(C, S)`` (``R`` robots, ``C`` commands each) against every sensed point ``(px, py)``
+        where it is now over the static horizon (a velocity estimate can be wrong: a "moving"
+        box must not be predicted out of the way), and the moving points ``(qx, qy)`` also along
+        their velocities ``(ux, uy)`` over the longer horizon. Points are ``(R, 1, m)`` /
+        ``(R, 1, k)`` (or ``(C, m)`` / ``(C, k)``), ``inf`` padding allowed, ``k = 0`` for no
+        moving point."""
         S = self.static_steps
-        d2 = (x[:, :S, None] - px[:, None, :]) ** 2 + (y[:, :S, None] - py[:, None, :]) ** 2
-        out = np.sqrt(d2.min(axis=(1, 2))) - hull
-        if np.any(moving):
-            t = self.t[None, :, None]
-            mx = np.where(moving, px, np.inf)[:, None, :] + ux[:, None, :] * t
-            my = np.where(moving, py, np.inf)[:, None, :] + uy[:, None, :] * t
-            d2 = (x[:, :, None] - mx) ** 2 + (y[:, :, None] - my) ** 2
-            out = np.minimum(out, np.sqrt(d2.min(axis=(1, 2))) - hull)
+        d2 = (x[..., :S, None] - px[..., None, :]) ** 2 + (y[..., :S, None] - py[..., None, :]) ** 2
+        out = np.sqrt(d2.min(axis=(-2, -1))) - hull
+        if qx.shape[-1]:
+            t = self.t[:, None]
+            mx = qx[..., None, :] + ux[..., None, :] * t
+            my = qy[..., None, :] + uy[..., None, :] * t
+            d2 = (x[..., :, None] - mx) ** 2 + (y[..., :, None] - my) ** 2
+            out = np.minimum(out, np.sqrt(d2.min(axis=(-2, -1))) - hull)
         return out
 
     def filter(self, v_nom, w_nom, v0, points, hit, velocities
@@ -203,10 +205,19 @@ class SafetyFilter:
         rows = np.flatnonzero(hit.any(axis=1))
         if not rows.size:
             return v_out, w_out, changed
-        px = np.where(hit[rows], points[rows, :, 0], np.inf)
-        py = np.where(hit[rows], points[rows, :, 1], np.inf)
-        ux, uy = velocities[rows, :, 0], velocities[rows, :, 1]
-        moving = hit[rows] & (ux * ux + uy * uy > 4e-4)
+        # only the columns (rays) that hold a hit of some robot: the others are inf padding
+        # of every row, whose distances never reach the minimum of _clearance
+        hits = hit[rows]
+        cols = np.flatnonzero(hits.any(axis=0))
+        hits = hits[:, cols]
+        pts, vel = points[rows][:, cols], velocities[rows][:, cols]
+        if not np.all(np.isfinite(vel[hits])):
+            raise ValueError("velocities: the obstacle velocities of the hits must be finite")
+        px = np.where(hits, pts[..., 0], np.inf)
+        py = np.where(hits, pts[..., 1], np.inf)
+        ux, uy = vel[..., 0], vel[..., 1]
+        moving = hits & (ux * ux + uy * uy > 4e-4)
+        mcols = np.flatnonzero(moving.any(axis=0))
         hull = self.hull[rows]
         c_now = np.sqrt(np.min(px * px + py * py, axis=1)) - hull
         need = np.minimum(self.margin[rows], c_now - c.slack)
@@ -214,19 +225,20 @@ class SafetyFilter:
         # a robot the layer replaced last period gets its nominal command back only with the
         # release band to spare (hysteresis on the noisy clearance)
         band = np.where(self._replaced[rows], c.resolved_release_band, 0.0)
-        ok = self._clearance(x, y, px, py, ux, uy, moving, hull) >= need + band
+        mv = moving[:, mcols]
+        clear = self._clearance(x, y, px, py, np.where(mv, px[:, mcols], np.inf),
+                                np.where(mv, py[:, mcols], np.inf), ux[:, mcols], uy[:, mcols],
+                                hull)
+        ok = clear >= need + band
         for i in np.flatnonzero(~ok):
             k = int(rows[i])
             gv, gw, v_line, w_line = self._grids[k]
             v = np.concatenate([gv, np.full(w_line.size, v_out[k]), v_line])
             w = np.concatenate([gw, w_line, np.full(v_line.size, w_out[k])])
             xs, ys = self._paths(v, w, float(v0[k]))
-            C = v.size
-            clear = self._clearance(xs, ys, np.broadcast_to(px[i], (C, px.shape[1])),
-                                    np.broadcast_to(py[i], (C, px.shape[1])),
-                                    np.broadcast_to(ux[i], (C, px.shape[1])),
-                                    np.broadcast_to(uy[i], (C, px.shape[1])),
-                                    np.broadcast_to(moving[i], (C, px.shape[1])), hull[i])
+            h, m = hits[i], moving[i]
+            clear = self._clearance(xs, ys, px[i][h][None], py[i][h][None], px[i][m][None],
+                                    py[i][m][None], ux[i][m][None], uy[i][m][None], hull[i])
             good = clear >= need[i]
             if np.any(good):
                 cost = (v - v_out[k]) ** 2 + c.w_weight * (w - w_out[k]) ** 2

@@ -85,6 +85,20 @@ def repulsive_magnitude(rho: float, params: APFMParams) -> float:
     return params.k_rep * (1.0 / rho - 1.0 / params.rho_0) / (rho * rho)
 
 
+def repulsion(magnitude: float, nearest: np.ndarray, centre: np.ndarray | None) -> np.ndarray:
+    """``magnitude`` (:func:`repulsive_magnitude`) along the direction from the obstacle
+    ``centre`` to the robot (body frame, finite points, unchecked; see
+    :func:`repulsive_force`). A zero magnitude gives zero force whatever the centre, which may
+    then be None (not estimated)."""
+    if magnitude == 0.0:
+        return np.zeros(2)
+    for v in (-centre, -nearest):
+        nv = float(np.hypot(v[0], v[1]))
+        if nv > 1e-12:
+            return magnitude * v / nv
+    return np.array([-magnitude, 0.0])
+
+
 def repulsive_force(nearest_point_body, obstacle_center_body, params: APFMParams) -> np.ndarray:
     """Repulsion of one obstacle (body frame): magnitude from the nearest sensed point,
     direction from the obstacle centre to the robot.
@@ -94,14 +108,17 @@ def repulsive_force(nearest_point_body, obstacle_center_body, params: APFMParams
     """
     p = _xy(nearest_point_body, "nearest_point_body")
     c = _xy(obstacle_center_body, "obstacle_center_body")
-    mag = repulsive_magnitude(float(np.hypot(p[0], p[1])), params)
-    if mag == 0.0:
-        return np.zeros(2)
-    for v in (-c, -p):
-        nv = float(np.hypot(v[0], v[1]))
-        if nv > 1e-12:
-            return mag * v / nv
-    return np.array([-mag, 0.0])
+    return repulsion(repulsive_magnitude(float(np.hypot(p[0], p[1])), params), p, c)
+
+
+def total_force(goal_body_xy, repulsions: Sequence[np.ndarray], params: APFMParams
+                ) -> np.ndarray:
+    """``F = F_att + sum_k F_rep,k`` (body frame) from the obstacles' repulsions (e.g.
+    :func:`repulsion`)."""
+    f = params.k_att * _xy(goal_body_xy, "goal_body_xy")
+    for r in repulsions:
+        f = f + r
+    return f
 
 
 def apfm_force(goal_body_xy, obstacles: Sequence[tuple], params: APFMParams) -> np.ndarray:
@@ -110,17 +127,14 @@ def apfm_force(goal_body_xy, obstacles: Sequence[tuple], params: APFMParams) -> 
     ``obstacles``: sequence of ``(nearest_point_body, obstacle_center_body)`` pairs.
     """
     g = _xy(goal_body_xy, "goal_body_xy")
-    f = params.k_att * g
-    for nearest, center in obstacles:
-        f = f + repulsive_force(nearest, center, params)
-    return f
+    return total_force(g, [repulsive_force(n, c, params) for n, c in obstacles], params)
 
 
-def apfm_waypoint(goal_body_xy, obstacles: Sequence[tuple], params: APFMParams) -> np.ndarray:
+def force_waypoint(goal_body_xy, force, params: APFMParams) -> np.ndarray:
     """Body-frame APFM waypoint ``(x, y, theta)``: a step of ``min(step, |goal|)`` along the
-    total force (module docstring). ``obstacles`` as in :func:`apfm_force`."""
+    total ``force`` (:func:`total_force`; module docstring)."""
     g = _xy(goal_body_xy, "goal_body_xy")
-    f = apfm_force(g, obstacles, params)
+    f = np.asarray(force, dtype=float)
     nf = float(np.hypot(f[0], f[1]))
     dist = float(np.hypot(g[0], g[1]))
     length = min(params.step, dist) if dist > 0 else params.step
@@ -130,20 +144,30 @@ def apfm_waypoint(goal_body_xy, obstacles: Sequence[tuple], params: APFMParams) 
     return np.array([length * d[0], length * d[1], math.atan2(d[1], d[0])])
 
 
-def obstacle_terms(inters: Sequence[Intersections], radius: float | None = None) -> list[tuple]:
-    """``(nearest_point, centre)`` per sensed obstacle for :func:`apfm_waypoint`.
+def apfm_waypoint(goal_body_xy, obstacles: Sequence[tuple], params: APFMParams) -> np.ndarray:
+    """Body-frame APFM waypoint ``(x, y, theta)``: a step of ``min(step, |goal|)`` along the
+    total force (module docstring). ``obstacles`` as in :func:`apfm_force`."""
+    return force_waypoint(goal_body_xy, apfm_force(goal_body_xy, obstacles, params), params)
 
-    The centre is the least-squares circle centre if the obstacle radius is known (m), else the
-    centroid of the sensed points (for a flat wall this makes the repulsion point along the
-    mean line of sight, as the paper's "direction ... from its center").
-    """
-    out = []
-    for inter in inters:
-        k = int(np.argmin(inter.ranges))
-        centre = (estimate_circle_center(inter, radius) if radius is not None
-                  else inter.points.mean(axis=0))
-        out.append((inter.points[k].copy(), centre))
-    return out
+
+def nearest_point(inter: Intersections) -> np.ndarray:
+    """The sensed point of the obstacle nearest to the robot (body frame, m; a copy)."""
+    return inter.points[int(np.argmin(inter.ranges))].copy()
+
+
+def obstacle_centre(inter: Intersections, radius: float | None = None) -> np.ndarray:
+    """The obstacle centre the repulsion points away from: the least-squares circle centre
+    (:func:`formation_marl.core.goacm.estimate_circle_center`) if the obstacle radius is known
+    (m), else the centroid of the sensed points (for a flat wall this makes the repulsion point
+    along the mean line of sight, as the paper's "direction ... from its center")."""
+    return (estimate_circle_center(inter, radius) if radius is not None
+            else inter.points.mean(axis=0))
+
+
+def obstacle_terms(inters: Sequence[Intersections], radius: float | None = None) -> list[tuple]:
+    """``(nearest_point, centre)`` per sensed obstacle for :func:`apfm_waypoint`
+    (:func:`nearest_point`, :func:`obstacle_centre`)."""
+    return [(nearest_point(inter), obstacle_centre(inter, radius)) for inter in inters]
 
 
 def apfm_waypoint_from_hits(goal_body_xy, inters: Sequence[Intersections], params: APFMParams,
