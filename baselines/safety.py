@@ -33,7 +33,8 @@ reverse -- leaves the wheels (which follow with a slew limit) going nowhere), an
 admissible the one with the largest clearance.
 :meth:`SafetyFilter.reset` forgets the previous period (episode start).
 Cost: one ``(horizon samples x points)`` evaluation per period for the nominal commands of all
-robots at once, the grid only where the nominal fails.
+robots at once (the hit points over the static horizon, the moving ones over the longer one),
+the grid only where the nominal fails.
 """
 
 from __future__ import annotations
@@ -173,22 +174,21 @@ class SafetyFilter:
         return x, y
 
     def _clearance(self, x, y, px, py, qx, qy, ux, uy, hull) -> np.ndarray:
-        """Smallest predicted clearance (m) per command of robot paths ``(R, C, S)`` or
-        ``(C, S)`` (``R`` robots, ``C`` commands each) against every sensed point ``(px, py)``
-        where it is now over the static horizon (a velocity estimate can be wrong: a "moving"
-        box must not be predicted out of the way), and the moving points ``(qx, qy)`` also along
-        their velocities ``(ux, uy)`` over the longer horizon. Points are ``(R, 1, m)`` /
-        ``(R, 1, k)`` (or ``(C, m)`` / ``(C, k)``), ``inf`` padding allowed, ``k = 0`` for no
-        moving point."""
+        """Smallest predicted clearance (m) per command of robot paths ``(C, S)`` against the
+        sensed points ``(px, py)`` ``(C, m)`` or ``(1, m)`` (one robot's points for all its
+        commands), every one where it is now over the static horizon (a velocity estimate can
+        be wrong: a "moving" box must not be predicted out of the way), and against the moving
+        points ``(qx, qy)`` ``(C, k)`` or ``(1, k)`` also along their velocities ``(ux, uy)``
+        over the longer horizon (``inf`` padding allowed; ``k = 0``: nothing moves)."""
         S = self.static_steps
-        d2 = (x[..., :S, None] - px[..., None, :]) ** 2 + (y[..., :S, None] - py[..., None, :]) ** 2
-        out = np.sqrt(d2.min(axis=(-2, -1))) - hull
-        if qx.shape[-1]:
-            t = self.t[:, None]
-            mx = qx[..., None, :] + ux[..., None, :] * t
-            my = qy[..., None, :] + uy[..., None, :] * t
-            d2 = (x[..., :, None] - mx) ** 2 + (y[..., :, None] - my) ** 2
-            out = np.minimum(out, np.sqrt(d2.min(axis=(-2, -1))) - hull)
+        d2 = (x[:, :S, None] - px[:, None, :]) ** 2 + (y[:, :S, None] - py[:, None, :]) ** 2
+        out = np.sqrt(d2.min(axis=(1, 2))) - hull
+        if qx.shape[1]:
+            t = self.t[None, :, None]
+            mx = qx[:, None, :] + ux[:, None, :] * t
+            my = qy[:, None, :] + uy[:, None, :] * t
+            d2 = (x[:, :, None] - mx) ** 2 + (y[:, :, None] - my) ** 2
+            out = np.minimum(out, np.sqrt(d2.min(axis=(1, 2))) - hull)
         return out
 
     def filter(self, v_nom, w_nom, v0, points, hit, velocities
@@ -196,8 +196,8 @@ class SafetyFilter:
         """The commands to use: ``(v, w, changed)`` (``(n,)`` each). ``v_nom``, ``w_nom``: the
         nominal commands; ``v0``: the measured speeds (m/s); ``points`` ``(n, m, 2)``
         body-frame hits (m) with ``hit`` ``(n, m)`` marking the real ones; ``velocities``
-        ``(n, m, 2)`` their obstacles' velocities (m/s, body frame; points faster than 2 cm/s
-        count as moving)."""
+        ``(n, m, 2)`` their obstacles' velocities (m/s, body frame, finite at the hits; points
+        faster than 2 cm/s count as moving)."""
         c = self.config
         v_out = np.array(v_nom, dtype=float)
         w_out = np.array(w_nom, dtype=float)
@@ -205,8 +205,10 @@ class SafetyFilter:
         rows = np.flatnonzero(hit.any(axis=1))
         if not rows.size:
             return v_out, w_out, changed
-        # only the columns (rays) that hold a hit of some robot: the others are inf padding
-        # of every row, whose distances never reach the minimum of _clearance
+        # only the rays that hold a hit of some robot (the others would be inf padding in
+        # every row, which never reaches the minima of _clearance), and for the moving part
+        # only the moving points (the old formulation's inf + u t of a point that does not move
+        # is inf too, for the finite velocities checked here)
         hits = hit[rows]
         cols = np.flatnonzero(hits.any(axis=0))
         hits = hits[:, cols]
