@@ -12,9 +12,12 @@ from formation_marl.core.apfm import (
     apfm_force,
     apfm_waypoint,
     apfm_waypoint_from_hits,
+    force_waypoint,
     obstacle_terms,
+    repulsion,
     repulsive_force,
     repulsive_magnitude,
+    total_force,
 )
 from formation_marl.core.sensing import Intersections
 
@@ -111,3 +114,41 @@ def test_bad_points():
         apfm_waypoint((np.nan, 0.0), [], P)
     with pytest.raises(ValueError, match="obstacle_center_body"):
         repulsive_force((0.1, 0.0), (np.inf, 0.0), P)
+
+
+def test_repulsion_total_force_and_step_from_a_given_force():
+    # beyond rho_0 the magnitude is 0 and the centre is never looked at (the policy does not
+    # estimate it)
+    np.testing.assert_array_equal(repulsion(0.0, np.array([1.0, 0.0]), None), [0.0, 0.0])
+    # 0.5 along the direction centre (0.3, 0.4) -> robot: -(0.3, 0.4) / 0.5
+    np.testing.assert_allclose(repulsion(0.5, np.array([0.2, 0.0]), np.array([0.3, 0.4])),
+                               [-0.3, -0.4])
+    # F = k_att g + the repulsions: 2 (1, 1) + (-0.5, 0) + (0, -1)
+    f = total_force((1.0, 1.0), [np.array([-0.5, 0.0]), np.array([0.0, -1.0])],
+                    APFMParams(k_att=2.0))
+    np.testing.assert_allclose(f, [1.5, 1.0])
+    # one step of min(step, |goal|) = 0.2 along the force (0, 3): straight left
+    np.testing.assert_allclose(force_waypoint((3.0, 4.0), np.array([0.0, 3.0]), P),
+                               [0.0, 0.2, math.pi / 2], atol=1e-15)
+    # a vanishing force: the robot itself
+    np.testing.assert_array_equal(force_waypoint((3.0, 4.0), np.zeros(2), P), [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="goal_body_xy"):
+        total_force((np.inf, 0.0), [], P)
+
+
+def test_apfm_policy_rejects_a_bad_obstacle_radius_hint():
+    import dataclasses
+
+    from formation_marl.baselines.apfm import APFMPolicy
+    from formation_marl.envs import formation_v0
+
+    env = formation_v0.parallel_env(scenario="paper_dynamic")
+    specs = {a: env.agent_spec(a) for a in env.possible_agents}
+    assert all(s.obstacle_radius > 0 for s in specs.values())
+    APFMPolicy(specs)
+    for bad in (0.0, -0.3, math.nan):
+        broken = dict(specs)
+        a = env.possible_agents[0]
+        broken[a] = dataclasses.replace(specs[a], obstacle_radius=bad)
+        with pytest.raises(ValueError, match=f"{a}: obstacle_radius"):
+            APFMPolicy(broken)

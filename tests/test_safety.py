@@ -105,6 +105,17 @@ def test_replacement_keeps_its_side_while_the_scan_flickers(hold):
     assert (fresh[0][0], fresh[1][0]) == (memoryless[0][0], memoryless[1][0])
 
 
+def test_filter_rejects_non_finite_obstacle_velocities_at_the_hits():
+    pts, hit, vel = _wall(0.5, np.linspace(-0.5, 0.5, 11))
+    f = _filter()
+    vel[0, 3] = (np.nan, 0.0)
+    with pytest.raises(ValueError, match="velocities"):
+        f.filter(np.array([0.5]), np.array([0.0]), np.array([0.5]), pts, hit, vel)
+    hit[0, 3] = False  # a ray without a hit: its velocity is not used
+    v, w, _ = f.filter(np.array([0.5]), np.array([0.0]), np.array([0.5]), pts, hit, vel)
+    assert np.isfinite(v[0]) and np.isfinite(w[0])
+
+
 def test_safety_config_rejects_bad_values_naming_the_field():
     with pytest.raises(ConfigError, match="hold_weight"):
         SafetyConfig(hold_weight=-1.0)
