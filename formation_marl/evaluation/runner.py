@@ -84,6 +84,15 @@ def as_team(team: Any) -> Any:
 # One episode
 # ----------------------------------------------------------------------------------------------
 
+def _not_reported(n: int) -> np.ndarray:
+    a = np.full(n, np.nan)
+    a.setflags(write=False)
+    return a
+
+
+#: "not reported" samples of the optional diagnostics (read-only, shared by every step)
+_NAN = {n: _not_reported(n) for n in (2, 3)}
+
 _REQUIRED_INFO = ("pose", "leader_pose", "waypoint", "distance_error", "bearing_error",
                   "min_clearance", "collision", "torque", "time", "nearest_obstacle")
 
@@ -133,8 +142,9 @@ def _no_obstacle_clearance() -> float:
     return float(NO_OBSTACLE_CLEARANCE)
 
 
-def _obstacle_snapshot(env) -> list[dict[str, Any]] | None:
-    """Obstacle geometry and current poses, for plots only (never given to policies).
+def _obstacle_snapshot(env, poses_only: bool = False) -> list[dict[str, Any]] | None:
+    """Obstacle geometry and current poses, for plots only (never given to policies);
+    ``poses_only``: formation_v0's obstacles as ``{"pose"}`` alone (every step after the first).
 
     Uses ``env.obstacle_states()`` if the env has it (a list of dicts with ``id``, ``shape``
     ("circle" | "polygon"), ``radius`` (m) or body-frame ``vertices`` (n, 2) (m), ``pose``
@@ -154,6 +164,9 @@ def _obstacle_snapshot(env) -> list[dict[str, Any]] | None:
         out = []
         for i, ob in enumerate(obstacles):
             pos = np.asarray(ob.position, dtype=float).reshape(2)
+            if poses_only:
+                out.append({"pose": np.array([pos[0], pos[1], float(getattr(ob, "angle", 0.0))])})
+                continue
             d: dict[str, Any] = {
                 "id": int(getattr(ob, "index", i)),
                 "label": str(getattr(ob, "label", "") or ""),
@@ -251,12 +264,12 @@ def run_episode(env, team, seed: int | None, max_cycles: int | None = None,
                 s.avoid_missing = True
             for k, n in (("tracking_error", 3), ("velocity_error", 2)):
                 v = d.get(k)
-                s.add(k, np.full(n, np.nan) if v is None else _vec(v, n, k, a))
+                s.add(k, _NAN[n] if v is None else _vec(v, n, k, a))
             # the expert reports the GOACM waypoint in its body frame at decision time (the
             # pose before this step); store it in the world frame
             v = d.get("goacm_waypoint")
             if v is None or prev_pose[a] is None:
-                s.add("goacm_waypoint", np.full(3, np.nan))
+                s.add("goacm_waypoint", _NAN[3])
             else:
                 wb = _vec(v, 3, "goacm_waypoint", a)
                 q = prev_pose[a]
@@ -264,7 +277,7 @@ def run_episode(env, team, seed: int | None, max_cycles: int | None = None,
                 s.add("goacm_waypoint", np.array([xy[0], xy[1], wrap_angle(q[2] + wb[2])]))
             prev_pose[a] = s.rows["pose"][-1]
         if obstacle_poses is not None:
-            snap = _obstacle_snapshot(env) or []
+            snap = _obstacle_snapshot(env, poses_only=True) or []
             obstacle_poses.append([np.asarray(o["pose"], dtype=float) for o in snap])
         if any(terminations.get(a, False) for a in live) and not any(
                 truncations.get(a, False) for a in live):

@@ -55,7 +55,6 @@ def validate_episode(doc: Any, use_jsonschema: bool | None = None) -> None:
             when importable.
     """
     _check_finite(doc)
-    schema = load_schema()
     if use_jsonschema is None or use_jsonschema:
         try:
             import jsonschema
@@ -64,7 +63,7 @@ def validate_episode(doc: Any, use_jsonschema: bool | None = None) -> None:
                 raise
             jsonschema = None
         if jsonschema is not None:
-            validator = jsonschema.Draft202012Validator(schema)
+            validator = _jsonschema_validator()
             errors = sorted(validator.iter_errors(doc), key=lambda e: list(e.absolute_path))
             if errors:
                 e = errors[0]
@@ -72,7 +71,16 @@ def validate_episode(doc: Any, use_jsonschema: bool | None = None) -> None:
                                      for p in e.absolute_path)
                 raise EpisodeSchemaError(f"{path}: {e.message}")
             return
-    builtin_validate(doc, schema)
+    builtin_validate(doc, load_schema())
+
+
+@lru_cache(maxsize=1)
+def _jsonschema_validator():
+    """One ``jsonschema`` validator of the schema per process (it only reads the schema, and
+    building it costs more than validating a document)."""
+    import jsonschema
+
+    return jsonschema.Draft202012Validator(load_schema())
 
 
 # ----------------------------------------------------------------------------------------------
