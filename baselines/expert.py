@@ -32,7 +32,7 @@ all its followers at once (numpy over followers and rays):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -243,8 +243,9 @@ class _Group:
 @dataclass
 class _Plan:
     k: int
-    groups: list[_Group]
+    r_mins: list[float]                 # shortest range of every planning group
     r_m: float
+    groups: list[_Group] = field(default_factory=list)  # built by _candidate when needed
     kind: str | None = None
     inter: Intersections | None = None
     centre: np.ndarray | None = None
@@ -435,10 +436,13 @@ class ExpertPolicy(BasePolicy):
         if sub.size:
             # a circle of another size fits a short arc within the tolerance too, but its
             # centre then slides with the viewpoint: confirmed only if neither half nor twice
-            # the known radius fits clearly better
-            for other in (0.5 * radius, 2.0 * radius):
-                _, rms_o = goacm.fit_known_circles(P[sub], mask[sub], other)
-                confirmed[sub] &= ~(rms_o < 0.5 * rms[sub] - 0.002)
+            # the known radius fits clearly better (both sizes in one batch)
+            n = sub.size
+            _, rms_o = goacm.fit_known_circles(
+                np.concatenate((P[sub], P[sub])), np.concatenate((mask[sub], mask[sub])),
+                np.repeat([0.5 * radius, 2.0 * radius], n))
+            for o in range(2):
+                confirmed[sub] &= ~(rms_o[o * n:(o + 1) * n] < 0.5 * rms[sub] - 0.002)
         th = poses[fidx, 2]
         ca, sa = np.cos(th), np.sin(th)
         ox = ca * B[:, 0] - sa * B[:, 1] + poses[fidx, 0]
@@ -446,34 +450,55 @@ class ExpertPolicy(BasePolicy):
         return {key: [(radius, float(ox[i]), float(oy[i]), bool(confirmed[i]), B[i],
                        int(hits[i]))] for i, key in enumerate(keys)}
 
-    def _groups(self, k, ranges, labels, x, y, vel, moving, centres, raw_labels) -> list[_Group]:
+    @staticmethod
+    def _group_ranges(ranges, lab) -> list[float]:
+        """Shortest range of every group ``0..max(lab)`` of one follower's scan."""
+        hit = lab >= 0
+        if not np.any(hit):
+            return []
+        r_min = np.full(int(lab.max()) + 1, np.inf)
+        np.minimum.at(r_min, lab[hit], ranges[hit])
+        return [float(r) for r in r_min]
+
+    def _group(self, k, g, ranges, labels, x, y, vel, moving, raw_labels) -> _Group:
+        """Group ``g`` of follower ``k``'s scan (``labels``) as a :class:`_Group`."""
         geo = self.geometry
-        lab = labels[k]
-        out = []
-        for g in range(int(lab.max()) + 1):
-            rays = geo.clockwise_rays(np.flatnonzero(lab == g))
-            r = ranges[k, rays]
-            pts = np.stack([x[k, rays], y[k, rays]], -1)
-            inter = Intersections.trusted(pts, r, geo.angles[rays], rays,
-                                          np.full(rays.size, len(out)))
-            near = int(rays[int(np.argmin(r))])
-            chosen = self.motion.chosen.get((int(k), int(raw_labels[k, near])))
-            centre = None if chosen is None else chosen[4]
-            out.append(_Group(inter, float(r.min()), vel[k, near], bool(moving[k, near]),
-                              centre))
-        return out
+        rays = geo.clockwise_rays(np.flatnonzero(labels[k] == g))
+        r = ranges[k, rays]
+        pts = np.stack([x[k, rays], y[k, rays]], -1)
+        inter = Intersections.trusted(pts, r, geo.angles[rays], rays, np.full(rays.size, g))
+        near = int(rays[int(np.argmin(r))])
+        chosen = self.motion.chosen.get((int(k), int(raw_labels[k, near])))
+        centre = None if chosen is None else chosen[4]
+        return _Group(inter, float(r.min()), vel[k, near], bool(moving[k, near]), centre)
 
     # ----------------------------------------------------------------------- block (A)
-    def _candidate(self, p: _Plan, mem: _Memory, E_form, v_w, w_w, v_robot, comms) -> None:
+    def _candidate(self, p: _Plan, mem: _Memory, group: Callable[[int], _Group], E_form, v_w,
+                   w_w, v_robot, comms) -> None:
         """The GOACM problem of this period (variant, intersections, own 3.1.1 / 3.1.2 rule)
-        and the block (A) decision with its hystereses."""
+        and the block (A) decision with its hystereses. ``group(g)`` builds group ``g`` of
+        the scan (:meth:`_group`)."""
         c = self.config
         k = p.k
         phi = None
         blocked = blocked_start = recent = False
-        if p.groups:
-            near = int(np.argmin([g.r_min for g in p.groups]))
-            g = p.groups[near]
+        r_d = self.layout.r_d
+        held_back = self._held_back[k] * self.layout.specs[k].dt > c.held_back_s
+        if p.r_mins:
+            near = int(np.argmin(p.r_mins))
+            g = group(near)
+            if not mem.avoiding and comms and not held_back:
+                r_p = self._shell("goacm_dynamic" if g.moving else "goacm_static", k)[0]
+                if not p.r_m < min(r_p, r_d):
+                    # nothing in the shell and no avoidance to continue: block (A) says
+                    # "outside_shell" whatever the GOACM problem is, so it is not built
+                    if g.moving:
+                        p.kind, p.velocity = "goacm_dynamic", g.velocity
+                    else:
+                        p.kind = "goacm_static"
+                    p.decision = goacm.block_a(p.r_m, r_d, min(r_p, r_d), None, comms)
+                    return
+            p.groups = [g if j == near else group(j) for j in range(len(p.r_mins))]
             if g.moving:
                 p.kind = "goacm_dynamic"
                 p.inter = g.inter
@@ -515,11 +540,11 @@ class ExpertPolicy(BasePolicy):
             ahead = E_form[:2] + c.lookahead_s * v_w * np.array([math.cos(th), math.sin(th)])
             phi = goacm.phi_wd(anchor, ahead)
             r_ps = self._shell("goacm_static", k)[0]
-            blocked_start = _in_the_way(p.inter.points, ahead, r_ps, r_ps)
-            blocked = _in_the_way(p.inter.points, ahead, r_ps + c.release_margin, r_ps)
+            gap2 = _way_gap2(p.inter.points, ahead, r_ps)
+            blocked_start = gap2 < r_ps * r_ps
+            blocked = gap2 < (r_ps + c.release_margin) * (r_ps + c.release_margin)
         r_p, _ = self._shell(p.kind, k)
-        r_d = self.layout.r_d
-        if self._held_back[k] * self.layout.specs[k].dt > c.held_back_s:
+        if held_back:
             # the safety layer has held the robot back from this obstacle before it reached
             # the shell: the obstacle is in the way, GOACM plans around it (ours)
             r_p = max(r_p, p.r_m + 1e-6)
@@ -749,10 +774,13 @@ class ExpertPolicy(BasePolicy):
             mem = self.memory[a]
             if not (mem.avoiding or np.any(plan_labels[k] >= 0) or not ob.comms[k]):
                 continue  # nothing to plan: formation tracking
-            groups = self._groups(k, ob.ranges, plan_labels, x, y, vel, moving, centres, labels)
-            r_m = min((g.r_min for g in groups), default=L.r_d)
-            p = _Plan(k, groups, r_m)
-            self._candidate(p, mem, E_form[k], float(ob.v_w[k]), float(ob.w_w[k]),
+            r_mins = self._group_ranges(ob.ranges[k], plan_labels[k])
+            p = _Plan(k, r_mins, min(r_mins, default=L.r_d))
+
+            def group(g, k=k):
+                return self._group(k, g, ob.ranges, plan_labels, x, y, vel, moving, labels)
+
+            self._candidate(p, mem, group, E_form[k], float(ob.v_w[k]), float(ob.w_w[k]),
                             float(v_robot[k]), bool(ob.comms[k]))
             plans[a] = p
         self._team_rule(plans, ob.neighbours)
@@ -867,23 +895,26 @@ class ExpertPolicy(BasePolicy):
         }
 
 
-def _in_the_way(points, target, clear: float, occupied: float) -> bool:
-    """Whether an obstacle (body-frame ``points`` ``(m, 2)``) is in the straight way from the
-    robot to ``target``: a point ahead along the segment (beyond 2 % of it) within ``clear``
-    (m) of it, while the target itself is more than ``occupied`` (m) from every point (a
-    target on or next to the obstacle cannot be reached anyway: the way is then not
-    "blocked")."""
+def _way_gap2(points, target, occupied: float) -> float:
+    """How far an obstacle (body-frame ``points`` ``(m, 2)``) is from the straight way from
+    the robot to ``target``: the smallest squared distance (m^2) from the segment of a point
+    ahead along it (beyond 2 % of it); inf when no point is ahead, when the target is at the
+    robot, or when the target itself is within ``occupied`` (m) of a point (a target on or
+    next to the obstacle cannot be reached anyway: the way is then not "blocked"). The way
+    is blocked at clearance ``clear`` when the result is below ``clear * clear``."""
     t = np.asarray(target, dtype=float)[:2]
     L2 = float(t @ t)
     if L2 < 1e-12:
-        return False
+        return math.inf
     dt = points - t
     if float(np.min(dt[:, 0] ** 2 + dt[:, 1] ** 2)) < occupied * occupied:
-        return False
+        return math.inf
     u = (points @ t) / L2
     d = points - np.minimum(u, 1.0)[:, None] * t
     ahead = (u > 0.02) & (u <= 1.0)
-    return bool(np.any(ahead & (d[:, 0] ** 2 + d[:, 1] ** 2 < clear * clear)))
+    if not np.any(ahead):
+        return math.inf
+    return float(np.min((d[:, 0] ** 2 + d[:, 1] ** 2)[ahead]))
 
 
 def _future_waypoint(E_form, v_w: float, w_w: float, T: float) -> np.ndarray:

@@ -195,3 +195,24 @@ def test_estimate_circle_center_of_coincident_hits_lies_behind_them_on_the_mean_
                                [0.0, 0.5], atol=1e-12)
     with pytest.raises(ValueError, match=r"^radius: 0\.0 must be a finite value > 0$"):
         estimate_circle_center(inter([1.0], [0.0]), 0.0)
+
+
+def test_one_radius_per_group_fits_each_group_with_its_own_radius():
+    # three groups, three radii in one batch: a perturbed arc of radius 0.3 (the brute-force
+    # optimum) and exact arcs of radii 0.15 and 0.6 (their true centres, zero residual)
+    c1, c2, c3 = np.array([1.5, -0.3]), np.array([-0.5, 2.0]), np.array([0.8, 0.9])
+    g1 = arc(c1, 0.3, math.atan2(0.3, -1.5) + 0.9, math.atan2(0.3, -1.5) - 0.9, 6)
+    g1 = g1 + 0.005 * np.array([[math.sin(2.3 * k), math.cos(1.1 * k)] for k in range(6)])
+    g2 = arc(c2, 0.6, math.atan2(-2.0, 0.5) + 0.4, math.atan2(-2.0, 0.5) - 0.4, 5)
+    g3 = arc(c3, 0.15, math.atan2(-0.9, -0.8) + 0.8, math.atan2(-0.9, -0.8) - 0.8, 4)
+    pts = np.full((3, 6, 2), 1e3)
+    mask = np.zeros((3, 6), dtype=bool)
+    pts[0], mask[0] = g1, True
+    pts[1, :5], mask[1, :5] = g2, True
+    pts[2, 2:], mask[2, 2:] = g3, True
+    B, rms = fit_known_circles(pts, mask, np.array([0.3, 0.6, 0.15]), iterations=8)
+    B1_ref, rms1_ref = optimum(g1, 0.3, c1)
+    np.testing.assert_allclose(B[0], B1_ref, atol=1e-9)
+    assert rms[0] == pytest.approx(rms1_ref, rel=1e-6)
+    np.testing.assert_allclose(B[1:], [c2, c3], atol=1e-12)
+    np.testing.assert_allclose(rms[1:], 0.0, atol=1e-12)

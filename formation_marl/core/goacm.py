@@ -323,14 +323,17 @@ def fit_known_circle(points, radius: float, iterations: int = 3) -> tuple[np.nda
     return B[0], float(rms[0])
 
 
-def fit_known_circles(points, mask, radius: float, iterations: int = 3
+def fit_known_circles(points, mask, radius, iterations: int = 3
                       ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`fit_known_circle` for ``G`` groups at once: ``points`` ``(G, M, 2)`` padded,
     ``mask`` ``(G, M)`` marking the real points (each group's first and last real points are
-    its extremes ``A_1``, ``A_n``; at least 2 per group). Returns centres ``(G, 2)`` and RMS
-    residuals ``(G,)``."""
+    its extremes ``A_1``, ``A_n``; at least 2 per group), ``radius`` one radius (m) for all
+    or ``(G,)`` radii, one per group. Returns centres ``(G, 2)`` and RMS residuals ``(G,)``
+    (each group's result does not depend on the other groups)."""
     P = np.asarray(points, dtype=float)
     m = np.asarray(mask, dtype=bool)
+    radius = np.asarray(radius, dtype=float)
+    radius_m = radius[:, None] if radius.ndim else radius  # against (G, M) arrays
     w = m.astype(float)
     count = np.maximum(w.sum(axis=1), 1.0)
     first = P[np.arange(P.shape[0]), np.argmax(m, axis=1)]
@@ -347,7 +350,7 @@ def fit_known_circles(points, mask, radius: float, iterations: int = 3
     for _ in range(iterations):
         D = P - B[:, None, :]
         dist = np.maximum(np.hypot(D[..., 0], D[..., 1]), 1e-12)
-        res = (dist - radius) * w
+        res = (dist - radius_m) * w
         J = -D / dist[..., None] * w[..., None]
         J0, J1 = J[..., 0], J[..., 1]
         a11, a12, a22 = (J0 * J0).sum(1), (J0 * J1).sum(1), (J1 * J1).sum(1)
@@ -360,7 +363,7 @@ def fit_known_circles(points, mask, radius: float, iterations: int = 3
         step = np.empty_like(B)
         step[:, 0], step[:, 1] = (a22 * g0 - a12 * g1) / det, (a11 * g1 - a12 * g0) / det
         B = B + (np.where(ok[:, None], step, 0.0) if singular else step)
-    res = (np.hypot(P[..., 0] - B[:, None, 0], P[..., 1] - B[:, None, 1]) - radius) * w
+    res = (np.hypot(P[..., 0] - B[:, None, 0], P[..., 1] - B[:, None, 1]) - radius_m) * w
     return B, np.sqrt((res * res).sum(axis=1) / count)
 
 
