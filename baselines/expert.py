@@ -401,22 +401,25 @@ class ExpertPolicy(BasePolicy):
             return None
         radius = self._radii[0]
         geo = self.geometry
+        # per (robot, label) of the hit rows at once: hits, hits off the leader, shortest range
+        sub = labels[rows]
+        hit = sub >= 0
+        G = int(sub.max()) + 1
+        flat = (np.arange(rows.size)[:, None] * G + sub)[hit]
+        count = np.bincount(flat, minlength=rows.size * G)
+        off_leader = np.bincount(flat, weights=~leader[rows][hit], minlength=rows.size * G)
+        r_min = np.full(rows.size * G, np.inf)
+        np.minimum.at(r_min, flat, ranges[rows][hit])
         keys, ray_lists = [], []
-        for f in rows:
-            lab = labels[f]
-            for g in range(int(lab.max()) + 1):
-                rays = np.flatnonzero(lab == g)
-                if rays.size < 2 or leader[f, rays].all():
-                    continue
-                r_min = float(ranges[f, rays].min())
-                if r_min > self._track_range:
-                    continue
-                # a circle of radius R at range r_min spans 2 asin(R / (r_min + R))
-                span = 2.0 * math.asin(min(1.0, radius / (r_min + radius)))
-                if rays.size > span / self._ray_spacing + 2.5:
-                    continue
-                keys.append((int(f), g))
-                ray_lists.append(geo.clockwise_rays(rays))
+        for i in np.flatnonzero((count >= 2) & (off_leader > 0)
+                                & (r_min <= self._track_range)):
+            f, g = int(rows[i // G]), int(i % G)
+            # a circle of radius R at range r_min spans 2 asin(R / (r_min + R))
+            span = 2.0 * math.asin(min(1.0, radius / (float(r_min[i]) + radius)))
+            if count[i] > span / self._ray_spacing + 2.5:
+                continue
+            keys.append((f, g))
+            ray_lists.append(geo.clockwise_rays(np.flatnonzero(labels[f] == g)))
         if not keys:
             return None
         M = max(r.size for r in ray_lists)
