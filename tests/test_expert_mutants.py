@@ -201,6 +201,53 @@ def test_encounter_memory_keeps_the_side_of_an_obstacle_released_moments_ago():
     assert sides(ExpertConfig(encounter_memory_s=0.0)) == ["first", None, "last"]
 
 
+def _sides(cfg, seq):
+    pol = ExpertPolicy({"follower_0": make_spec()}, cfg)
+    out = []
+    for o in seq:
+        pol.act({"follower_0": o})
+        d = pol.diagnostics()["follower_0"]
+        out.append(d["intersection"] if d["avoiding"] else d["reason"])
+    return out
+
+
+def test_a_static_obstacle_keeps_its_side_for_the_whole_manoeuvre():
+    """The circle right of the way (A_1), then, while the robot still avoids it, seen left of
+    the way (3.1.1 alone would now take A_n): the side chosen first is kept."""
+    spec = make_spec()
+    right = make_obs(spec, ranges=cast([(0.45, -0.1, 0.15)]), E_q=AHEAD)
+    left = make_obs(spec, ranges=cast([(0.45, 0.1, 0.15)]), E_q=AHEAD)
+    assert _sides(ExpertConfig(), [left]) == ["last"]
+    assert _sides(ExpertConfig(), [right, left, left]) == ["first"] * 3
+
+
+@pytest.mark.parametrize("hidden, kept", [(12, True), (20, False)])
+def test_encounter_memory_lasts_encounter_memory_s(hidden, kept):
+    """The scene above with the circle out of view for ``hidden`` periods: 0.24 s after the
+    release it is still the same encounter (``encounter_memory_s = 0.3``), 0.4 s after it
+    a new one (3.1.1 alone: A_n)."""
+    spec = make_spec()
+    seq = ([make_obs(spec, ranges=cast([(0.45, -0.1, 0.15)]), E_q=AHEAD)]
+           + [make_obs(spec, E_q=AHEAD)] * hidden
+           + [make_obs(spec, ranges=cast([(0.45, 0.1, 0.15)]), E_q=AHEAD)])
+    last = _sides(ExpertConfig(encounter_memory_s=0.3), seq)[-1]
+    assert last == ("first" if kept else "last")
+
+
+def test_a_recent_encounter_restarts_only_while_the_obstacle_is_in_the_way():
+    """Released moments ago, the circle reappears next to a formation waypoint that now lies
+    0.25-0.4 m beyond it (not in the way: a waypoint on or next to the obstacle cannot be
+    reached around it anyway): the same encounter does not restart (``moving_away``), while
+    a robot without the memory starts GOACM as usual."""
+    spec = make_spec()
+    near_wp = (0.7, 0.0, 0.0)
+    seq = [make_obs(spec, ranges=cast([(0.45, -0.1, 0.15)]), E_q=AHEAD),
+           make_obs(spec, E_q=AHEAD),
+           make_obs(spec, ranges=cast([(0.45, 0.1, 0.15)]), E_q=near_wp, v_w=0.0)]
+    assert _sides(ExpertConfig(), seq) == ["first", "nothing_sensed", "moving_away"]
+    assert _sides(ExpertConfig(encounter_memory_s=0.0), seq)[-1] == "last"
+
+
 # --------------------------------------------------------------------------- look-ahead arc
 def _integrated(E, v, w, T, n=2000):
     """RK4 of x' = v cos(th), y' = v sin(th), th' = w from the pose ``E`` for ``T`` s."""
@@ -430,3 +477,38 @@ def test_in_the_way_against_a_sampled_segment():
         checked[expected] += 1
     assert min(checked.values()) >= 30
     assert not _in_the_way(np.array([[0.5, 0.0]]), np.zeros(2), 1.0, 0.1)  # no way at all
+
+
+# --------------------------------------------------------------------------- closing in
+def _from_behind(speed, gap_end, periods=40, **cfg):
+    """A circle of the known radius on the robot's -x axis moving at ``speed`` (m/s, + =
+    toward the robot) and ending with ``gap_end`` m between its surface and the resting
+    robot's hull; the formation waypoint ahead (the paper's Case 1: moving away from it).
+    The decision of the last period."""
+    spec = make_spec(obstacle_radius=0.2)
+    pol = ExpertPolicy({"follower_0": spec}, ExpertConfig(**cfg))
+    x_end = -(0.2 + gap_end + 0.2)
+    for k in range(periods):
+        x = x_end - speed * DT * (periods - 1 - k)
+        pol.act({"follower_0": make_obs(spec, ranges=cast([(x, 0.0, 0.2)]), E_q=AHEAD)})
+    return pol.diagnostics()["follower_0"]
+
+
+@pytest.mark.parametrize("speed, gap, horizon, closing", [
+    (0.4, 0.3, 2.0, True),     # time to contact 0.75 s
+    (0.4, 0.3, 0.0, False),    # the paper's Case 1
+    (0.15, 0.33, 2.0, False),  # 2.2 s
+    (0.15, 0.33, 3.0, True),
+    (-0.3, 0.3, 5.0, False),   # moving away from the robot
+])
+def test_a_moving_obstacle_closing_in_from_behind_starts_dynamic_goacm(speed, gap, horizon,
+                                                                        closing):
+    """``closing_horizon_s``: a moving obstacle inside the shell that the paper's Case 1
+    would ignore (the formation waypoint lies ahead, away from it) starts dynamic GOACM when
+    its time to contact ``gap / closing speed`` (the true gap between surface and hull, the
+    true speed) is below the horizon."""
+    d = _from_behind(speed, gap, closing_horizon_s=horizon)
+    if closing:
+        assert d["avoiding"] and d["mode"] == "goacm_dynamic" and d["reason"] == "closing_in"
+    else:
+        assert not d["avoiding"] and d["reason"] == "moving_away"
