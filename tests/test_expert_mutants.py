@@ -248,6 +248,43 @@ def test_a_recent_encounter_restarts_only_while_the_obstacle_is_in_the_way():
     assert _sides(ExpertConfig(encounter_memory_s=0.0), seq)[-1] == "last"
 
 
+def test_a_running_avoidance_continues_while_the_papers_case_1_holds():
+    """Avoiding a circle at bearing -40 deg (passing it on the left, A_1), the formation
+    waypoint moves to the front-left so that the straight way to it no longer passes the
+    circle: GOACM keeps running while ``|phi_wd|`` (from A_1 to the waypoint, our own ray cast)
+    is below pi/2, and is released (``way_clear``) once it is above."""
+    spec = make_spec()
+    circle = (0.5 * math.cos(-0.7), 0.5 * math.sin(-0.7), 0.15)
+    hits = world_hits([circle], (0.0, 0.0, 0.0))
+    anchor = float(np.max(np.arctan2(hits[:, 1], hits[:, 0])))   # A_1: the left edge
+    start = make_obs(spec, ranges=cast([circle]), E_q=AHEAD)
+    for turn, keeps in ((math.radians(85.0), True), (math.radians(100.0), False)):
+        # 3 m away: the projection of every hit on the way stays under its first 2 %
+        wp = (3.0 * math.cos(anchor + turn), 3.0 * math.sin(anchor + turn))
+        phi = math.atan2(wp[1], wp[0]) - anchor
+        assert (math.pi / 3 < phi < math.pi / 2) if keeps else phi > math.pi / 2
+        moved = make_obs(spec, ranges=cast([circle]), E_q=(*wp, 0.0), v_w=0.0)
+        out = _sides(ExpertConfig(), [start, moved])
+        assert out == (["first", "first"] if keeps else ["first", "way_clear"])
+
+
+def test_an_avoidance_that_turns_by_more_than_max_turn_is_given_up():
+    """The robot turns in place at 1.5 rad/s with the circle (and the formation waypoint)
+    fixed in its body frame, as if it circled the obstacle: the encounter ends (reason
+    ``orbit``) in the period in which the odometry heading has changed by more than
+    ``max_turn`` since it started, ``max_turn / (w dt)`` periods later."""
+    spec = make_spec()
+    w = 1.5
+    o = make_obs(spec, ranges=cast([(0.45, -0.1, 0.15)]), E_q=AHEAD, wheel=wheel_speeds(0.0, w))
+    for max_turn in (1.0, 1.6):
+        reasons = _sides(ExpertConfig(max_turn=max_turn), [o] * 70)
+        assert reasons[0] == "first"
+        k = reasons.index("orbit")
+        assert all(r == "first" for r in reasons[:k])
+        assert abs(k - max_turn / (w * DT)) <= 1.5
+    assert "orbit" not in _sides(ExpertConfig(), [o] * 70)   # 1.5 pi: not within 2.1 rad
+
+
 # --------------------------------------------------------------------------- look-ahead arc
 def _integrated(E, v, w, T, n=2000):
     """RK4 of x' = v cos(th), y' = v sin(th), th' = w from the pose ``E`` for ``T`` s."""
