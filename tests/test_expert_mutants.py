@@ -268,6 +268,42 @@ def test_a_running_avoidance_continues_while_the_papers_case_1_holds():
         assert out == (["first", "first"] if keeps else ["first", "way_clear"])
 
 
+def test_an_avoiding_robot_keeps_goacm_within_the_release_band_while_blocked():
+    """A circle on the ray at -11.25 deg (so the shortest range is the true surface distance
+    ``d - 0.15``) ahead of the robot, first 0.31 m away (inside the 0.5 m static shell: GOACM
+    starts), then 0.55 m (outside the shell but within ``release_margin`` = 0.1 m of it and in
+    the straight way: kept, reason ``in_the_way``), then 0.65 m (beyond the band: released)."""
+    spec = make_spec()
+    b = -math.pi / 16
+    seq = [make_obs(spec, ranges=cast([(d * math.cos(b), d * math.sin(b), 0.15)]), E_q=AHEAD)
+           for d in (0.46, 0.70, 0.80)]
+    pol = ExpertPolicy({"follower_0": spec}, ExpertConfig())
+    out = []
+    for o in seq:
+        pol.act({"follower_0": o})
+        d = pol.diagnostics()["follower_0"]
+        out.append((d["avoiding"], d["reason"], round(d["r_m"], 6)))
+    assert out == [(True, "in_shell", 0.31), (True, "in_the_way", 0.55),
+                   (False, "outside_shell", 0.65)]
+
+
+def test_release_confirmation_concerns_only_a_release():
+    """With ``release_confirm_s`` on, ``release_pending`` is the reason of an avoiding robot
+    whose release condition holds, never of one that starts GOACM or is not avoiding."""
+    spec = make_spec()
+    cfg = ExpertConfig(release_confirm_s=0.5)
+    inside = make_obs(spec, ranges=cast([(0.46, -0.1, 0.15)]), E_q=AHEAD)
+    outside = make_obs(spec, ranges=cast([(0.95, -0.15, 0.12)]), E_q=AHEAD)
+    for seq, reasons in (([inside], ["in_shell"]), ([outside], ["outside_shell"]),
+                         ([inside, outside], ["in_shell", "release_pending"])):
+        pol = ExpertPolicy({"follower_0": spec}, cfg)
+        got = []
+        for o in seq:
+            pol.act({"follower_0": o})
+            got.append(pol.diagnostics()["follower_0"]["reason"])
+        assert got == reasons
+
+
 def test_an_avoidance_that_turns_by_more_than_max_turn_is_given_up():
     """The robot turns in place at 1.5 rad/s with the circle (and the formation waypoint)
     fixed in its body frame, as if it circled the obstacle: the encounter ends (reason
