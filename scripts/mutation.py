@@ -88,7 +88,11 @@ TARGETS: dict[str, tuple[list[str], list[str]]] = {
              "tests/test_task_spec.py", "tests/test_task_edges.py"]),
     # the expert's perception and decision code
     "expert": (["formation_marl/baselines/expert.py"],
-               ["tests/test_expert.py", "tests/test_expert_switches.py"]),
+               ["tests/test_expert.py", "tests/test_expert_switches.py",
+                "tests/test_expert_mutants.py"]),
+    # the expert's switchable safety layer (a velocity-obstacle filter on (v, w))
+    "safety": (["formation_marl/baselines/safety.py"],
+               ["tests/test_safety.py", "tests/test_safety_filter.py"]),
 }
 
 #: tests left out of a target's mutation runs (``--deselect``): the closed-loop tracking runs
