@@ -178,6 +178,50 @@ def test_a_neighbour_avoiding_with_nothing_in_view_is_not_the_same_obstacle():
     assert d["a"]["intersection"] == own["intersection"]
 
 
+def test_team_rule_case_2_next_to_a_team_mate_already_avoiding():
+    """Period 1: only b is in the shell of the shared circle and starts GOACM. Period 2: a
+    reaches the shell too while b still avoids it: case 2 (b already runs GOACM), a takes the
+    intersection on its side of b (left of the line from their midpoint to the obstacle:
+    A_1), without forcing b."""
+    specs = pair_specs()
+    pol = ExpertPolicy(specs, ExpertConfig(**TEAM))
+    far = {"a": (-0.9, 0.0, 0.0), "b": ROTATED["b"]}
+    pol.act(team_obs(specs, far, [SHARED], E_q=E_ROTATED))
+    b_side = pol.diagnostics()["b"]["intersection"]
+    assert b_side is not None and not pol.diagnostics()["a"]["avoiding"]
+    pol.act(team_obs(specs, ROTATED, [SHARED], E_q=E_ROTATED))
+    d = pol.diagnostics()
+    mid = 0.5 * (np.array(ROTATED["a"][:2]) + np.array(ROTATED["b"][:2]))
+    u = np.array(SHARED[:2]) - mid
+    rel = np.array(ROTATED["a"][:2]) - np.array(ROTATED["b"][:2])
+    a_left = u[0] * rel[1] - u[1] * rel[0] > 0
+    assert d["a"]["team_case"] == 2 and d["a"]["intersection"] == ("first" if a_left else "last")
+    assert d["b"]["intersection"] == b_side
+
+
+def test_leader_mask_follows_the_waypoint_heading():
+    """The leader-masking scene of test_expert_switches with a formation waypoint heading of
+    -0.6 rad: eq. (8) puts the leader at ``P_w + l (cos, sin)(beta + theta_E)``; placed there
+    it is masked, so the plan is the one of the obstacle alone."""
+    spec = make_spec()
+    leader, th = (0.75, 0.45), -0.6
+    a = spec.beta + th
+    E_q = (leader[0] - spec.l * math.cos(a), leader[1] - spec.l * math.sin(a), th)
+    obstacle = (0.45, -0.12, 0.12)
+    with_leader = make_obs(spec, ranges=cast([obstacle, (*leader, 0.2)]), E_q=E_q,
+                           wheel=(5.0, 5.0))
+    alone_obs = make_obs(spec, ranges=cast([obstacle]), E_q=E_q, wheel=(5.0, 5.0))
+    ref = decide({"follower_0": spec}, {"follower_0": alone_obs}, shell_margin=None,
+                 static_safe_factor=0.75)["follower_0"]
+    masked = decide({"follower_0": spec}, {"follower_0": with_leader}, shell_margin=None,
+                    static_safe_factor=0.75)["follower_0"]
+    unmasked = decide({"follower_0": spec}, {"follower_0": with_leader}, shell_margin=None,
+                      static_safe_factor=0.75, ignore_leader=False)["follower_0"]
+    assert ref["avoiding"] and masked["avoiding"]
+    np.testing.assert_allclose(masked["goacm_waypoint"], ref["goacm_waypoint"], atol=1e-9)
+    assert np.hypot(*(unmasked["goacm_waypoint"][:2] - ref["goacm_waypoint"][:2])) > 0.05
+
+
 # --------------------------------------------------------------------------- encounter memory
 def test_encounter_memory_keeps_the_side_of_an_obstacle_released_moments_ago():
     """A circle slightly right of the way (3.1.1: A_1, pass left) is avoided, drops out of
