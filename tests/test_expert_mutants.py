@@ -331,6 +331,21 @@ def test_an_avoiding_robot_keeps_goacm_within_the_release_band_while_blocked():
                    (False, "outside_shell", 0.65)]
 
 
+def test_hold_keeps_the_waypoint_also_when_the_obstacle_leaves_the_shell_in_view():
+    """``hold_max_s = 0.4``: after the circle moved beyond the release band (still sensed,
+    reason ``outside_shell``) the resting robot keeps tracking its last GOACM waypoint (ahead
+    of it, never reached) for 0.4 s, i.e. 20 periods."""
+    spec = make_spec()
+    seq = [make_obs(spec, ranges=cast([(0.46, -0.1, 0.15)]), E_q=AHEAD)]
+    seq += [make_obs(spec, ranges=cast([(0.95, -0.15, 0.12)]), E_q=AHEAD)] * 30
+    pol = ExpertPolicy({"follower_0": spec}, ExpertConfig(hold_max_s=0.4))
+    flags = []
+    for o in seq:
+        pol.act({"follower_0": o})
+        flags.append(pol.diagnostics()["follower_0"]["avoiding"])
+    assert flags[0] and abs(int(np.sum(flags[1:])) - 0.4 / DT) <= 1 and not flags[-1]
+
+
 def test_release_confirmation_concerns_only_a_release():
     """With ``release_confirm_s`` on, ``release_pending`` is the reason of an avoiding robot
     whose release condition holds, never of one that starts GOACM or is not avoiding."""
