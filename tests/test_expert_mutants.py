@@ -644,3 +644,84 @@ def test_a_moving_obstacle_closing_in_from_behind_starts_dynamic_goacm(speed, ga
         assert d["avoiding"] and d["mode"] == "goacm_dynamic" and d["reason"] == "closing_in"
     else:
         assert not d["avoiding"] and d["reason"] == "moving_away"
+
+
+# --------------------------------------------------------------------------- act: periods
+def test_smoothing_shorter_than_the_period_takes_each_scans_waypoint():
+    """``smooth_s`` at or below the control period: the smoothing weight ``dt / smooth_s``
+    is capped at 1, so the second scan's waypoint is taken as is (as with ``smooth_s = 0``)."""
+    spec = make_spec()
+    o1 = make_obs(spec, ranges=cast([(0.5, -0.15, 0.12)]), E_q=AHEAD)
+    o2 = make_obs(spec, ranges=cast([(0.5, -0.05, 0.12)]), E_q=AHEAD)
+
+    def second(cfg):
+        pol = ExpertPolicy({"follower_0": spec}, cfg)
+        for o in (o1, o2):
+            pol.act({"follower_0": o})
+        return pol.diagnostics()["follower_0"]["goacm_waypoint"]
+
+    raw = second(ExpertConfig(smooth_s=0.0))
+    for s in (DT / 2, DT):
+        np.testing.assert_allclose(second(ExpertConfig(smooth_s=s)), raw, atol=1e-12)
+
+
+@pytest.mark.parametrize("horizon, closing", [(2.0, True), (1.0, False)])
+def test_closing_speed_is_relative_to_the_moving_robot(horizon, closing):
+    """The robot drives forward at 0.2 m/s (its wheel speeds) while a circle 0.4 m/s fast
+    catches up from behind: in the body frame it closes in at 0.2 m/s. With 0.3 m between
+    surface and hull the time to contact is 1.5 s: closing in for a 2 s horizon, not for 1 s
+    (the robot's own speed taken three times as large would make it move away)."""
+    spec = make_spec(obstacle_radius=0.2)
+    pol = ExpertPolicy({"follower_0": spec}, ExpertConfig(closing_horizon_s=horizon))
+    n = 40
+    for k in range(n):
+        x = -0.7 - 0.2 * DT * (n - 1 - k)
+        pol.act({"follower_0": make_obs(spec, ranges=cast([(x, 0.0, 0.2)]), E_q=AHEAD,
+                                        wheel=wheel_speeds(0.2, 0.0))})
+    d = pol.diagnostics()["follower_0"]
+    np.testing.assert_allclose(d["nearest_velocity"], [0.4, 0.0], atol=0.02)
+    assert (d["reason"] == "closing_in") == closing
+
+
+def test_nothing_to_plan_without_hits_unless_the_leader_link_is_down():
+    """No hit and the leader link up: nothing to plan (no block (A) decision); no hit and the
+    link down: block (A) Case 2 decides, and without any hit does not start GOACM."""
+    spec = make_spec()
+    pol = ExpertPolicy({"follower_0": spec})
+    pol.act({"follower_0": make_obs(spec, E_q=AHEAD)})
+    assert pol.diagnostics()["follower_0"]["reason"] is None
+    pol.act({"follower_0": make_obs(spec, E_q=AHEAD, comms=False)})
+    d = pol.diagnostics()["follower_0"]
+    assert d["reason"] == "no_comms_nothing_sensed" and not d["avoiding"]
+
+
+def test_an_agent_missing_from_one_period_keeps_its_avoidance():
+    """A team of two; a avoids a circle on the left side (A_1), is missing from the next
+    period's observations, and then sees the circle left of its way (3.1.1 alone: A_n): its
+    manoeuvre was not ended in its absence, so the side is still latched."""
+    specs = {"a": make_spec("a"), "b": make_spec("b")}
+    pol = ExpertPolicy(specs, ExpertConfig(encounter_memory_s=0.0))
+    right = make_obs(specs["a"], ranges=cast([(0.45, -0.1, 0.15)]), E_q=AHEAD)
+    left = make_obs(specs["a"], ranges=cast([(0.45, 0.1, 0.15)]), E_q=AHEAD)
+    free = make_obs(specs["b"], E_q=AHEAD)
+    pol.act({"a": right, "b": free})
+    assert pol.diagnostics()["a"]["intersection"] == "first"
+    pol.act({"b": free})
+    pol.act({"a": left, "b": free})
+    assert pol.diagnostics()["a"]["intersection"] == "first"
+
+
+def test_a_single_hit_before_the_circle_does_not_stop_the_circle_fits():
+    """A thin pole seen by one ray (at -90 deg, a lower ray index than the circle's) and a
+    circle of the known radius approaching from the front-left: the pole has too few hits for
+    a circle fit, the circle is still fitted and tracked (dynamic GOACM with its velocity)."""
+    spec = make_spec(obstacle_radius=0.2)
+    pol = ExpertPolicy({"follower_0": spec})
+    d = None
+    for k in range(25):
+        c = (0.75 - 0.3 * DT * k, 0.2, 0.2)
+        pol.act({"follower_0": make_obs(spec, ranges=cast([c, (0.0, -0.8, 0.01)]), E_q=AHEAD)})
+        d = pol.diagnostics()["follower_0"]
+    assert int(np.sum(cast([(0.0, -0.8, 0.01)]) < 1.5)) == 1
+    assert d["mode"] == "goacm_dynamic"
+    np.testing.assert_allclose(d["obstacle_velocity"], [-0.3, 0.0], atol=0.03)
