@@ -83,11 +83,12 @@ def alone(specs, obs, **cfg):
 
 
 # --------------------------------------------------------------------------- 3.1.4 team rule
-#: a at the origin heading east; b 0.95 m ahead-left of it, heading -1.6 rad (south); the
-#: circle between them, in both shells (0.49 m and 0.44 m from the centres)
-ROTATED = {"a": (0.0, 0.0, 0.0), "b": (0.95, 0.75, -1.6)}
+#: a at the origin heading east; b 1.2 m ahead-left of it, heading -2.75 rad (back toward
+#: a, so its body frame is rotated and displaced in x and y, and the direction from the two
+#: robots to the obstacle is not b's heading); the circle between them, in both shells
+ROTATED = {"a": (0.0, 0.0, 0.0), "b": (0.95, 0.75, -2.75)}
 SHARED = (0.55, 0.3, 0.15)
-E_ROTATED = {"a": (1.6, 0.9, 0.5), "b": (1.4, -0.6, -0.4)}
+E_ROTATED = {"a": (1.6, 0.9, 0.5), "b": (1.48, 0.23, 0.15)}
 
 
 def test_team_rule_recognises_a_displaced_rotated_neighbour_seeing_the_same_circle():
