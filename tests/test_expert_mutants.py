@@ -726,3 +726,21 @@ def test_a_single_hit_before_the_circle_does_not_stop_the_circle_fits():
     assert int(np.sum(cast([(0.0, -0.8, 0.01)]) < 1.5)) == 1
     assert d["mode"] == "goacm_dynamic"
     np.testing.assert_allclose(d["obstacle_velocity"], [-0.3, 0.0], atol=0.03)
+
+
+def test_kinematic_adaptation_runs_in_formation_tracking_only():
+    """The (32) estimates ``a_hat`` adapt while the follower tracks its formation waypoint
+    (a small tracking error, nothing in view; far from the waypoint they are frozen) and are
+    frozen while GOACM runs (its waypoint is not the formation's)."""
+    spec = make_spec()
+    pol = ExpertPolicy({"follower_0": spec})
+    a0 = pol.stack.a_hat.copy()
+    for _ in range(5):
+        pol.act({"follower_0": make_obs(spec, E_q=(0.1, 0.05, 0.2), wheel=(3.0, 3.0))})
+    a1 = pol.stack.a_hat.copy()
+    assert not np.allclose(a1, a0, rtol=0, atol=1e-12)
+    o = make_obs(spec, ranges=cast([(0.45, -0.1, 0.15)]), E_q=(0.1, 0.05, 0.2), wheel=(3.0, 3.0))
+    for _ in range(5):
+        pol.act({"follower_0": o})
+        assert pol.diagnostics()["follower_0"]["avoiding"]
+    np.testing.assert_array_equal(pol.stack.a_hat, a1)
