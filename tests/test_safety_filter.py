@@ -90,14 +90,41 @@ def test_without_an_admissible_candidate_the_clearest_one_is_taken():
     assert v == pytest.approx(-0.3)  # the fastest reverse the grid has
 
 
+@pytest.mark.parametrize("axis", [0, 1])
 @pytest.mark.parametrize("speed, replaced", [(0.015, False), (0.03, True)])
-def test_points_faster_than_2_cm_s_are_predicted_along_their_velocity(speed, replaced):
-    """A standing robot, a wall 0.1 m from the hull creeping toward it: at 1.5 cm/s it counts
-    as static (checked where it is: 0.1 m >= the 0.06 m margin), at 3 cm/s as moving (2 s
-    along its velocity: 0.04 m left)."""
+def test_points_faster_than_2_cm_s_are_predicted_along_their_velocity(speed, replaced, axis):
+    """A standing robot, a wall 0.08 m from the hull (ahead, or on the left) creeping toward
+    it: at 1.5 cm/s it counts as static (checked where it is: 0.08 m >= the 0.06 m margin,
+    though 2 s along its velocity would leave 0.05 m), at 3 cm/s as moving (0.02 m left)."""
     f = _filter(margin=0.06)
-    scene = _wall(HULL + 0.1, np.linspace(-0.4, 0.4, 9), vel=(-speed, 0.0))
+    pts, hit, vel = _wall(HULL + 0.08, np.linspace(-0.4, 0.4, 9), vel=(-speed, 0.0))
+    if axis == 1:  # the same wall turned by 90 deg: on the left, moving in -y
+        pts, vel = pts[..., ::-1].copy(), vel[..., ::-1].copy()
+    assert one(f, 0.0, 0.0, 0.0, (pts, hit, vel))[2] == replaced
+
+
+@pytest.mark.parametrize("vy, replaced", [(-0.3, True), (0.3, False)])
+def test_a_mover_from_the_side_is_predicted_along_its_velocity(vy, replaced):
+    """A short wall 0.5 m to the left of a standing robot moving sideways at 0.3 m/s: toward
+    the robot it arrives within the 2 s horizon (replaced), away from it never."""
+    f = _filter(margin=0.06)
+    pts = np.stack([np.linspace(-0.3, 0.3, 7), np.full(7, 0.5)], -1)[None]
+    vel = np.broadcast_to(np.array([0.0, vy]), pts.shape).copy()
+    scene = (pts, np.ones(pts.shape[:2], dtype=bool), vel)
+    assert clearance((0.0, 0.0), 0.0, pts[0], vel[0]) < (0.0 if replaced else 1.0)
     assert one(f, 0.0, 0.0, 0.0, scene)[2] == replaced
+
+
+def test_a_turning_arc_is_checked_on_its_own_side():
+    """A single point on the front-left: the arc turning left into it is replaced, the
+    mirror arc turning right passes (our integration: 0.6 m clear of it)."""
+    f = _filter(margin=0.06)
+    pts = np.array([[[0.35, 0.3]]])
+    scene = (pts, np.ones((1, 1), dtype=bool), np.zeros_like(pts))
+    assert clearance((0.6, 1.2), 0.6, pts[0], scene[2][0]) < 0.0
+    assert clearance((0.6, -1.2), 0.6, pts[0], scene[2][0]) > 0.06 + TOL
+    assert one(f, 0.6, 1.2, 0.6, scene)[2]
+    assert one(f, 0.6, -1.2, 0.6, scene) == (0.6, -1.2, False)
 
 
 @pytest.mark.parametrize("static_horizon, replaced", [(0.8, False), (1.2, True)])
@@ -217,3 +244,75 @@ def test_resolved_margin_and_release_band():
     f = SafetyFilter(0.2, 1.0, 1.0, SafetyConfig(range_noise=0.02, noise_sigmas=2.5))
     assert not one(f, 0.0225, 0.0, 0.0225, scene)[2]
     assert one(SafetyFilter(0.2, 1.0, 1.0, SafetyConfig()), 0.0225, 0.0, 0.0225, scene)[2]
+
+
+def test_each_robot_is_bounded_by_its_own_clearance_now():
+    """Two robots: one already 0.03 m from its wall (bound ``c_now - slack`` = 0.02 m, it
+    stands still: passes), the other 0.3 m from its wall driving at it at 0.34 m/s (0.03 m
+    left after 0.8 s): replaced, its bound is the full margin, not the other's."""
+    ys = np.linspace(-0.4, 0.4, 9)
+    pts = np.zeros((2, ys.size, 2))
+    pts[0, :, 0], pts[1, :, 0] = HULL + 0.03, HULL + 0.3
+    pts[:, :, 1] = ys
+    hit = np.ones((2, ys.size), dtype=bool)
+    f = SafetyFilter([HULL, HULL], V_MAX, W_MAX, SafetyConfig(margin=0.06, slack=0.01))
+    v, w, changed = f.filter(np.array([0.0, 0.34]), np.zeros(2), np.array([0.0, 0.34]), pts,
+                             hit, np.zeros_like(pts))
+    assert changed.tolist() == [False, True]
+    assert changed.dtype == bool  # a mask (the expert negates it)
+
+
+def test_integer_commands_and_the_default_config():
+    """Commands given as integers are commands in m/s and rad/s like floats (the replacement
+    is not rounded); ``config=None`` is ``SafetyConfig()``."""
+    scene = _wall(0.45, np.linspace(-0.6, 0.6, 13))
+    pts, hit, vel = scene
+    ref = SafetyFilter(HULL, V_MAX, W_MAX, SafetyConfig()).filter(
+        np.array([1.0]), np.array([0.0]), np.array([1.0]), pts, hit, vel)
+    got = SafetyFilter(HULL, V_MAX, W_MAX).filter(
+        np.array([1]), np.array([0]), np.array([1]), pts, hit, vel)
+    assert got[2][0] and ref[2][0]
+    assert (float(got[0][0]), float(got[1][0])) == (float(ref[0][0]), float(ref[1][0]))
+    assert ref[0][0] != round(float(ref[0][0])) or ref[1][0] != round(float(ref[1][0]))
+
+
+def test_the_replacement_with_memory_is_the_cheapest_including_the_hold_term():
+    """Period 1 replaces the command at a wall; period 2 (a slanted wall, the same nominal
+    command) replaces it again: the command taken is, among the clearly admissible candidates
+    (our integration), the cheapest by ``(v - v_n)^2 + w_weight (w - w_n)^2 + hold_weight
+    ((v - v_1)^2 + w_weight (w - w_1)^2)`` with ``(v_1, w_1)`` the first replacement."""
+    cfg = SafetyConfig(margin=0.06, hold_weight=3.0, w_weight=0.3)
+    f = SafetyFilter(HULL, V_MAX, W_MAX, cfg)
+    v_n, w_n, v0 = 0.8, 0.4, 0.5
+    ys = np.linspace(-0.5, 0.5, 11)
+    v1, w1, ch1 = one(f, v_n, w_n, v0, _wall(0.5, ys))
+    pts = np.stack([0.55 - 0.4 * ys, ys], -1)[None]
+    scene = (pts, np.ones(pts.shape[:2], dtype=bool), np.zeros_like(pts))
+    v2, w2, ch2 = one(f, v_n, w_n, v0, scene)
+    assert ch1 and ch2
+
+    def cost(c):
+        return ((c[0] - v_n) ** 2 + cfg.w_weight * (c[1] - w_n) ** 2
+                + cfg.hold_weight * ((c[0] - v1) ** 2 + cfg.w_weight * (c[1] - w1) ** 2))
+
+    best = min(cost(c) for c in candidates(cfg, v_n, w_n)
+               if clearance(c, v0, pts[0], scene[2][0]) >= 0.06 + TOL)
+    assert clearance((v2, w2), v0, pts[0], scene[2][0]) >= 0.06 - TOL
+    assert cost((v2, w2)) <= best + 1e-12
+
+
+def test_an_arc_passing_a_point_on_its_outside_is_admissible():
+    """0.5 m/s turning left at 1.5 rad/s (radius 1/3 m) past a point 0.085 m outside the
+    hull's path (placed on the outward normal of the arc at 0.6 s, our own closed-form arc):
+    the command passes unchanged; the same point 0.03 m outside it does not."""
+    v, w = 0.5, 1.5
+    R, th = v / w, w * 0.6
+    on_arc = np.array([R * math.sin(th), R * (1.0 - math.cos(th))])
+    outward = on_arc - np.array([0.0, R])
+    outward /= np.hypot(*outward)
+    for gap, replaced in ((0.085, False), (0.03, True)):
+        p = on_arc + (HULL + gap) * outward
+        pts = p[None, None, :]
+        scene = (pts, np.ones((1, 1), dtype=bool), np.zeros_like(pts))
+        assert clearance((v, w), v, pts[0], scene[2][0]) == pytest.approx(gap, abs=2e-3)
+        assert one(_filter(margin=0.06), v, w, v, scene)[2] == replaced
