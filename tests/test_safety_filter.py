@@ -180,17 +180,19 @@ def test_each_robot_uses_its_own_hull_margin_and_limits():
     assert clearance((v[2], w[2]), 0.3, pts[2], vel[2], hull=0.1) >= 0.15 - TOL
 
 
-@pytest.mark.parametrize("frac", [0.4, 0.6, 0.8])
+@pytest.mark.parametrize("frac", [0.7, 0.8, 1.0])
 def test_reverse_speed_none_is_the_fraction_of_v_max(frac):
     """With ``reverse_speed = None`` the speed candidates start at ``-reverse_fraction
-    v_max``: a wide front closing head-on at 0.5 m/s is escaped backwards by the cheapest
-    clearly admissible candidate of THAT grid (each fraction gives other speeds)."""
+    v_max`` (``v_max`` = 0.8 m/s here): a wide front closing head-on at 0.5 m/s is escaped
+    backwards by the cheapest clearly admissible candidate of THAT grid (each fraction gives
+    other speeds)."""
     cfg = SafetyConfig(reverse_speed=None, reverse_fraction=frac)
-    f = SafetyFilter(HULL, V_MAX, W_MAX, cfg)
+    v_max = 0.8
+    f = SafetyFilter(HULL, v_max, W_MAX, cfg)
     scene = _wall(0.6, np.linspace(-1.0, 1.0, 21), vel=(-0.5, 0.0))
     pts, _, vel = scene
     v, w, changed = one(f, 0.5, 0.0, 0.0, scene)
-    cands = candidates(cfg, 0.5, 0.0)
+    cands = candidates(cfg, 0.5, 0.0, v_max=v_max)
     assert changed and v < 0.0
     assert any(math.isclose(v, a, abs_tol=1e-12) and math.isclose(w, b, abs_tol=1e-12)
                for a, b in cands)
@@ -316,3 +318,23 @@ def test_an_arc_passing_a_point_on_its_outside_is_admissible():
         scene = (pts, np.ones((1, 1), dtype=bool), np.zeros_like(pts))
         assert clearance((v, w), v, pts[0], scene[2][0]) == pytest.approx(gap, abs=2e-3)
         assert one(_filter(margin=0.06), v, w, v, scene)[2] == replaced
+
+
+@pytest.mark.parametrize("start, replaced", [(0.675, False), (0.645, True)])
+def test_movers_are_checked_over_exactly_the_moving_horizon(start, replaced):
+    """A standing robot, a wall closing at 0.3 m/s from ``start`` m beyond the hull: after
+    the 2 s horizon it is 0.075 m (0.045 m) away; one more or one fewer 0.1 s sample would
+    see 0.045 m (0.075 m) instead."""
+    f = _filter(margin=0.06)
+    scene = _wall(HULL + start, np.linspace(-0.4, 0.4, 9), vel=(-0.3, 0.0))
+    pts, _, vel = scene
+    assert clearance((0.0, 0.0), 0.0, pts[0], vel[0]) == pytest.approx(start - 0.6, abs=1e-3)
+    assert one(f, 0.0, 0.0, 0.0, scene)[2] == replaced
+
+
+def test_config_errors_name_the_class_and_the_field():
+    from formation_marl.configio import ConfigError
+
+    for field in ("margin", "slack", "n_v", "reverse_fraction"):
+        with pytest.raises(ConfigError, match=f"SafetyConfig.{field}"):
+            SafetyConfig(**{field: -1})
