@@ -103,10 +103,11 @@ def test_points_faster_than_2_cm_s_are_predicted_along_their_velocity(speed, rep
     assert one(f, 0.0, 0.0, 0.0, (pts, hit, vel))[2] == replaced
 
 
-@pytest.mark.parametrize("vy, replaced", [(-0.3, True), (0.3, False)])
+@pytest.mark.parametrize("vy, replaced", [(-0.3, True), (0.3, False), (-0.1, False)])
 def test_a_mover_from_the_side_is_predicted_along_its_velocity(vy, replaced):
-    """A short wall 0.5 m to the left of a standing robot moving sideways at 0.3 m/s: toward
-    the robot it arrives within the 2 s horizon (replaced), away from it never."""
+    """A short wall 0.5 m to the left of a standing robot moving sideways: toward the robot
+    at 0.3 m/s it arrives within the 2 s horizon (replaced), away from it never, toward it at
+    0.1 m/s it is still 0.1 m from the hull after 2 s (passes)."""
     f = _filter(margin=0.06)
     pts = np.stack([np.linspace(-0.3, 0.3, 7), np.full(7, 0.5)], -1)[None]
     vel = np.broadcast_to(np.array([0.0, vy]), pts.shape).copy()
@@ -283,7 +284,7 @@ def test_the_replacement_with_memory_is_the_cheapest_including_the_hold_term():
     command) replaces it again: the command taken is, among the clearly admissible candidates
     (our integration), the cheapest by ``(v - v_n)^2 + w_weight (w - w_n)^2 + hold_weight
     ((v - v_1)^2 + w_weight (w - w_1)^2)`` with ``(v_1, w_1)`` the first replacement."""
-    cfg = SafetyConfig(margin=0.06, hold_weight=3.0, w_weight=0.3)
+    cfg = SafetyConfig(margin=0.06, hold_weight=10.0, w_weight=0.3)
     f = SafetyFilter(HULL, V_MAX, W_MAX, cfg)
     v_n, w_n, v0 = 0.8, 0.4, 0.5
     ys = np.linspace(-0.5, 0.5, 11)
@@ -338,3 +339,17 @@ def test_config_errors_name_the_class_and_the_field():
     for field in ("margin", "slack", "n_v", "reverse_fraction"):
         with pytest.raises(ConfigError, match=f"SafetyConfig.{field}"):
             SafetyConfig(**{field: -1})
+
+
+def test_a_robot_turning_away_from_a_mover_on_its_other_side_passes():
+    """A wall 0.35 m to the right moving along x at 5 cm/s (a mover), the robot arcing to
+    the left at 0.5 m/s and 1 rad/s: it only gains distance (our integration), so the
+    command passes; the mirror arc, turning right into it, does not."""
+    f = _filter(margin=0.06)
+    pts = np.stack([np.linspace(-0.3, 0.6, 10), np.full(10, -0.35)], -1)[None]
+    vel = np.broadcast_to(np.array([0.05, 0.0]), pts.shape).copy()
+    scene = (pts, np.ones(pts.shape[:2], dtype=bool), vel)
+    assert clearance((0.5, 1.0), 0.5, pts[0], vel[0]) > 0.06 + TOL
+    assert clearance((0.5, -1.0), 0.5, pts[0], vel[0]) < 0.06 - TOL
+    assert one(f, 0.5, 1.0, 0.5, scene) == (0.5, 1.0, False)
+    assert one(f, 0.5, -1.0, 0.5, scene)[2]
