@@ -54,3 +54,17 @@ def test_scalar_and_array_kernel_modes_give_the_same_bits():
     arr = ARRAY.atan2(y, x)
     assert arr.tobytes() == np.array([SCALAR.atan2(float(a), float(b))
                                       for a, b in zip(y, x, strict=True)]).tobytes()
+
+
+def test_wrap_angles_takes_python_floats_and_numpy_scalars():
+    """wrap_angles (the ARRAY kernels' wrap) on one value: 3 pi / 2 is -pi / 2, and the
+    value just below -pi, whose shifted remainder rounds onto +pi, stays in [-pi, pi)."""
+    from formation_marl.core.angles import wrap_angles
+
+    for value in (1.5 * np.pi, np.float64(1.5 * np.pi), np.array(1.5 * np.pi)):
+        assert np.isclose(float(wrap_angles(value)), -0.5 * np.pi, rtol=0.0, atol=1e-12)
+    below = float(np.nextafter(-np.pi, -4.0))
+    for value in (below, np.float64(below), np.array([below, 0.25])):
+        w = np.atleast_1d(wrap_angles(value))
+        assert np.all(w >= -np.pi) and np.all(w < np.pi)
+        assert np.isclose(w[0], -np.pi, rtol=0.0, atol=1e-12)

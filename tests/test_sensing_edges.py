@@ -250,3 +250,75 @@ def test_limited_view_across_the_back_stores_wrapped_angles_numbered_from_its_le
     assert np.all((g.angles >= -math.pi) & (g.angles < math.pi))
     c, s = math.cos(math.radians(10.0)), math.sin(math.radians(10.0))
     np.testing.assert_allclose(g.points, [[-c, -s], [-1.0, 0.0], [-c, s]], atol=1e-12)
+
+
+def test_clockwise_rays_of_an_uneven_full_circle_and_index_gap_ties():
+    """Every ray of an uneven 360-degree layout (rays at -3, -2, -1, 0, 1, 2.2 rad: the
+    largest empty gap, 1.2 rad, lies between 1 and 2.2 rad; the one through the back is
+    2 pi - 5.2 = 1.08 rad): the sweep starts at 1 rad and runs clockwise, 4, 3, 2, 1, 0, 5.
+    Then two equal index gaps of 3 (after ray 1 and after ray 5, through the back) in a
+    uniform 8-ray layout: the first in ascending order wins, so the sweep starts at ray 1."""
+    uneven = ScanGeometry(np.array([-3.0, -2.0, -1.0, 0.0, 1.0, 2.2]), 3.0)
+    assert uneven.full_circle
+    np.testing.assert_array_equal(uneven.clockwise_rays(np.arange(6)), [4, 3, 2, 1, 0, 5])
+    eight = ScanGeometry(-math.pi + np.arange(8) * (math.pi / 4), 3.0)
+    assert eight.full_circle
+    np.testing.assert_array_equal(eight.clockwise_rays(np.array([0, 1, 4, 5])), [1, 0, 5, 4])
+
+
+def test_intersections_indices_are_integers_read_from_rows_with_an_exact_length_error():
+    """Ray indices and group ids index arrays: float-valued or row-vector input is stored as
+    1-D integers, the default groups are integer zeros; a wrong length names both arrays."""
+    pts, rng, ang = [[1.0, 0.0], [0.0, 2.0]], [1.0, 2.0], [0.0, math.pi / 2]
+    inter = Intersections(pts, rng, ang, ray_indices=[3.0, 4.0], groups=[1.0, 1.0])
+    assert inter.ray_indices.dtype.kind == "i" and inter.groups.dtype.kind == "i"
+    np.testing.assert_array_equal(inter.ray_indices, [3, 4])
+    np.testing.assert_array_equal(inter.groups, [1, 1])
+    plain = Intersections(pts, rng, ang)
+    assert plain.groups.dtype.kind == "i" and plain.ray_indices.dtype.kind == "i"
+    np.testing.assert_array_equal(plain.groups, [0, 0])
+    np.testing.assert_array_equal(plain.ray_indices, [-1, -1])
+    row = Intersections(pts, rng, ang, ray_indices=[[3, 4]], groups=[[2, 2]])
+    np.testing.assert_array_equal(row.ray_indices, [3, 4])
+    np.testing.assert_array_equal(row.groups, [2, 2])
+    msg = r"^Intersections: ray_indices and groups must have n entries$"
+    with pytest.raises(ValueError, match=msg):
+        Intersections(pts, rng, ang, ray_indices=[1, 2, 3])
+    with pytest.raises(ValueError, match=msg):
+        Intersections(pts, rng, ang, groups=[0])
+
+
+def test_wide_limited_view_numbers_a_caller_group_from_its_left_edge_with_float_ranges():
+    """A 300-degree limited view (rays every 30 degrees from -150 to 150; the 60-degree
+    blind sector behind the robot is wider than 1.5 spacings). One caller-labelled set on the
+    rays at -150, 0 and 150 degrees: numbered clockwise from the left edge (150 degrees), so
+    10, 5, 0, although the largest empty gaps (150 degrees each) lie inside the set. Integer
+    ranges are stored as float metres, as the constructor does."""
+    geo = ScanGeometry(np.radians(np.arange(-150.0, 151.0, 30.0)), 3.0)
+    assert not geo.full_circle and geo.n == 11
+    r = np.full(11, 3)
+    r[[0, 5, 10]] = [1, 2, 2]
+    lab = np.full(11, -1)
+    lab[[0, 5, 10]] = 4
+    (g,) = intersections_of(r, lab, geo)
+    np.testing.assert_array_equal(g.ray_indices, [10, 5, 0])
+    assert g.ranges.dtype == np.float64
+    np.testing.assert_array_equal(g.ranges, [2.0, 2.0, 1.0])
+    np.testing.assert_allclose(np.degrees(g.angles), [150.0, 0.0, -150.0], atol=1e-9)
+    c, s = math.cos(math.radians(150.0)), math.sin(math.radians(150.0))
+    np.testing.assert_allclose(g.points, [[2 * c, 2 * s], [2.0, 0.0], [c, -s]], atol=1e-12)
+
+
+def test_limited_view_whose_left_edge_ray_is_hit_numbers_it_first():
+    """Rays at 244..284 degrees (a right-rear view given unwrapped): the left edge at 284
+    degrees (-76 wrapped) is the sweep start, so when it is hit it is A_1, even though
+    (284 deg - its wrapped angle) mod 2 pi rounds to just below 2 pi instead of 0."""
+    ang = np.radians([244.0, 254.0, 264.0, 274.0, 284.0])
+    geo = ScanGeometry(ang, 3.0, full_circle=False)
+    r = np.full(5, 1.0)
+    (g,) = intersections_of(r, geo.labels(r), geo)
+    np.testing.assert_array_equal(g.ray_indices, [4, 3, 2, 1, 0])
+    np.testing.assert_allclose(np.degrees(g.angles), [-76.0, -86.0, -96.0, -106.0, -116.0],
+                               atol=1e-9)
+    o = Intersections.from_polar(r, ang, ray_indices=np.arange(5), start_angle=float(ang[-1]))
+    np.testing.assert_array_equal(o.ray_indices, [4, 3, 2, 1, 0])
