@@ -11,6 +11,7 @@ import pytest
 from formation_marl.core.sensing import (
     Intersections,
     ScanGeometry,
+    clockwise_order,
     group_hits,
     intersections_of,
     is_full_circle,
@@ -322,3 +323,51 @@ def test_limited_view_whose_left_edge_ray_is_hit_numbers_it_first():
                                atol=1e-9)
     o = Intersections.from_polar(r, ang, ray_indices=np.arange(5), start_angle=float(ang[-1]))
     np.testing.assert_array_equal(o.ray_indices, [4, 3, 2, 1, 0])
+
+
+def test_zero_gap_is_rejected():
+    """The grouping distance must be positive: 0 m would split every pair of hits."""
+    with pytest.raises(ValueError, match=r"^gap: 0\.0 must be a finite value > 0 m$"):
+        ScanGeometry(np.array([0.0, 0.1]), 3.0, gap=0.0)
+
+
+def test_a_sensor_range_below_one_metre_is_accepted():
+    """r_d = 0.5 m: two hits at 0.3 m on adjacent rays are one obstacle, the rest no hit."""
+    ang = np.radians(np.arange(-20.0, 21.0, 5.0))
+    r = np.full(ang.size, 0.5)
+    r[[4, 5]] = 0.3
+    (g,) = group_hits(r, ang, 0.5)
+    np.testing.assert_array_equal(g.ray_indices, [5, 4])
+    np.testing.assert_allclose(g.ranges, [0.3, 0.3])
+    assert ScanGeometry(ang, 0.5).max_range == 0.5
+
+
+def test_bridge_reaches_the_left_edge_of_a_limited_view_and_works_with_three_rays():
+    """A dropped ray next to the last one of a limited view (rays 10 and 12 of 13 hit, 11
+    dropped) is bridged like one inside it; in a 3-ray view the outer rays (1 m, +-5 degrees,
+    0.17 m apart) are bridged across the middle one. Without bridge they stay apart."""
+    ang = np.radians(np.arange(-30.0, 31.0, 5.0))
+    r = np.full(ang.size, 3.0)
+    r[[9, 10, 12]] = 1.0
+    assert sorted(g.n for g in group_hits(r, ang, 3.0)) == [1, 2]
+    (edge,) = group_hits(r, ang, 3.0, bridge=1)
+    np.testing.assert_array_equal(edge.ray_indices, [12, 10, 9])
+    three = np.radians([-5.0, 0.0, 5.0])
+    r3 = np.array([1.0, 3.0, 1.0])
+    assert len(group_hits(r3, three, 3.0)) == 2
+    (g,) = group_hits(r3, three, 3.0, bridge=1)
+    np.testing.assert_array_equal(g.ray_indices, [2, 0])
+
+
+def test_clockwise_order_gap_through_the_back_ties_count_last():
+    """Hits at -90 and 90 degrees (two empty half circles) or at -180, -90, 0, 90 degrees
+    (four equal gaps): the first largest gap in ascending order begins at the lowest angle,
+    so the clockwise sweep starts there; the gap through the back (after the highest
+    angle) wins only when it is strictly the largest: -3, -0.9, 1 and 2.5 rad have gaps of
+    2.1, 1.9, 1.5 rad and 0.78 rad through the back, so the sweep starts at -3 rad; -1, 0, 1
+    rad have 4.28 rad through the back, so it starts at 1 rad."""
+    np.testing.assert_array_equal(clockwise_order([-math.pi / 2, math.pi / 2]), [0, 1])
+    np.testing.assert_array_equal(clockwise_order([-math.pi, -math.pi / 2, 0.0, math.pi / 2]),
+                                  [0, 3, 2, 1])
+    np.testing.assert_array_equal(clockwise_order([-3.0, -0.9, 1.0, 2.5]), [0, 3, 2, 1])
+    np.testing.assert_array_equal(clockwise_order([-1.0, 0.0, 1.0]), [2, 1, 0])  # back: 4.3
