@@ -195,3 +195,24 @@ def test_estimate_circle_center_of_coincident_hits_lies_behind_them_on_the_mean_
                                [0.0, 0.5], atol=1e-12)
     with pytest.raises(ValueError, match=r"^radius: 0\.0 must be a finite value > 0$"):
         estimate_circle_center(inter([1.0], [0.0]), 0.0)
+
+
+def test_a_singular_row_keeps_its_start_and_the_others_still_step():
+    """A batch with coincident hits (0.5 m ahead: a rank-1 normal matrix, no Gauss-Newton
+    step) beside a regular row: the coincident row keeps its start, radius behind the hits
+    along their ray; the regular row takes the reference Gauss-Newton step as it would alone."""
+    c = np.array([1.5, -0.3])
+    near = math.atan2(-c[1], -c[0])
+    wide = arc(c, 0.3, near + 1.3, near + 0.1, 6)
+    wide = wide + 0.02 * np.array([[math.sin(2.9 * k), math.cos(1.3 * k)] for k in range(6)])
+    batch = np.full((2, 6, 2), 1e3)
+    mask = np.zeros((2, 6), dtype=bool)
+    batch[0], mask[0] = wide, True
+    batch[1, :2], mask[1, :2] = [[0.5, 0.0], [0.5, 0.0]], True
+    B0, _ = fit_known_circle(wide, 0.3, iterations=0)
+    for order in ((0, 1), (1, 0)):
+        B, rms = fit_known_circles(batch[list(order)], mask[list(order)], 0.3, iterations=1)
+        B = B[list(order)]  # back to (regular, coincident)
+        np.testing.assert_allclose(B[0], _gauss_newton_step(wide, B0, 0.3), atol=1e-7)
+        np.testing.assert_allclose(B[1], [0.8, 0.0], atol=1e-12)
+        assert rms[list(order).index(1)] == pytest.approx(0.0, abs=1e-12)
