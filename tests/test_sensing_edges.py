@@ -371,3 +371,16 @@ def test_clockwise_order_gap_through_the_back_ties_count_last():
                                   [0, 3, 2, 1])
     np.testing.assert_array_equal(clockwise_order([-3.0, -0.9, 1.0, 2.5]), [0, 3, 2, 1])
     np.testing.assert_array_equal(clockwise_order([-1.0, 0.0, 1.0]), [2, 1, 0])  # back: 4.3
+
+
+def test_one_and_two_ray_scans_keep_their_hits():
+    """Too few rays for a neighbour (1 ray) or for a bridged pair (2 rays): a hit is still
+    its own obstacle, label 0, and a missing ray stays -1."""
+    one = ScanGeometry(np.array([0.0]), 3.0)
+    np.testing.assert_array_equal(one.labels(np.array([1.0])), [0])
+    (g,) = group_hits([1.0], [0.0], 3.0)
+    assert g.n == 1 and g.ranges[0] == 1.0
+    for ang in ([0.0, 0.1], [-0.5, 0.5]):
+        two = ScanGeometry(np.array(ang), 3.0, bridge=1)
+        np.testing.assert_array_equal(two.labels(np.array([1.0, 3.0])), [0, -1])
+        np.testing.assert_array_equal(two.labels(np.array([3.0, 0.5])), [-1, 0])
