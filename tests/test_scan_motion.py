@@ -359,3 +359,30 @@ def test_moving_along_x_uses_the_full_speed():
     for k in range(14):
         _, moving, _, hit = feed(sm, np.array([1.5, -0.3]) + np.array([0.08, 0.06]) * DT * k)
     assert moving[hit].all()
+
+
+def test_three_new_groups_get_three_ids_and_a_merge_votes_among_ids_above_zero():
+    """A static decoy (rays 10-12, 2 m away) and a circle split in two groups: three new
+    tracks with three different ids. Merged again, the circle's group takes the id of the
+    part with most rays although every id it inherits is above 0 (the decoy keeps its own)."""
+    sm = make()
+    xy, lab0 = circle_hits((1.5, 0.0))
+    rays = np.flatnonzero(lab0 >= 0)
+    assert rays.size >= 5
+    decoy = np.arange(10, 13)
+    xy = xy.copy()
+    xy[decoy] = 2.0 * np.stack([np.cos(ANGLES[decoy]), np.sin(ANGLES[decoy])], -1)
+    cand = [(RADIUS, 1.5, 0.0, True, (1.5, 0.0), int(rays.size))]
+    dcand = [(RADIUS, 2.0, -1.2, True, None, 3)]
+    lab = np.full(N_RAYS, -1)
+    lab[decoy] = 0
+    lab[rays[:2]] = 1
+    lab[rays[2:]] = 2
+    _, _, t0 = sm.update(xy[None], lab[None], {(0, 0): dcand, (0, 1): cand, (0, 2): cand})
+    ids = [int(t0[0, decoy[0]]), int(t0[0, rays[0]]), int(t0[0, rays[-1]])]
+    assert len(set(ids)) == 3 and min(ids) >= 0
+    merged = lab.copy()
+    merged[rays] = 1
+    _, _, t1 = sm.update(xy[None], merged[None], {(0, 0): dcand, (0, 1): cand})
+    assert set(t1[0, decoy].tolist()) == {ids[0]}
+    assert set(t1[0, rays].tolist()) == {ids[2]}  # rays.size - 2 > 2 rays inherit ids[2]
