@@ -89,7 +89,7 @@ def test_resample_world_skips_seeds_that_name_no_world():
     for seed in (0, 1):
         # the env's draws, replayed: the first world seed that builds is the episode's world
         rng = np.random.default_rng(seed)
-        draws = [int(rng.integers(0, 2 ** 31 - 1)) for _ in range(3)]
+        draws = [int(rng.integers(0, 2 ** 31 - 1)) for _ in range(2)]
         worlds = [_builds(sample, d) for d in draws]
         assert worlds[0] is None and worlds[1] is not None  # precondition: one skip
         env.reset(seed=seed)

@@ -22,7 +22,7 @@ from formation_marl.baselines.expert import (
     ExpertConfig,
     ExpertPolicy,
     _future_waypoint,
-    _in_the_way,
+    _way_gap2,
 )
 
 AHEAD = (2.0, 0.0, 0.0)
@@ -580,6 +580,12 @@ def test_static_deadlock_turns_the_safe_line_by_epsilon(epsilon):
 
 
 # --------------------------------------------------------------------------- the way ahead
+def _in_the_way(points, target, clear: float, occupied: float) -> bool:
+    """The expert's "obstacle in the way" at clearance ``clear``: ``_way_gap2`` (the squared
+    gap of the way, computed once per candidate) below ``clear ** 2``."""
+    return _way_gap2(points, target, occupied) < clear * clear
+
+
 def test_in_the_way_against_a_sampled_segment():
     """``_in_the_way`` (the straight way to the look-ahead waypoint passes an obstacle) on
     random point sets against a brute force on a densely sampled segment: some point whose
