@@ -9,7 +9,9 @@
   ranges are disjoint sets of worlds by construction.
 * ``pool=N`` (training): ``reset(seed=s)`` draws, from ``numpy.random.default_rng(s)``, a world
   ``seed_base + k`` with ``k`` uniform in ``[0, N)`` and a fresh env seed, so the start jitter
-  and any sensor noise stay new every episode.
+  and any sensor noise stay new every episode. A drawn seed that names no world
+  (``UnbuildableWorld``: crowded parameters) is redrawn from the same stream, so the pool's
+  worlds are its seeds that build; an evaluation seed (``pool=None``) without a world raises.
 
 Worlds are generated once per process: the generator costs ~0.1-0.2 s per world and building
 a ``formation_v0`` env on it ~0.02-0.04 s, together as much as a few hundred env steps (with
